@@ -1,0 +1,515 @@
+//! The survey catalogue (contract section 1): one site, its epochs, and the
+//! pairs to compare, in TOML.
+//!
+//! Parsing and validation are two steps, as two types: [`schema`] holds the raw
+//! serde structs (unknown keys refused), and [`Catalogue`] the validated result,
+//! whose paths are absolute and exist, whose ids are unique, whose CRS is
+//! projected and whose parameters are resolved. Stages only ever see a
+//! [`Catalogue`]. Validation collects every problem it finds, each naming the
+//! catalogue file, the key and (where TOML gives one) the line.
+
+mod schema;
+
+use crate::io::raster;
+use crate::params::Params;
+use chrono::NaiveDate;
+use schema::{RawCatalogue, RawEpoch};
+use std::collections::{BTreeMap, BTreeSet};
+use std::fmt;
+use std::path::{Path, PathBuf};
+use toml::Spanned;
+
+/// One problem found in a catalogue.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Problem {
+    /// The offending key, as a path (`epoch[1].map`, `site.crs`).
+    pub key: String,
+    /// 1-based line in the catalogue, where known.
+    pub line: Option<usize>,
+    pub message: String,
+}
+
+/// A catalogue that cannot be used, with every problem found in it.
+#[derive(Debug, Clone, thiserror::Error)]
+pub struct CatalogueError {
+    pub file: PathBuf,
+    pub problems: Vec<Problem>,
+}
+
+impl fmt::Display for CatalogueError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let n = self.problems.len();
+        write!(
+            f,
+            "{}: {n} problem{} in the survey catalogue:",
+            self.file.display(),
+            if n == 1 { "" } else { "s" }
+        )?;
+        for p in &self.problems {
+            write!(f, "\n  {}", self.file.display())?;
+            if let Some(l) = p.line {
+                write!(f, ":{l}")?;
+            }
+            if p.key.is_empty() {
+                write!(f, ": {}", p.message)?;
+            } else {
+                write!(f, ": {}: {}", p.key, p.message)?;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The referred end point of an epoch: world x, y and optionally elevation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EndPoint {
+    pub xy: [f64; 2],
+    pub z: Option<f64>,
+}
+
+/// One survey epoch, validated.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Epoch {
+    pub id: String,
+    pub date: NaiveDate,
+    /// SLAM global map (`.las`, `.laz`, `.pcd`), absolute path.
+    pub map: PathBuf,
+    /// SLAM keyframe trajectory, absolute path.
+    pub trajectory: PathBuf,
+    /// Barometer CSV, absolute path.
+    pub barometer: Option<PathBuf>,
+    /// Orthophoto, absolute path.
+    pub dom: PathBuf,
+    /// Referred start point: world x, y, elevation (m).
+    pub start: [f64; 3],
+    pub end: Option<EndPoint>,
+    pub params: Params,
+}
+
+/// A pair of epochs to compare.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Comparison {
+    pub from: String,
+    pub to: String,
+}
+
+/// The site.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Site {
+    pub name: String,
+    /// The CRS as the user wrote it (e.g. `EPSG:32648`).
+    pub crs: String,
+    /// The same CRS as WKT, for products.
+    pub crs_wkt: String,
+}
+
+/// A validated survey catalogue.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Catalogue {
+    /// The catalogue file.
+    pub path: PathBuf,
+    /// The folder relative paths are resolved from.
+    pub dir: PathBuf,
+    pub site: Site,
+    pub epochs: Vec<Epoch>,
+    pub comparisons: Vec<Comparison>,
+}
+
+/// `[A-Za-z0-9._-]+`
+fn valid_id(id: &str) -> bool {
+    !id.is_empty()
+        && id
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || matches!(c, '.' | '_' | '-'))
+}
+
+/// A slug of free text: lower-case ASCII letters and digits joined by `-`.
+pub fn slug(text: &str) -> String {
+    let mut s = String::new();
+    for c in text.chars() {
+        if c.is_ascii_alphanumeric() {
+            s.push(c.to_ascii_lowercase());
+        } else if !s.ends_with('-') && !s.is_empty() {
+            s.push('-');
+        }
+    }
+    let s = s.trim_end_matches('-').to_string();
+    if s.is_empty() { "site".into() } else { s }
+}
+
+struct Checker<'a> {
+    text: &'a str,
+    problems: Vec<Problem>,
+}
+
+impl Checker<'_> {
+    fn line_of(&self, offset: usize) -> usize {
+        self.text[..offset.min(self.text.len())]
+            .bytes()
+            .filter(|&b| b == b'\n')
+            .count()
+            + 1
+    }
+
+    fn at<T>(&mut self, key: impl Into<String>, spanned: &Spanned<T>, message: impl Into<String>) {
+        let line = Some(self.line_of(spanned.span().start));
+        self.problems.push(Problem {
+            key: key.into(),
+            line,
+            message: message.into(),
+        });
+    }
+
+    fn file(&mut self, dir: &Path, key: String, value: &Spanned<String>) -> PathBuf {
+        let p = dir.join(value.get_ref());
+        if !p.exists() {
+            self.at(key, value, format!("file not found: {}", p.display()));
+        } else if !p.is_file() {
+            self.at(key, value, format!("not a file: {}", p.display()));
+        }
+        p
+    }
+}
+
+fn parse_date(v: &toml::Value) -> Option<NaiveDate> {
+    match v {
+        toml::Value::String(s) => NaiveDate::parse_from_str(s, "%Y-%m-%d").ok(),
+        toml::Value::Datetime(d) if d.time.is_none() => {
+            let d = d.date?;
+            NaiveDate::from_ymd_opt(d.year as i32, d.month as u32, d.day as u32)
+        }
+        _ => None,
+    }
+}
+
+impl Catalogue {
+    /// Reads and validates a catalogue file.
+    pub fn load(path: &Path) -> Result<Catalogue, CatalogueError> {
+        let text = std::fs::read_to_string(path).map_err(|e| CatalogueError {
+            file: path.to_path_buf(),
+            problems: vec![Problem {
+                key: String::new(),
+                line: None,
+                message: format!("cannot read the catalogue: {e}"),
+            }],
+        })?;
+        Catalogue::parse(path, &text)
+    }
+
+    /// Validates catalogue `text` as if read from `path`.
+    pub fn parse(path: &Path, text: &str) -> Result<Catalogue, CatalogueError> {
+        let fail = |problems| CatalogueError {
+            file: path.to_path_buf(),
+            problems,
+        };
+        let raw: RawCatalogue = toml::from_str(text).map_err(|e: toml::de::Error| {
+            let mut c = Checker {
+                text,
+                problems: Vec::new(),
+            };
+            let line = e.span().map(|s| c.line_of(s.start));
+            let msg = e.message().to_string();
+            let key = msg
+                .split('`')
+                .nth(1)
+                .filter(|_| msg.contains("field"))
+                .unwrap_or("")
+                .to_string();
+            c.problems.push(Problem {
+                key,
+                line,
+                message: msg.trim().to_string(),
+            });
+            fail(c.problems)
+        })?;
+        let dir = std::path::absolute(path)
+            .ok()
+            .and_then(|p| p.parent().map(Path::to_path_buf))
+            .unwrap_or_else(|| PathBuf::from("."));
+        let mut c = Checker {
+            text,
+            problems: Vec::new(),
+        };
+
+        let crs_wkt = match raster::crs_facts(raw.site.crs.get_ref()) {
+            Err(e) => {
+                c.at(
+                    "site.crs",
+                    &raw.site.crs,
+                    format!("'{}' is not a CRS GDAL knows: {e}", raw.site.crs.get_ref()),
+                );
+                String::new()
+            }
+            Ok(f) if !f.projected => {
+                c.at(
+                    "site.crs",
+                    &raw.site.crs,
+                    format!("'{}' ({}) is not a projected CRS: give one in metres, e.g. the UTM zone (EPSG:32648)", raw.site.crs.get_ref(), f.name),
+                );
+                String::new()
+            }
+            Ok(f) if (f.linear_unit_m - 1.0).abs() > 1e-9 => {
+                c.at(
+                    "site.crs",
+                    &raw.site.crs,
+                    format!(
+                        "'{}' is not in metres (1 unit = {} m)",
+                        raw.site.crs.get_ref(),
+                        f.linear_unit_m
+                    ),
+                );
+                String::new()
+            }
+            Ok(f) => f.wkt,
+        };
+        if raw.site.name.get_ref().trim().is_empty() {
+            c.at("site.name", &raw.site.name, "the site needs a name");
+        }
+
+        let empty = toml::Table::new();
+        let defaults = raw.defaults.as_ref().map_or(&empty, |d| d.get_ref());
+        let mut defaults_ok = true;
+        if let (Some(d), Err((key, msg))) = (&raw.defaults, Params::from_tables(defaults, &empty)) {
+            defaults_ok = false;
+            c.at(
+                if key.is_empty() {
+                    "defaults".to_string()
+                } else {
+                    format!("defaults.{key}")
+                },
+                d,
+                msg,
+            );
+        }
+
+        if raw.epoch.is_empty() {
+            c.problems.push(Problem {
+                key: "epoch".into(),
+                line: None,
+                message: "no [[epoch]]: a catalogue needs at least one".into(),
+            });
+        }
+        let mut ids = BTreeMap::new();
+        let mut epochs = Vec::new();
+        for (i, e) in raw.epoch.iter().enumerate() {
+            if let Some(ep) = check_epoch(&mut c, &dir, i, e, defaults, defaults_ok, &mut ids) {
+                epochs.push(ep);
+            }
+        }
+
+        let mut comparisons = Vec::new();
+        let mut seen = BTreeSet::new();
+        for (i, cmp) in raw.comparison.iter().enumerate() {
+            let cmp = cmp.get_ref();
+            let mut ok = true;
+            for (k, v) in [("from", &cmp.from), ("to", &cmp.to)] {
+                if !ids.contains_key(v.get_ref()) {
+                    ok = false;
+                    let known = ids.keys().cloned().collect::<Vec<_>>().join(", ");
+                    c.at(
+                        format!("comparison[{i}].{k}"),
+                        v,
+                        format!("no epoch has id '{}' (epochs: {known})", v.get_ref()),
+                    );
+                }
+            }
+            if cmp.from.get_ref() == cmp.to.get_ref() {
+                ok = false;
+                c.at(
+                    format!("comparison[{i}].to"),
+                    &cmp.to,
+                    "an epoch cannot be compared with itself",
+                );
+            }
+            if !seen.insert((cmp.from.get_ref().clone(), cmp.to.get_ref().clone())) {
+                ok = false;
+                c.at(
+                    format!("comparison[{i}]"),
+                    &cmp.from,
+                    "this pair is listed twice",
+                );
+            }
+            if ok {
+                comparisons.push(Comparison {
+                    from: cmp.from.get_ref().clone(),
+                    to: cmp.to.get_ref().clone(),
+                });
+            }
+        }
+
+        if !c.problems.is_empty() {
+            return Err(fail(c.problems));
+        }
+        Ok(Catalogue {
+            path: path.to_path_buf(),
+            dir,
+            site: Site {
+                name: raw.site.name.into_inner(),
+                crs: raw.site.crs.into_inner(),
+                crs_wkt,
+            },
+            epochs,
+            comparisons,
+        })
+    }
+
+    /// The epoch with this id.
+    pub fn epoch(&self, id: &str) -> Option<&Epoch> {
+        self.epochs.iter().find(|e| e.id == id)
+    }
+
+    /// `reports/<site slug>`: the default output folder.
+    pub fn default_out_dir(&self) -> PathBuf {
+        PathBuf::from("reports").join(slug(&self.site.name))
+    }
+}
+
+fn check_epoch(
+    c: &mut Checker,
+    dir: &Path,
+    i: usize,
+    e: &Spanned<RawEpoch>,
+    defaults: &toml::Table,
+    defaults_ok: bool,
+    ids: &mut BTreeMap<String, usize>,
+) -> Option<Epoch> {
+    let before = c.problems.len();
+    let e_span = e;
+    let e = e.get_ref();
+    let key = |k: &str| format!("epoch[{i}].{k}");
+    let id = e.id.get_ref();
+    if !valid_id(id) {
+        c.at(
+            key("id"),
+            &e.id,
+            format!("'{id}' is not a valid id: use letters, digits, '.', '_' and '-'"),
+        );
+    } else if let Some(first) = ids.get(id) {
+        c.at(
+            key("id"),
+            &e.id,
+            format!("duplicate epoch id '{id}' (already used by epoch[{first}])"),
+        );
+    } else {
+        ids.insert(id.clone(), i);
+    }
+    let date = parse_date(e.date.get_ref());
+    if date.is_none() {
+        let shown = match e.date.get_ref() {
+            toml::Value::String(s) => s.clone(),
+            other => other.to_string(),
+        };
+        c.at(
+            key("date"),
+            &e.date,
+            format!("'{shown}' is not an ISO date (YYYY-MM-DD)"),
+        );
+    }
+    let map = c.file(dir, key("map"), &e.map);
+    let ext = crate::io::extension(&map);
+    if !matches!(ext.as_str(), "las" | "laz" | "pcd") {
+        c.at(
+            key("map"),
+            &e.map,
+            format!("'.{ext}' is not a map format: give a .las, .laz or .pcd file"),
+        );
+    }
+    let trajectory = c.file(dir, key("trajectory"), &e.trajectory);
+    let barometer = e
+        .barometer
+        .as_ref()
+        .map(|b| c.file(dir, key("barometer"), b));
+    let dom = c.file(dir, key("dom"), &e.dom);
+
+    let start = e.start.get_ref();
+    if start.len() != 3 || !start.iter().all(|v| v.is_finite()) {
+        c.at(
+            key("start"),
+            &e.start,
+            format!("needs [x, y, elevation] in metres, found {start:?}"),
+        );
+    }
+    let end = e.end.as_ref().and_then(|s| {
+        let v = s.get_ref();
+        if !(v.len() == 2 || v.len() == 3) || !v.iter().all(|x| x.is_finite()) {
+            c.at(
+                key("end"),
+                s,
+                format!("needs [x, y] or [x, y, elevation] in metres, found {v:?}"),
+            );
+            None
+        } else {
+            Some(EndPoint {
+                xy: [v[0], v[1]],
+                z: v.get(2).copied(),
+            })
+        }
+    });
+    if e.barometer.is_none() && e.end.as_ref().is_none_or(|s| s.get_ref().len() != 3) {
+        c.at(
+            key("barometer"),
+            e_span,
+            "no barometer and no end elevation: the vertical scale needs one of them (add `barometer` or `end = [x, y, z]`)",
+        );
+    }
+    let overrides = e
+        .params
+        .as_ref()
+        .map(|p| p.get_ref().clone())
+        .unwrap_or_default();
+    let params = match Params::from_tables(defaults, &overrides) {
+        Ok(p) => Some(p),
+        Err((k, msg)) => {
+            // a key that is bad in [defaults] already has its problem; name the epoch's own
+            let own = e.params.as_ref().filter(|_| {
+                defaults_ok || Params::from_tables(&toml::Table::new(), &overrides).is_err()
+            });
+            if let Some(p) = own {
+                c.at(
+                    if k.is_empty() {
+                        key("params")
+                    } else {
+                        key(&format!("params.{k}"))
+                    },
+                    p,
+                    msg,
+                );
+            }
+            None
+        }
+    };
+    if c.problems.len() > before {
+        return None;
+    }
+    Some(Epoch {
+        id: id.clone(),
+        date: date?,
+        map,
+        trajectory,
+        barometer,
+        dom,
+        start: [start[0], start[1], start[2]],
+        end,
+        params: params?,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn slugs() {
+        assert_eq!(slug("Chutou Gully"), "chutou-gully");
+        assert_eq!(slug("  Gully #2 (upper) "), "gully-2-upper");
+        assert_eq!(slug("???"), "site");
+    }
+
+    #[test]
+    fn ids() {
+        assert!(valid_id("2023-02"));
+        assert!(valid_id("a.b_c-D9"));
+        assert!(!valid_id("feb 2023"));
+        assert!(!valid_id(""));
+    }
+}

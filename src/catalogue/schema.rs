@@ -1,0 +1,48 @@
+//! The catalogue as written: plain serde structs, unknown keys refused, spans
+//! kept so validation can name lines.
+
+use serde::Deserialize;
+use toml::Spanned;
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawCatalogue {
+    pub site: RawSite,
+    #[serde(default)]
+    pub defaults: Option<Spanned<toml::Table>>,
+    #[serde(default)]
+    pub epoch: Vec<Spanned<RawEpoch>>,
+    #[serde(default)]
+    pub comparison: Vec<Spanned<RawComparison>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawSite {
+    pub name: Spanned<String>,
+    pub crs: Spanned<String>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawEpoch {
+    pub id: Spanned<String>,
+    pub date: Spanned<toml::Value>,
+    pub map: Spanned<String>,
+    pub trajectory: Spanned<String>,
+    #[serde(default)]
+    pub barometer: Option<Spanned<String>>,
+    pub dom: Spanned<String>,
+    pub start: Spanned<Vec<f64>>,
+    #[serde(default)]
+    pub end: Option<Spanned<Vec<f64>>>,
+    #[serde(default)]
+    pub params: Option<Spanned<toml::Table>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawComparison {
+    pub from: Spanned<String>,
+    pub to: Spanned<String>,
+}

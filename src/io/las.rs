@@ -1,0 +1,459 @@
+//! LAS 1.2–1.4 and LAZ through `las-rs`.
+//!
+//! Reading keeps coordinates (as `f64`), intensity, RGB, GPS time and any Extra
+//! Bytes attributes (`keyframe`, `unit` and named scalars written by this tool, or
+//! another tool's extra dimensions, which become scalars). Writing always makes
+//! LAS 1.4 so the CRS can be recorded as a WKT VLR (the only CRS form `las-rs`
+//! writes, and the one PDAL, laspy and CloudCompare read), with a 1 mm scale and
+//! an offset on a whole kilometre below the data, so UTM coordinates keep their
+//! millimetres. The per-point attributes of [`PointCloud`] that LAS has no field
+//! for are written as Extra Bytes with a descriptor VLR, so CloudCompare shows
+//! them as scalar fields.
+
+use super::{IoError, Result, atomic, extension};
+use crate::cloud::{Bounds, PointCloud};
+use ::las::{Builder, Color, Point, PointDataBuilder, Reader, Transform, Vector, Vlr, Writer};
+use std::path::Path;
+
+/// Millimetre resolution for stored coordinates.
+pub const SCALE_M: f64 = 0.001;
+
+/// A LAS/LAZ file read into memory.
+#[derive(Debug, Clone)]
+pub struct LasFile {
+    pub cloud: PointCloud,
+    /// The WKT CRS recorded in the file, if any.
+    pub crs_wkt: Option<String>,
+    pub version: (u8, u8),
+    pub point_format: u8,
+}
+
+/// Header facts, read without reading the points.
+#[derive(Debug, Clone)]
+pub struct LasSummary {
+    pub points: u64,
+    pub bounds: Option<Bounds>,
+    pub version: (u8, u8),
+    pub point_format: u8,
+    pub compressed: bool,
+    pub crs_wkt: Option<String>,
+}
+
+fn las_err(path: &Path) -> impl FnOnce(::las::Error) -> IoError + '_ {
+    move |source| IoError::Las {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+fn wkt_of(header: &::las::Header) -> Option<String> {
+    header.get_wkt_crs_bytes().map(|b| {
+        String::from_utf8_lossy(b)
+            .trim_end_matches('\0')
+            .trim()
+            .to_string()
+    })
+}
+
+/// Reads the header only: point count, bounds, version, format and CRS.
+pub fn summarize_las(path: &Path) -> Result<LasSummary> {
+    let reader = Reader::from_path(path).map_err(las_err(path))?;
+    let h = reader.header();
+    let b = h.bounds();
+    let points = h.number_of_points();
+    Ok(LasSummary {
+        points,
+        bounds: (points > 0).then_some(Bounds {
+            min: [b.min.x, b.min.y, b.min.z],
+            max: [b.max.x, b.max.y, b.max.z],
+        }),
+        version: h.version().into(),
+        point_format: h.point_format().to_u8().map_err(las_err(path))?,
+        compressed: h.point_format().is_compressed,
+        crs_wkt: wkt_of(h),
+    })
+}
+
+/// An Extra Bytes attribute (LAS 1.4 R15, section 2.5 of the VLR table).
+#[derive(Debug, Clone, PartialEq)]
+struct ExtraDim {
+    name: String,
+    data_type: u8,
+    scale: Option<f64>,
+    offset: Option<f64>,
+}
+
+impl ExtraDim {
+    fn size(&self) -> Option<usize> {
+        Some(match self.data_type {
+            1 | 2 => 1,
+            3 | 4 => 2,
+            5 | 6 | 9 => 4,
+            7 | 8 | 10 => 8,
+            _ => return None,
+        })
+    }
+
+    fn decode(&self, b: &[u8]) -> f64 {
+        let raw = match self.data_type {
+            1 => b[0] as f64,
+            2 => b[0] as i8 as f64,
+            3 => u16::from_le_bytes([b[0], b[1]]) as f64,
+            4 => i16::from_le_bytes([b[0], b[1]]) as f64,
+            5 => u32::from_le_bytes(b[..4].try_into().unwrap()) as f64,
+            6 => i32::from_le_bytes(b[..4].try_into().unwrap()) as f64,
+            7 => u64::from_le_bytes(b[..8].try_into().unwrap()) as f64,
+            8 => i64::from_le_bytes(b[..8].try_into().unwrap()) as f64,
+            9 => f32::from_le_bytes(b[..4].try_into().unwrap()) as f64,
+            _ => f64::from_le_bytes(b[..8].try_into().unwrap()),
+        };
+        raw * self.scale.unwrap_or(1.0) + self.offset.unwrap_or(0.0)
+    }
+
+    fn descriptor(&self) -> [u8; 192] {
+        let mut d = [0u8; 192];
+        d[2] = self.data_type;
+        let name = self.name.as_bytes();
+        let n = name.len().min(32);
+        d[4..4 + n].copy_from_slice(&name[..n]);
+        let desc = b"written by ascdams";
+        d[160..160 + desc.len()].copy_from_slice(desc);
+        d
+    }
+
+    fn parse_vlr(data: &[u8]) -> Vec<ExtraDim> {
+        data.chunks_exact(192)
+            .map(|d| {
+                let options = d[3];
+                let name_end = d[4..36].iter().position(|&c| c == 0).unwrap_or(32);
+                let f = |at: usize| f64::from_le_bytes(d[at..at + 8].try_into().unwrap());
+                ExtraDim {
+                    name: String::from_utf8_lossy(&d[4..4 + name_end]).into_owned(),
+                    data_type: d[2],
+                    scale: (options & 8 != 0).then(|| f(112)),
+                    offset: (options & 16 != 0).then(|| f(136)),
+                }
+            })
+            .collect()
+    }
+}
+
+/// Reads a whole LAS or LAZ file.
+pub fn read_las(path: &Path) -> Result<LasFile> {
+    let mut reader = Reader::from_path(path).map_err(las_err(path))?;
+    let header = reader.header().clone();
+    let data = reader.read_all().map_err(las_err(path))?;
+    let expected = header.number_of_points();
+    if data.len() as u64 != expected {
+        return Err(IoError::format(
+            path,
+            "LAS",
+            format!(
+                "header promises {expected} points but {} could be read (truncated?)",
+                data.len()
+            ),
+        ));
+    }
+    let xyz: Vec<[f64; 3]> = data
+        .x()
+        .zip(data.y())
+        .zip(data.z())
+        .map(|((x, y), z)| [x, y, z])
+        .collect();
+    let mut cloud = PointCloud::from_xyz(xyz);
+    cloud.intensity = Some(data.intensity().collect());
+    cloud.rgb = data.rgb().map(|it| it.map(|(r, g, b)| [r, g, b]).collect());
+    cloud.time = data.gps_time().map(|it| it.collect());
+
+    let extra_len = header.point_format().extra_bytes as usize;
+    if extra_len > 0 {
+        let dims = header
+            .all_vlrs()
+            .find(|v| v.user_id.trim_end_matches('\0') == "LASF_Spec" && v.record_id == 4)
+            .map(|v| ExtraDim::parse_vlr(&v.data))
+            .unwrap_or_default();
+        let rec = data.record_len();
+        let mut at = rec - extra_len;
+        for dim in dims {
+            let Some(size) = dim.size() else { break };
+            if at + size > rec {
+                break;
+            }
+            let values: Vec<f64> = data
+                .raw_bytes()
+                .chunks_exact(rec)
+                .map(|r| dim.decode(&r[at..at + size]))
+                .collect();
+            match dim.name.as_str() {
+                "keyframe" => cloud.keyframe = Some(values.iter().map(|&v| v as u32).collect()),
+                "unit" => cloud.unit = Some(values.iter().map(|&v| v as u32).collect()),
+                name => {
+                    cloud.scalars.insert(name.to_string(), values);
+                }
+            }
+            at += size;
+        }
+    }
+    Ok(LasFile {
+        cloud,
+        crs_wkt: wkt_of(&header),
+        version: header.version().into(),
+        point_format: header.point_format().to_u8().map_err(las_err(path))?,
+    })
+}
+
+/// How to write a LAS/LAZ file.
+#[derive(Debug, Clone, Default)]
+pub struct LasWriteOptions {
+    /// LAS point format (0–10); by default 7 with colour, 6 without.
+    pub point_format: Option<u8>,
+    /// CRS to record, as WKT.
+    pub crs_wkt: Option<String>,
+}
+
+/// Points encoded per batch when writing (bounds the memory of the encoder).
+const BATCH: usize = 1 << 20;
+
+/// Writes `cloud` as LAS 1.4, compressed when `path` ends in `.laz`, atomically.
+pub fn write_las(path: &Path, cloud: &PointCloud, opts: &LasWriteOptions) -> Result<()> {
+    cloud
+        .validate()
+        .map_err(|d| IoError::content(path, format!("cannot write this cloud: {d}")))?;
+    let compressed = match extension(path).as_str() {
+        "laz" => true,
+        "las" => false,
+        other => {
+            return Err(IoError::content(
+                path,
+                format!("a LAS product must end in .las or .laz, not '.{other}'"),
+            ));
+        }
+    };
+    let n_format = opts
+        .point_format
+        .unwrap_or(if cloud.rgb.is_some() { 7 } else { 6 });
+    let mut format = ::las::point::Format::new(n_format).map_err(las_err(path))?;
+    format.is_compressed = compressed;
+
+    let mut dims: Vec<(ExtraDim, Vec<f64>)> = Vec::new();
+    let as_f64 = |v: &Vec<u32>| v.iter().map(|&x| x as f64).collect::<Vec<_>>();
+    if let Some(k) = &cloud.keyframe {
+        dims.push((
+            ExtraDim {
+                name: "keyframe".into(),
+                data_type: 5,
+                scale: None,
+                offset: None,
+            },
+            as_f64(k),
+        ));
+    }
+    if let Some(u) = &cloud.unit {
+        dims.push((
+            ExtraDim {
+                name: "unit".into(),
+                data_type: 5,
+                scale: None,
+                offset: None,
+            },
+            as_f64(u),
+        ));
+    }
+    for (name, v) in &cloud.scalars {
+        dims.push((
+            ExtraDim {
+                name: name.clone(),
+                data_type: 10,
+                scale: None,
+                offset: None,
+            },
+            v.clone(),
+        ));
+    }
+    format.extra_bytes = dims.iter().map(|(d, _)| d.size().unwrap() as u16).sum();
+
+    let offset = |k: usize| {
+        let min = cloud.xyz.iter().map(|p| p[k]).fold(f64::INFINITY, f64::min);
+        if min.is_finite() {
+            (min / 1000.0).floor() * 1000.0
+        } else {
+            0.0
+        }
+    };
+    let mut builder = Builder::from((1, 4));
+    builder.point_format = format;
+    builder.generating_software = format!("ascdams {}", env!("CARGO_PKG_VERSION"));
+    builder.system_identifier = "ascdams".into();
+    // no creation date: the same inputs must give the same bytes
+    builder.date = None;
+    builder.transforms = Vector {
+        x: Transform {
+            scale: SCALE_M,
+            offset: offset(0),
+        },
+        y: Transform {
+            scale: SCALE_M,
+            offset: offset(1),
+        },
+        z: Transform {
+            scale: SCALE_M,
+            offset: offset(2),
+        },
+    };
+    if !dims.is_empty() {
+        builder.vlrs.push(Vlr {
+            user_id: "LASF_Spec".into(),
+            record_id: 4,
+            description: "Extra Bytes".into(),
+            data: dims.iter().flat_map(|(d, _)| d.descriptor()).collect(),
+        });
+    }
+    let mut header = builder.into_header().map_err(las_err(path))?;
+    if let Some(wkt) = &opts.crs_wkt {
+        header
+            .set_wkt_crs(wkt.as_bytes().to_vec())
+            .map_err(las_err(path))?;
+    }
+
+    atomic::write_atomic(path, |tmp| {
+        let file = atomic::create(tmp)?;
+        let mut writer = Writer::new(file, header.clone()).map_err(las_err(path))?;
+        let has_time = format.has_gps_time;
+        let has_colour = format.has_color;
+        for start in (0..cloud.len()).step_by(BATCH) {
+            let end = (start + BATCH).min(cloud.len());
+            let points = (start..end).map(|i| {
+                let p = cloud.xyz[i];
+                let mut extra = Vec::with_capacity(format.extra_bytes as usize);
+                for (d, v) in &dims {
+                    match d.data_type {
+                        5 => extra.extend_from_slice(&(v[i] as u32).to_le_bytes()),
+                        _ => extra.extend_from_slice(&v[i].to_le_bytes()),
+                    }
+                }
+                Point {
+                    x: p[0],
+                    y: p[1],
+                    z: p[2],
+                    intensity: cloud.intensity.as_ref().map_or(0, |v| v[i]),
+                    return_number: 1,
+                    number_of_returns: 1,
+                    gps_time: has_time.then(|| cloud.time.as_ref().map_or(0.0, |t| t[i])),
+                    color: has_colour.then(|| {
+                        let c = cloud.rgb.as_ref().map_or([0, 0, 0], |c| c[i]);
+                        Color::new(c[0], c[1], c[2])
+                    }),
+                    nir: format.has_nir.then_some(0),
+                    extra_bytes: extra,
+                    ..Default::default()
+                }
+            });
+            let data = PointDataBuilder::new()
+                .for_header(writer.header())
+                .build_from_points(points)
+                .map_err(las_err(path))?;
+            writer.write_points(&data).map_err(las_err(path))?;
+        }
+        writer.close().map_err(las_err(path))?;
+        Ok(())
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn utm_cloud(n: usize) -> PointCloud {
+        let xyz = (0..n)
+            .map(|i| {
+                let t = i as f64;
+                [
+                    452_000.0 + t * 0.1234567,
+                    3_430_000.0 + t * 0.0456789,
+                    1600.0 + (t * 0.37).sin() * 30.0,
+                ]
+            })
+            .collect();
+        let mut c = PointCloud::from_xyz(xyz);
+        c.rgb = Some(
+            (0..n)
+                .map(|i| [(i * 7 % 65536) as u16, (i * 13 % 65536) as u16, 65535])
+                .collect(),
+        );
+        c.intensity = Some((0..n).map(|i| (i % 1000) as u16).collect());
+        c.time = Some((0..n).map(|i| 1_676_000_000.0 + i as f64 * 0.001).collect());
+        c
+    }
+
+    #[test]
+    fn laz_round_trip_keeps_millimetres_colour_and_attributes() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut c = utm_cloud(5000);
+        c.keyframe = Some((0..5000).map(|i| i as u32 / 10).collect());
+        c.set_scalar(
+            "m3c2_distance",
+            (0..5000).map(|i| i as f64 * 0.01 - 3.0).collect(),
+        );
+        for ext in ["las", "laz"] {
+            let path = dir.path().join(format!("m.{ext}"));
+            let opts = LasWriteOptions {
+                point_format: None,
+                crs_wkt: Some("PROJCS[\"test\"]".into()),
+            };
+            write_las(&path, &c, &opts).unwrap();
+            let back = read_las(&path).unwrap();
+            assert_eq!(back.point_format, 7);
+            assert_eq!(back.crs_wkt.as_deref(), Some("PROJCS[\"test\"]"));
+            for (a, b) in c.xyz.iter().zip(&back.cloud.xyz) {
+                for k in 0..3 {
+                    assert!((a[k] - b[k]).abs() <= 0.0005 + 1e-9, "{a:?} vs {b:?}");
+                }
+            }
+            assert_eq!(back.cloud.rgb, c.rgb);
+            assert_eq!(back.cloud.intensity, c.intensity);
+            assert_eq!(back.cloud.keyframe, c.keyframe);
+            assert_eq!(
+                back.cloud.scalars["m3c2_distance"],
+                c.scalars["m3c2_distance"]
+            );
+            let t = back.cloud.time.unwrap();
+            assert!((t[4999] - c.time.as_ref().unwrap()[4999]).abs() < 1e-6);
+        }
+    }
+
+    #[test]
+    fn summary_reads_header_only() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("m.laz");
+        write_las(&path, &utm_cloud(100), &LasWriteOptions::default()).unwrap();
+        let s = summarize_las(&path).unwrap();
+        assert_eq!(s.points, 100);
+        assert!(s.compressed);
+        assert!((s.bounds.unwrap().min[0] - 452_000.0).abs() < 1e-3);
+    }
+
+    #[test]
+    fn a_truncated_file_is_refused_with_its_name() {
+        let dir = tempfile::tempdir().unwrap();
+        for ext in ["las", "laz"] {
+            let path = dir.path().join(format!("cut.{ext}"));
+            write_las(&path, &utm_cloud(20_000), &LasWriteOptions::default()).unwrap();
+            let bytes = std::fs::read(&path).unwrap();
+            std::fs::write(&path, &bytes[..bytes.len() / 2]).unwrap();
+            let err = read_las(&path).unwrap_err().to_string();
+            assert!(err.contains(&format!("cut.{ext}")), "{err}");
+        }
+    }
+
+    #[test]
+    fn a_wrong_extension_is_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let err = write_las(
+            &dir.path().join("m.xyz"),
+            &utm_cloud(3),
+            &LasWriteOptions::default(),
+        )
+        .unwrap_err();
+        assert!(err.to_string().contains(".las or .laz"));
+    }
+}

@@ -1,0 +1,139 @@
+//! Input and output at the edges of the pipeline: every file format lives here,
+//! so the stages work on in-memory types only.
+//!
+//! | module | reads | writes |
+//! |---|---|---|
+//! | [`las`] | LAS 1.2–1.4 and LAZ, every point format | LAS/LAZ 1.4 with a WKT CRS, millimetre scale |
+//! | [`pcd`] | PCD `ascii`, `binary`, `binary_compressed` | the same three |
+//! | [`trajectory`] | LIO-SAM PCD, TUM text, CSV | CSV `time,x,y,z` |
+//! | [`barometer`] | CSV `time,pressure_pa[,temperature_c]` | |
+//! | [`raster`] | any raster GDAL reads (the DOM) | Float32 GeoTIFF, ESRI ASCII grid |
+//! | [`table`] | | CSV and Parquet through polars |
+//!
+//! Every writer goes through [`atomic::write_atomic`]: the product is written to a
+//! hidden temporary file beside its final name and renamed into place only when
+//! complete, so a failed or killed run leaves no half-written product.
+
+pub mod atomic;
+pub mod barometer;
+pub mod las;
+pub mod pcd;
+pub mod raster;
+pub mod table;
+pub mod trajectory;
+
+use std::path::{Path, PathBuf};
+
+pub use atomic::write_atomic;
+
+/// An input or output problem, always naming the file.
+#[derive(Debug, thiserror::Error)]
+pub enum IoError {
+    /// The operating system refused (missing file, permission, full disk...).
+    #[error("{}: {source}", path.display())]
+    Os {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    /// The file is not valid in its format; `detail` says where and why.
+    #[error("{}: not a valid {format} file: {detail}", path.display())]
+    Format {
+        path: PathBuf,
+        format: &'static str,
+        detail: String,
+    },
+    /// A text table with a bad line.
+    #[error("{}: line {line}: {detail}", path.display())]
+    Line {
+        path: PathBuf,
+        line: u64,
+        detail: String,
+    },
+    /// The file is valid but its content cannot be used for this purpose.
+    #[error("{}: {detail}", path.display())]
+    Content { path: PathBuf, detail: String },
+    /// The LAS/LAZ library refused the file.
+    #[error("{}: LAS/LAZ: {source}", path.display())]
+    Las { path: PathBuf, source: ::las::Error },
+    /// GDAL refused the file.
+    #[error("{}: GDAL: {source}", path.display())]
+    Gdal {
+        path: PathBuf,
+        source: gdal::errors::GdalError,
+    },
+    /// Polars could not write a table.
+    #[error("{}: table: {source}", path.display())]
+    Table {
+        path: PathBuf,
+        source: polars::error::PolarsError,
+    },
+}
+
+/// Result of an I/O operation.
+pub type Result<T> = std::result::Result<T, IoError>;
+
+impl IoError {
+    /// The file the problem is about.
+    pub fn path(&self) -> &Path {
+        match self {
+            IoError::Os { path, .. }
+            | IoError::Format { path, .. }
+            | IoError::Line { path, .. }
+            | IoError::Content { path, .. }
+            | IoError::Las { path, .. }
+            | IoError::Gdal { path, .. }
+            | IoError::Table { path, .. } => path,
+        }
+    }
+
+    pub(crate) fn os(path: &Path, source: std::io::Error) -> Self {
+        IoError::Os {
+            path: path.to_path_buf(),
+            source,
+        }
+    }
+
+    pub(crate) fn format(path: &Path, format: &'static str, detail: impl Into<String>) -> Self {
+        IoError::Format {
+            path: path.to_path_buf(),
+            format,
+            detail: detail.into(),
+        }
+    }
+
+    pub(crate) fn content(path: &Path, detail: impl Into<String>) -> Self {
+        IoError::Content {
+            path: path.to_path_buf(),
+            detail: detail.into(),
+        }
+    }
+
+    pub(crate) fn line(path: &Path, line: u64, detail: impl Into<String>) -> Self {
+        IoError::Line {
+            path: path.to_path_buf(),
+            line,
+            detail: detail.into(),
+        }
+    }
+}
+
+/// The lower-case extension of a path, or "" when it has none.
+pub(crate) fn extension(path: &Path) -> String {
+    path.extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase()
+}
+
+/// Reads a point cloud in any supported map format, chosen by extension
+/// (`.las`, `.laz`, `.pcd`).
+pub fn read_map(path: &Path) -> Result<crate::cloud::PointCloud> {
+    match extension(path).as_str() {
+        "las" | "laz" => Ok(las::read_las(path)?.cloud),
+        "pcd" => pcd::read_pcd(path)?.to_cloud(path),
+        other => Err(IoError::content(
+            path,
+            format!("unknown map format '.{other}': give a .las, .laz or .pcd file"),
+        )),
+    }
+}

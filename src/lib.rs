@@ -1,0 +1,17 @@
+//! `ascdams`: SLAM LiDAR surveys of debris-flow gullies turned into corrected
+//! maps, cross sections, DEMs and multi-temporal change reports, after the
+//! AscDAMs method (DBADC deviation correction, WEVG smoothing, cross-section
+//! extraction) and going past it where the method notes say.
+//!
+//! The library is laid out as the pipeline: [`catalogue`] (what the user asks for),
+//! [`io`] (every file format, at the edges), [`cloud`] (the in-memory point cloud),
+//! [`check`] (validating inputs before any work), and one module per stage.
+
+pub mod catalogue;
+pub mod check;
+pub mod cloud;
+pub mod io;
+pub mod params;
+
+pub use catalogue::Catalogue;
+pub use cloud::PointCloud;

@@ -1,0 +1,173 @@
+//! Processing parameters: one flat set, given in a catalogue's `[defaults]` and
+//! overridden per epoch in `[epoch.params]`. Units are in the names. Every key has
+//! a default (documented with where it comes from), so a catalogue may give none.
+//!
+//! Unknown keys are refused (a typo must not silently fall back to a default).
+
+use serde::{Deserialize, Serialize};
+
+/// How DBADC corrects elevations.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum VerticalMode {
+    /// One factor `f_e = L_e / ΔL_e` (paper Eq. 3).
+    #[default]
+    Factor,
+    /// The whole barometer series, drift-corrected against the start/end references.
+    Continuous,
+}
+
+/// Processing parameters of one epoch.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Params {
+    /// DBADC: shortest wavelength (m of path) the trajectory low-pass keeps; sway of a
+    /// walker (a few metres) is removed, gully bends (tens of metres) are kept.
+    pub lowpass_wavelength_m: f64,
+    /// DBADC: spacing of the densified trajectory, i.e. the length of a correction unit
+    /// (the paper's "interval length": shorter is more accurate; 0.5 m keeps a unit's
+    /// own drift far below the LiDAR's 3 cm noise).
+    pub unit_spacing_m: f64,
+    /// DBADC: one vertical factor (paper) or a continuous barometric correction.
+    pub vertical: VerticalMode,
+    /// DBADC: Bradley–Roth window, metres on the ground (about a channel width).
+    pub bradley_window_m: f64,
+    /// DBADC: Bradley–Roth threshold `t`: a pixel is channel when brighter than the window
+    /// mean by this fraction (Bradley & Roth 2007 use 0.15).
+    pub bradley_t: f64,
+    /// WEVG: neighbours for the density `ρ = 3/(4π r̄³)` (paper Eq. 12).
+    pub wevg_density_k: usize,
+    /// WEVG: `N`, half the elastic voxel (the voxel is the 2N nearest neighbours, Eq. 13).
+    pub wevg_half_voxel: usize,
+    /// Colouring: coloured neighbours an uncoloured point takes its colour from.
+    pub colour_k: usize,
+    /// Colouring: drop points that are still uncoloured (the paper does; off by default
+    /// so geometry is never lost).
+    pub drop_uncoloured: bool,
+    /// Cross sections: chainage between regular stations (m).
+    pub section_spacing_m: f64,
+    /// Cross sections: `a`, units merged on each side of a station (Eq. 15).
+    pub section_units_a: usize,
+    /// Cross sections: named stations (chainage, m) to cut and plot besides the regular ones.
+    pub stations_m: Vec<f64>,
+    /// DEM: cell size (m). The paper used 0.1 m; 0.5 m keeps the demo fast and is finer than
+    /// the point spacing of a 16-line scanner at 10–20 m range.
+    pub dem_cell_m: f64,
+    /// DEM: largest distance (m) across which empty cells are filled from their neighbours.
+    pub dem_fill_m: f64,
+}
+
+impl Default for Params {
+    fn default() -> Self {
+        Params {
+            lowpass_wavelength_m: 20.0,
+            unit_spacing_m: 0.5,
+            vertical: VerticalMode::Factor,
+            bradley_window_m: 30.0,
+            bradley_t: 0.15,
+            wevg_density_k: 8,
+            wevg_half_voxel: 8,
+            colour_k: 5,
+            drop_uncoloured: false,
+            section_spacing_m: 10.0,
+            section_units_a: 2,
+            stations_m: Vec::new(),
+            dem_cell_m: 0.5,
+            dem_fill_m: 1.0,
+        }
+    }
+}
+
+impl Params {
+    /// Parameters from a `[defaults]` table overlaid by an epoch's `[epoch.params]`.
+    /// Errors are `(key, message)` pairs.
+    pub fn from_tables(
+        defaults: &toml::Table,
+        overrides: &toml::Table,
+    ) -> Result<Params, (String, String)> {
+        let mut merged = defaults.clone();
+        for (k, v) in overrides {
+            merged.insert(k.clone(), v.clone());
+        }
+        let p: Params = toml::Value::Table(merged)
+            .try_into()
+            .map_err(|e: toml::de::Error| (String::new(), e.message().to_string()))?;
+        p.check()?;
+        Ok(p)
+    }
+
+    /// Range checks; errors name the key.
+    pub fn check(&self) -> Result<(), (String, String)> {
+        let positive = [
+            ("lowpass_wavelength_m", self.lowpass_wavelength_m),
+            ("unit_spacing_m", self.unit_spacing_m),
+            ("bradley_window_m", self.bradley_window_m),
+            ("section_spacing_m", self.section_spacing_m),
+            ("dem_cell_m", self.dem_cell_m),
+        ];
+        for (k, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return Err((
+                    k.into(),
+                    format!("must be a positive number of metres, found {v}"),
+                ));
+            }
+        }
+        if !(self.dem_fill_m.is_finite() && self.dem_fill_m >= 0.0) {
+            return Err((
+                "dem_fill_m".into(),
+                format!("must be 0 or more, found {}", self.dem_fill_m),
+            ));
+        }
+        if !(0.0..1.0).contains(&self.bradley_t) {
+            return Err((
+                "bradley_t".into(),
+                format!("must be in [0, 1), found {}", self.bradley_t),
+            ));
+        }
+        for (k, v) in [
+            ("wevg_density_k", self.wevg_density_k),
+            ("wevg_half_voxel", self.wevg_half_voxel),
+            ("colour_k", self.colour_k),
+        ] {
+            if v == 0 {
+                return Err((k.into(), "must be at least 1".into()));
+            }
+        }
+        if let Some(s) = self.stations_m.iter().find(|s| !s.is_finite() || **s < 0.0) {
+            return Err((
+                "stations_m".into(),
+                format!("stations are chainages of 0 m or more, found {s}"),
+            ));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn epoch_overrides_defaults_key_by_key() {
+        let d: toml::Table = toml::from_str("dem_cell_m = 0.25\nwevg_half_voxel = 4").unwrap();
+        let o: toml::Table = toml::from_str("dem_cell_m = 0.1\nvertical = \"continuous\"").unwrap();
+        let p = Params::from_tables(&d, &o).unwrap();
+        assert_eq!(p.dem_cell_m, 0.1);
+        assert_eq!(p.wevg_half_voxel, 4);
+        assert_eq!(p.vertical, VerticalMode::Continuous);
+        assert_eq!(p.colour_k, Params::default().colour_k);
+    }
+
+    #[test]
+    fn unknown_and_out_of_range_keys_are_named() {
+        let d: toml::Table = toml::from_str("dem_cel_m = 0.25").unwrap();
+        let e = Params::from_tables(&d, &toml::Table::new()).unwrap_err();
+        assert!(e.1.contains("dem_cel_m"), "{e:?}");
+        let d: toml::Table = toml::from_str("dem_cell_m = -1").unwrap();
+        assert_eq!(
+            Params::from_tables(&d, &toml::Table::new()).unwrap_err().0,
+            "dem_cell_m"
+        );
+    }
+}

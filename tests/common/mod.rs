@@ -1,0 +1,91 @@
+//! Small survey inputs made on the fly for integration tests.
+#![allow(dead_code)]
+
+use ascdams::PointCloud;
+use ascdams::io::barometer::{Barometer, write_barometer};
+use ascdams::io::las::{LasWriteOptions, write_las};
+use ascdams::io::raster::{crs_wkt, write_geotiff_u8};
+use ascdams::io::trajectory::{Trajectory, write_trajectory_csv};
+use std::path::{Path, PathBuf};
+
+/// The `ascdams` binary built for these tests.
+pub fn bin() -> std::process::Command {
+    std::process::Command::new(env!("CARGO_BIN_EXE_ascdams"))
+}
+
+/// Writes a tiny but complete epoch under `dir/<id>/` and a shared DOM under
+/// `dir/dom/`, and returns the catalogue text referring to them.
+pub fn write_epoch_files(dir: &Path, id: &str) {
+    let d = dir.join(id);
+    std::fs::create_dir_all(&d).unwrap();
+    let n = 50;
+    let traj = Trajectory {
+        time: Some((0..n).map(|i| 1000.0 + i as f64).collect()),
+        xyz: (0..n)
+            .map(|i| [i as f64, 0.1 * i as f64, 0.05 * i as f64])
+            .collect(),
+    };
+    write_trajectory_csv(&d.join("trajectory.csv"), &traj).unwrap();
+    let cloud = PointCloud::from_xyz(
+        (0..2000)
+            .map(|i| [i as f64 * 0.025, (i % 7) as f64 - 3.0, (i % 5) as f64])
+            .collect(),
+    );
+    write_las(&d.join("map.laz"), &cloud, &LasWriteOptions::default()).unwrap();
+    let baro = Barometer {
+        time: (0..500).map(|i| 999.0 + i as f64 * 0.1).collect(),
+        pressure_pa: (0..500).map(|i| 83_000.0 - i as f64 * 0.05).collect(),
+        temperature_c: None,
+    };
+    write_barometer(&d.join("pressure.csv"), &baro).unwrap();
+    let dom = dir.join("dom/dom.tif");
+    if !dom.exists() {
+        let (w, h) = (100, 80);
+        let gt = [452_000.0, 1.0, 0.0, 3_430_080.0, 0.0, -1.0];
+        let px: Vec<u8> = (0..w * h).map(|i| (i % 251) as u8).collect();
+        write_geotiff_u8(&dom, (w, h, gt), &[px], &crs_wkt("EPSG:32648").unwrap()).unwrap();
+    }
+}
+
+pub const CATALOGUE: &str = r#"[site]
+name = "Test Gully"
+crs  = "EPSG:32648"
+
+[defaults]
+dem_cell_m = 0.25
+
+[[epoch]]
+id         = "2023-02"
+date       = "2023-02-10"
+map        = "2023-02/map.laz"
+trajectory = "2023-02/trajectory.csv"
+barometer  = "2023-02/pressure.csv"
+dom        = "dom/dom.tif"
+start      = [452010.0, 3430040.0, 1650.0]
+end        = [452060.0, 3430050.0]
+
+[[epoch]]
+id         = "2023-11"
+date       = 2023-11-08
+map        = "2023-11/map.laz"
+trajectory = "2023-11/trajectory.csv"
+dom        = "dom/dom.tif"
+start      = [452010.0, 3430040.0, 1650.0]
+end        = [452060.0, 3430050.0, 1700.0]
+[epoch.params]
+dem_cell_m = 0.1
+
+[[comparison]]
+from = "2023-02"
+to   = "2023-11"
+"#;
+
+/// A folder with two tiny epochs and a valid catalogue; returns (tempdir, catalogue path).
+pub fn survey() -> (tempfile::TempDir, PathBuf) {
+    let dir = tempfile::tempdir().unwrap();
+    write_epoch_files(dir.path(), "2023-02");
+    write_epoch_files(dir.path(), "2023-11");
+    let cat = dir.path().join("catalogue.toml");
+    std::fs::write(&cat, CATALOGUE).unwrap();
+    (dir, cat)
+}
