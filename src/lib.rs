@@ -12,6 +12,8 @@ pub mod check;
 pub mod cloud;
 pub mod io;
 pub mod params;
+pub mod plot;
+pub mod synth;
 
 pub use catalogue::Catalogue;
 pub use cloud::PointCloud;

@@ -1,8 +1,9 @@
 //! The `ascdams` command line: parses arguments and calls the library.
 
-use anyhow::Result;
+use anyhow::{Context, Result};
+use ascdams::synth::{self, EndPointMode, MapFormat, SynthOptions, TrajectoryFormat};
 use ascdams::{Catalogue, check};
-use clap::{Parser, Subcommand};
+use clap::{Args, Parser, Subcommand};
 use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -31,6 +32,89 @@ enum Command {
         /// The survey catalogue (TOML).
         catalogue: PathBuf,
     },
+    /// Write a synthetic survey pair with its ground truth (truth.json).
+    ///
+    /// A meandering gully with deposits that collapse, erode, appear and aggrade
+    /// between two epochs, surveyed by a simulated backpack SLAM walk with drift,
+    /// sway, range noise and partial colour; plus a barometer series, an
+    /// orthophoto, a catalogue and the truth every stage is tested against.
+    Synth(SynthArgs),
+}
+
+#[derive(Args)]
+struct SynthArgs {
+    /// Output folder.
+    #[arg(long)]
+    out: PathBuf,
+    /// Random seed: the same seed and flags give the same bytes.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Map points of the first epoch (the second gets 60 % as many).
+    #[arg(long, default_value_t = 1_500_000)]
+    points: usize,
+    /// Map file format.
+    #[arg(long, value_enum, default_value_t = MapFormat::Laz)]
+    map_format: MapFormat,
+    /// Trajectory file format.
+    #[arg(long, value_enum, default_value_t = TrajectoryFormat::Transformations)]
+    trajectory_format: TrajectoryFormat,
+    /// Write no barometer series (the catalogue then gives the end elevation).
+    #[arg(long)]
+    no_barometer: bool,
+    /// Which referred end point the catalogue gives (default: xy, or xyz without barometer).
+    #[arg(long, value_enum)]
+    end_point: Option<EndPointMode>,
+    /// First epoch: horizontal scale factor that corrects the SLAM frame.
+    #[arg(long)]
+    f_h: Option<f64>,
+    /// First epoch: vertical scale factor that corrects the SLAM frame.
+    #[arg(long)]
+    f_e: Option<f64>,
+    /// First epoch: rotation from the SLAM frame to the CRS (degrees, counter-clockwise).
+    #[arg(long, allow_hyphen_values = true)]
+    yaw_deg: Option<f64>,
+    /// First epoch: heading drift reached at the end of the walk (degrees).
+    #[arg(long, allow_hyphen_values = true)]
+    heading_drift_deg: Option<f64>,
+    /// No drift in either epoch (scale 1, yaw 0): the correction must change nothing.
+    #[arg(long)]
+    undrifted: bool,
+    /// Orthophoto pixel size (m).
+    #[arg(long, default_value_t = 1.0)]
+    dom_pixel_m: f64,
+    /// Weather drift of the barometer (Pa per hour).
+    #[arg(long, default_value_t = 15.0, allow_hyphen_values = true)]
+    weather_drift_pa_per_h: f64,
+    /// Also write plots/dom.png and plots/sections.png.
+    #[arg(long)]
+    plots: bool,
+}
+
+fn synth_options(a: &SynthArgs) -> SynthOptions {
+    let mut o = SynthOptions {
+        seed: a.seed,
+        ..SynthOptions::default()
+    }
+    .with_points(a.points);
+    if a.undrifted {
+        o = o.undrifted();
+    }
+    let d = &mut o.epochs[0].drift;
+    d.f_h = a.f_h.unwrap_or(d.f_h);
+    d.f_e = a.f_e.unwrap_or(d.f_e);
+    d.yaw_deg = a.yaw_deg.unwrap_or(d.yaw_deg);
+    d.heading_drift_deg = a.heading_drift_deg.unwrap_or(d.heading_drift_deg);
+    o.map_format = a.map_format;
+    o.trajectory_format = a.trajectory_format;
+    o.barometer = !a.no_barometer;
+    o.end_point = a.end_point.unwrap_or(if a.no_barometer {
+        EndPointMode::Xyz
+    } else {
+        EndPointMode::Xy
+    });
+    o.dom_pixel_m = a.dom_pixel_m;
+    o.weather_drift_pa_per_h = a.weather_drift_pa_per_h;
+    o
 }
 
 fn run(cli: Cli) -> Result<ExitCode> {
@@ -52,6 +136,37 @@ fn run(cli: Cli) -> Result<ExitCode> {
                 eprintln!("{report}");
                 Ok(ExitCode::from(1))
             }
+        }
+        Command::Synth(args) => {
+            let opts = synth_options(&args);
+            if args.no_barometer && opts.end_point != EndPointMode::Xyz {
+                anyhow::bail!(
+                    "--no-barometer needs --end-point xyz: the vertical scale then comes from the end elevation"
+                );
+            }
+            let generated = synth::generate(&args.out, &opts, &progress).context("synth failed")?;
+            if args.plots {
+                progress("plotting");
+                synth::plots::plot_dom(
+                    &args.out.join("plots/dom.png"),
+                    &generated,
+                    &generated.dom,
+                )?;
+                synth::plots::plot_sections(&args.out.join("plots/sections.png"), &generated)?;
+            }
+            let points: Vec<String> = generated
+                .surveys
+                .iter()
+                .map(|s| s.map.len().to_string())
+                .collect();
+            println!(
+                "wrote {} ({} map points) in {:.1} s; catalogue {}",
+                args.out.display(),
+                points.join(" + "),
+                started.elapsed().as_secs_f64(),
+                generated.catalogue.display()
+            );
+            Ok(ExitCode::SUCCESS)
         }
     }
 }
