@@ -96,10 +96,7 @@ fn map_facts(e: &Epoch) -> io::Result<MapFacts> {
 }
 
 fn check_epoch(cat: &Catalogue, e: &Epoch, problems: &mut Vec<String>) -> EpochFacts {
-    let mut facts = EpochFacts {
-        id: e.id.clone(),
-        ..Default::default()
-    };
+    let mut facts = EpochFacts { id: e.id.clone(), ..Default::default() };
     let mut problem = |p: String| problems.push(format!("epoch {}: {p}", e.id));
 
     match map_facts(e) {
@@ -109,11 +106,7 @@ fn check_epoch(cat: &Catalogue, e: &Epoch, problems: &mut Vec<String>) -> EpochF
     }
     let traj = match trajectory::read_trajectory(&e.trajectory) {
         Ok(t) if t.len() < MIN_KEYFRAMES => {
-            problem(format!(
-                "{}: {} keyframes; at least {MIN_KEYFRAMES} are needed",
-                e.trajectory.display(),
-                t.len()
-            ));
+            problem(format!("{}: {} keyframes; at least {MIN_KEYFRAMES} are needed", e.trajectory.display(), t.len()));
             None
         }
         Ok(t) => {
@@ -215,11 +208,7 @@ fn check_epoch(cat: &Catalogue, e: &Epoch, problems: &mut Vec<String>) -> EpochF
 
 /// Reads every input of every epoch (headers where that suffices) and reports.
 pub fn check_inputs(cat: &Catalogue) -> CheckReport {
-    let mut report = CheckReport {
-        site: cat.site.name.clone(),
-        crs: cat.site.crs.clone(),
-        ..Default::default()
-    };
+    let mut report = CheckReport { site: cat.site.name.clone(), crs: cat.site.crs.clone(), ..Default::default() };
     for e in &cat.epochs {
         let facts = check_epoch(cat, e, &mut report.problems);
         report.epochs.push(facts);
@@ -244,11 +233,7 @@ impl fmt::Display for CheckReport {
                 writeln!(f)?;
             }
             if let Some(t) = &e.trajectory {
-                write!(
-                    f,
-                    "  trajectory  {} keyframes, {:.1} m horizontal path",
-                    t.keyframes, t.length_m
-                )?;
+                write!(f, "  trajectory  {} keyframes, {:.1} m horizontal path", t.keyframes, t.length_m)?;
                 match t.duration_s {
                     Some(d) => writeln!(f, ", {d:.1} s")?,
                     None => writeln!(f, ", no times")?,
@@ -283,12 +268,7 @@ impl fmt::Display for CheckReport {
         if self.problems.is_empty() {
             write!(f, "all inputs readable")
         } else {
-            write!(
-                f,
-                "{} problem{}:",
-                self.problems.len(),
-                if self.problems.len() == 1 { "" } else { "s" }
-            )?;
+            write!(f, "{} problem{}:", self.problems.len(), if self.problems.len() == 1 { "" } else { "s" })?;
             for p in &self.problems {
                 write!(f, "\n  {p}")?;
             }

@@ -42,15 +42,10 @@ impl Bounds {
     /// The bounds of a set of coordinates; `None` when empty.
     pub fn of(xyz: &[[f64; 3]]) -> Option<Bounds> {
         let first = *xyz.first()?;
-        let mut b = Bounds {
-            min: first,
-            max: first,
-        };
+        let mut b = Bounds { min: first, max: first };
         for p in xyz {
-            for k in 0..3 {
-                b.min[k] = b.min[k].min(p[k]);
-                b.max[k] = b.max[k].max(p[k]);
-            }
+            b.min = [b.min[0].min(p[0]), b.min[1].min(p[1]), b.min[2].min(p[2])];
+            b.max = [b.max[0].max(p[0]), b.max[1].max(p[1]), b.max[2].max(p[2])];
         }
         Some(b)
     }
@@ -59,10 +54,7 @@ impl Bounds {
 impl PointCloud {
     /// A cloud of bare coordinates.
     pub fn from_xyz(xyz: Vec<[f64; 3]>) -> Self {
-        PointCloud {
-            xyz,
-            ..Default::default()
-        }
+        PointCloud { xyz, ..Default::default() }
     }
 
     pub fn len(&self) -> usize {
@@ -79,9 +71,7 @@ impl PointCloud {
 
     /// Whether any point carries a colour other than `(0, 0, 0)`.
     pub fn has_colour(&self) -> bool {
-        self.rgb
-            .as_ref()
-            .is_some_and(|c| c.iter().any(|c| *c != [0, 0, 0]))
+        self.rgb.as_ref().is_some_and(|c| c.iter().any(|c| *c != [0, 0, 0]))
     }
 
     /// Adds (or replaces) a named per-point result column.
@@ -89,11 +79,7 @@ impl PointCloud {
     /// # Panics
     /// When `values` does not have one value per point: a programming error.
     pub fn set_scalar(&mut self, name: &str, values: Vec<f64>) {
-        assert_eq!(
-            values.len(),
-            self.len(),
-            "column {name} must have one value per point"
-        );
+        assert_eq!(values.len(), self.len(), "column {name} must have one value per point");
         self.scalars.insert(name.to_string(), values);
     }
 
@@ -109,11 +95,7 @@ impl PointCloud {
             time: pick(&self.time, indices),
             keyframe: pick(&self.keyframe, indices),
             unit: pick(&self.unit, indices),
-            scalars: self
-                .scalars
-                .iter()
-                .map(|(k, v)| (k.clone(), indices.iter().map(|&i| v[i]).collect()))
-                .collect(),
+            scalars: self.scalars.iter().map(|(k, v)| (k.clone(), indices.iter().map(|&i| v[i]).collect())).collect(),
         }
     }
 
@@ -137,21 +119,11 @@ impl PointCloud {
         }
         for (name, v) in &self.scalars {
             if v.len() != n {
-                return Err(format!(
-                    "column {name} has {} values for {n} points",
-                    v.len()
-                ));
+                return Err(format!("column {name} has {} values for {n} points", v.len()));
             }
         }
-        if let Some(i) = self
-            .xyz
-            .iter()
-            .position(|p| !p.iter().all(|v| v.is_finite()))
-        {
-            return Err(format!(
-                "point {i} has a non-finite coordinate {:?}",
-                self.xyz[i]
-            ));
+        if let Some(i) = self.xyz.iter().position(|p| !p.iter().all(|v| v.is_finite())) {
+            return Err(format!("point {i} has a non-finite coordinate {:?}", self.xyz[i]));
         }
         Ok(())
     }

@@ -10,8 +10,10 @@
 pub mod catalogue;
 pub mod check;
 pub mod cloud;
+pub mod correct;
 pub mod io;
 pub mod params;
+pub mod pipeline;
 pub mod plot;
 pub mod synth;
 

@@ -39,6 +39,21 @@ enum Command {
     /// sway, range noise and partial colour; plus a barometer series, an
     /// orthophoto, a catalogue and the truth every stage is tested against.
     Synth(SynthArgs),
+    /// Run each epoch (all by default) through the processing stages.
+    ///
+    /// Stages so far: DBADC deviation correction, writing under
+    /// OUT/epochs/<id>/ correction.json, trajectory.csv, map_corrected.laz and
+    /// correction.png.
+    Process {
+        /// The survey catalogue (TOML).
+        catalogue: PathBuf,
+        /// Epochs to process (default: all).
+        #[arg(long = "epoch")]
+        epochs: Vec<String>,
+        /// Output folder (default: reports/<site name as a slug>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
 }
 
 #[derive(Args)]
@@ -83,7 +98,7 @@ struct SynthArgs {
     #[arg(long, default_value_t = 1.0)]
     dom_pixel_m: f64,
     /// Weather drift of the barometer (Pa per hour).
-    #[arg(long, default_value_t = 15.0, allow_hyphen_values = true)]
+    #[arg(long, default_value_t = 3.0, allow_hyphen_values = true)]
     weather_drift_pa_per_h: f64,
     /// Also write plots/dom.png and plots/sections.png.
     #[arg(long)]
@@ -91,11 +106,7 @@ struct SynthArgs {
 }
 
 fn synth_options(a: &SynthArgs) -> SynthOptions {
-    let mut o = SynthOptions {
-        seed: a.seed,
-        ..SynthOptions::default()
-    }
-    .with_points(a.points);
+    let mut o = SynthOptions { seed: a.seed, ..SynthOptions::default() }.with_points(a.points);
     if a.undrifted {
         o = o.undrifted();
     }
@@ -107,11 +118,7 @@ fn synth_options(a: &SynthArgs) -> SynthOptions {
     o.map_format = a.map_format;
     o.trajectory_format = a.trajectory_format;
     o.barometer = !a.no_barometer;
-    o.end_point = a.end_point.unwrap_or(if a.no_barometer {
-        EndPointMode::Xyz
-    } else {
-        EndPointMode::Xy
-    });
+    o.end_point = a.end_point.unwrap_or(if a.no_barometer { EndPointMode::Xyz } else { EndPointMode::Xy });
     o.dom_pixel_m = a.dom_pixel_m;
     o.weather_drift_pa_per_h = a.weather_drift_pa_per_h;
     o
@@ -137,6 +144,33 @@ fn run(cli: Cli) -> Result<ExitCode> {
                 Ok(ExitCode::from(1))
             }
         }
+        Command::Process { catalogue, epochs, out } => {
+            let cat = Catalogue::load(&catalogue)?;
+            for id in &epochs {
+                if cat.epoch(id).is_none() {
+                    let known: Vec<_> = cat.epochs.iter().map(|e| e.id.as_str()).collect();
+                    anyhow::bail!("{}: no epoch '{id}' (epochs: {})", catalogue.display(), known.join(", "));
+                }
+            }
+            let out = out.unwrap_or_else(|| cat.default_out_dir());
+            for e in cat.epochs.iter().filter(|e| epochs.is_empty() || epochs.contains(&e.id)) {
+                let r = ascdams::pipeline::process_epoch(&cat, e, &out, &progress)?;
+                let c = &r.correction.report;
+                println!(
+                    "epoch {}: f_h {:.4}, f_e {:.4}, yaw {:.2}°, heading drift {:.2}°, DOM fit residual {:.2} m, {} points in {:.1} s -> {}",
+                    r.id,
+                    c.f_h,
+                    c.f_e,
+                    c.yaw_deg,
+                    c.heading_drift_deg,
+                    c.fit_residual_m,
+                    r.points,
+                    r.seconds,
+                    r.dir.display()
+                );
+            }
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Synth(args) => {
             let opts = synth_options(&args);
             if args.no_barometer && opts.end_point != EndPointMode::Xyz {
@@ -147,18 +181,10 @@ fn run(cli: Cli) -> Result<ExitCode> {
             let generated = synth::generate(&args.out, &opts, &progress).context("synth failed")?;
             if args.plots {
                 progress("plotting");
-                synth::plots::plot_dom(
-                    &args.out.join("plots/dom.png"),
-                    &generated,
-                    &generated.dom,
-                )?;
+                synth::plots::plot_dom(&args.out.join("plots/dom.png"), &generated, &generated.dom)?;
                 synth::plots::plot_sections(&args.out.join("plots/sections.png"), &generated)?;
             }
-            let points: Vec<String> = generated
-                .surveys
-                .iter()
-                .map(|s| s.map.len().to_string())
-                .collect();
+            let points: Vec<String> = generated.surveys.iter().map(|s| s.map.len().to_string()).collect();
             println!(
                 "wrote {} ({} map points) in {:.1} s; catalogue {}",
                 args.out.display(),

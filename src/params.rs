@@ -30,7 +30,8 @@ pub struct Params {
     pub unit_spacing_m: f64,
     /// DBADC: one vertical factor (paper) or a continuous barometric correction.
     pub vertical: VerticalMode,
-    /// DBADC: Bradley–Roth window, metres on the ground (about a channel width).
+    /// DBADC: Bradley–Roth window, metres on the ground: a few channel widths, so a
+    /// window over the bed still holds walls and slopes to compare with.
     pub bradley_window_m: f64,
     /// DBADC: Bradley–Roth threshold `t`: a pixel is channel when brighter than the window
     /// mean by this fraction (Bradley & Roth 2007 use 0.15).
@@ -63,7 +64,7 @@ impl Default for Params {
             lowpass_wavelength_m: 20.0,
             unit_spacing_m: 0.5,
             vertical: VerticalMode::Factor,
-            bradley_window_m: 30.0,
+            bradley_window_m: 60.0,
             bradley_t: 0.15,
             wevg_density_k: 8,
             wevg_half_voxel: 8,
@@ -81,10 +82,7 @@ impl Default for Params {
 impl Params {
     /// Parameters from a `[defaults]` table overlaid by an epoch's `[epoch.params]`.
     /// Errors are `(key, message)` pairs.
-    pub fn from_tables(
-        defaults: &toml::Table,
-        overrides: &toml::Table,
-    ) -> Result<Params, (String, String)> {
+    pub fn from_tables(defaults: &toml::Table, overrides: &toml::Table) -> Result<Params, (String, String)> {
         let mut merged = defaults.clone();
         for (k, v) in overrides {
             merged.insert(k.clone(), v.clone());
@@ -107,23 +105,14 @@ impl Params {
         ];
         for (k, v) in positive {
             if !(v.is_finite() && v > 0.0) {
-                return Err((
-                    k.into(),
-                    format!("must be a positive number of metres, found {v}"),
-                ));
+                return Err((k.into(), format!("must be a positive number of metres, found {v}")));
             }
         }
         if !(self.dem_fill_m.is_finite() && self.dem_fill_m >= 0.0) {
-            return Err((
-                "dem_fill_m".into(),
-                format!("must be 0 or more, found {}", self.dem_fill_m),
-            ));
+            return Err(("dem_fill_m".into(), format!("must be 0 or more, found {}", self.dem_fill_m)));
         }
         if !(0.0..1.0).contains(&self.bradley_t) {
-            return Err((
-                "bradley_t".into(),
-                format!("must be in [0, 1), found {}", self.bradley_t),
-            ));
+            return Err(("bradley_t".into(), format!("must be in [0, 1), found {}", self.bradley_t)));
         }
         for (k, v) in [
             ("wevg_density_k", self.wevg_density_k),
@@ -135,10 +124,7 @@ impl Params {
             }
         }
         if let Some(s) = self.stations_m.iter().find(|s| !s.is_finite() || **s < 0.0) {
-            return Err((
-                "stations_m".into(),
-                format!("stations are chainages of 0 m or more, found {s}"),
-            ));
+            return Err(("stations_m".into(), format!("stations are chainages of 0 m or more, found {s}")));
         }
         Ok(())
     }
@@ -165,9 +151,6 @@ mod tests {
         let e = Params::from_tables(&d, &toml::Table::new()).unwrap_err();
         assert!(e.1.contains("dem_cel_m"), "{e:?}");
         let d: toml::Table = toml::from_str("dem_cell_m = -1").unwrap();
-        assert_eq!(
-            Params::from_tables(&d, &toml::Table::new()).unwrap_err().0,
-            "dem_cell_m"
-        );
+        assert_eq!(Params::from_tables(&d, &toml::Table::new()).unwrap_err().0, "dem_cell_m");
     }
 }

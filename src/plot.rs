@@ -12,12 +12,7 @@ static FONT: &[u8] = include_bytes!("../assets/fonts/DejaVuSans.ttf");
 pub fn init_font() {
     static ONCE: Once = Once::new();
     ONCE.call_once(|| {
-        for style in [
-            FontStyle::Normal,
-            FontStyle::Bold,
-            FontStyle::Italic,
-            FontStyle::Oblique,
-        ] {
+        for style in [FontStyle::Normal, FontStyle::Bold, FontStyle::Italic, FontStyle::Oblique] {
             let _ = plotters::style::register_font("sans-serif", style, FONT);
         }
     });
@@ -27,24 +22,19 @@ pub fn init_font() {
 pub fn write_png(
     path: &Path,
     (width, height): (u32, u32),
-    draw: impl FnOnce(
-        &DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>,
-    ) -> std::result::Result<(), String>,
+    draw: impl FnOnce(&DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>) -> std::result::Result<(), String>,
 ) -> Result<()> {
     init_font();
     let mut buf = vec![0u8; width as usize * height as usize * 3];
     {
         let root = BitMapBackend::with_buffer(&mut buf, (width, height)).into_drawing_area();
-        root.fill(&WHITE)
-            .map_err(|e| IoError::content(path, format!("plot: {e}")))?;
+        root.fill(&WHITE).map_err(|e| IoError::content(path, format!("plot: {e}")))?;
         draw(&root).map_err(|e| IoError::content(path, format!("plot: {e}")))?;
-        root.present()
-            .map_err(|e| IoError::content(path, format!("plot: {e}")))?;
+        root.present().map_err(|e| IoError::content(path, format!("plot: {e}")))?;
     }
     let img = image::RgbImage::from_raw(width, height, buf).expect("buffer size matches");
     atomic::write_atomic(path, |tmp| {
-        img.save_with_format(tmp, image::ImageFormat::Png)
-            .map_err(|e| IoError::content(path, format!("PNG: {e}")))
+        img.save_with_format(tmp, image::ImageFormat::Png).map_err(|e| IoError::content(path, format!("PNG: {e}")))
     })
 }
 

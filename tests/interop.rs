@@ -14,31 +14,14 @@ fn utm_cloud(n: usize) -> PointCloud {
             .map(|i| {
                 let t = i as f64;
                 // sub-millimetre parts everywhere, around E 452000 N 3430000
-                [
-                    452_000.0 + t * 0.173_219_7,
-                    3_430_000.0 + (t * 0.01).sin() * 400.0 + 0.000_4,
-                    1600.0 + t * 0.013_3,
-                ]
+                [452_000.0 + t * 0.173_219_7, 3_430_000.0 + (t * 0.01).sin() * 400.0 + 0.000_4, 1600.0 + t * 0.013_3]
             })
             .collect(),
     );
-    c.rgb = Some(
-        (0..n)
-            .map(|i| {
-                [
-                    (i * 331 % 65536) as u16,
-                    (i * 7 % 256) as u16,
-                    (65535 - i % 65536) as u16,
-                ]
-            })
-            .collect(),
-    );
+    c.rgb =
+        Some((0..n).map(|i| [(i * 331 % 65536) as u16, (i * 7 % 256) as u16, (65535 - i % 65536) as u16]).collect());
     c.intensity = Some((0..n).map(|i| (i * 17 % 65536) as u16).collect());
-    c.time = Some(
-        (0..n)
-            .map(|i| 1_676_012_345.0 + i as f64 * 0.000_25)
-            .collect(),
-    );
+    c.time = Some((0..n).map(|i| 1_676_012_345.0 + i as f64 * 0.000_25).collect());
     c
 }
 
@@ -61,12 +44,7 @@ if "red" in dims:
     out["rgb"] = [[int(r), int(g), int(b)] for r, g, b in zip(las.red, las.green, las.blue)]
 print(json.dumps(out))
 "#;
-    let out = Command::new("python3")
-        .arg("-c")
-        .arg(script)
-        .arg(path)
-        .output()
-        .expect("python3");
+    let out = Command::new("python3").arg("-c").arg(script).arg(path).output().expect("python3");
     assert!(
         out.status.success(),
         "laspy could not read {}: {}\n(install it with `pip install laspy lazrs`)",
@@ -84,10 +62,7 @@ fn las_and_laz_round_trip_in_every_point_format_and_laspy_agrees() {
     for format in [0u8, 1, 2, 3, 6, 7, 8] {
         for ext in ["las", "laz"] {
             let path = dir.path().join(format!("f{format}.{ext}"));
-            let opts = LasWriteOptions {
-                point_format: Some(format),
-                crs_wkt: Some(wkt.clone()),
-            };
+            let opts = LasWriteOptions { point_format: Some(format), crs_wkt: Some(wkt.clone()) };
             write_las(&path, &cloud, &opts).unwrap();
 
             let back = read_las(&path).unwrap();
@@ -96,17 +71,11 @@ fn las_and_laz_round_trip_in_every_point_format_and_laspy_agrees() {
             let has_rgb = matches!(format, 2 | 3 | 7 | 8);
             for (a, b) in cloud.xyz.iter().zip(&back.cloud.xyz) {
                 for k in 0..3 {
-                    assert!(
-                        (a[k] - b[k]).abs() <= 0.000_5 + 1e-9,
-                        "format {format} {ext}: {a:?} vs {b:?}"
-                    );
+                    assert!((a[k] - b[k]).abs() <= 0.000_5 + 1e-9, "format {format} {ext}: {a:?} vs {b:?}");
                 }
             }
             if has_rgb {
-                assert_eq!(
-                    back.cloud.rgb, cloud.rgb,
-                    "format {format} {ext}: RGB must be exact"
-                );
+                assert_eq!(back.cloud.rgb, cloud.rgb, "format {format} {ext}: RGB must be exact");
             }
             assert_eq!(back.cloud.intensity, cloud.intensity);
 
@@ -115,28 +84,16 @@ fn las_and_laz_round_trip_in_every_point_format_and_laspy_agrees() {
             assert_eq!(py["format"], format as u64);
             assert_eq!(py["version"], "1.4");
             assert_eq!(py["wkt_bit"], true, "global encoding must flag the WKT CRS");
-            assert!(
-                py["wkt"].as_str().unwrap().contains("UTM zone 48N"),
-                "{}",
-                py["wkt"]
-            );
+            assert!(py["wkt"].as_str().unwrap().contains("UTM zone 48N"), "{}", py["wkt"]);
             for (i, p) in cloud.xyz.iter().enumerate() {
                 for (k, axis) in ["x", "y", "z"].iter().enumerate() {
                     let v = py[axis][i].as_f64().unwrap();
-                    assert!(
-                        (v - p[k]).abs() <= 0.000_5 + 1e-9,
-                        "laspy {axis}[{i}] {v} vs {}",
-                        p[k]
-                    );
+                    assert!((v - p[k]).abs() <= 0.000_5 + 1e-9, "laspy {axis}[{i}] {v} vs {}", p[k]);
                 }
             }
             if has_rgb {
                 let rgb: Vec<[u16; 3]> = serde_json::from_value(py["rgb"].clone()).unwrap();
-                assert_eq!(
-                    &rgb,
-                    cloud.rgb.as_ref().unwrap(),
-                    "laspy sees the same colours"
-                );
+                assert_eq!(&rgb, cloud.rgb.as_ref().unwrap(), "laspy sees the same colours");
             }
         }
     }
@@ -147,14 +104,8 @@ fn gdalinfo(path: &Path) -> serde_json::Value {
         .arg("-json")
         .arg(path)
         .output()
-        .unwrap_or_else(|e| {
-            panic!("gdalinfo not runnable ({e}): install it with `apt-get install gdal-bin`")
-        });
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+        .unwrap_or_else(|e| panic!("gdalinfo not runnable ({e}): install it with `apt-get install gdal-bin`"));
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     serde_json::from_slice(&out.stdout).unwrap()
 }
 
@@ -179,10 +130,7 @@ fn geotiff_and_ascii_grid_show_crs_geotransform_and_nodata_in_gdalinfo() {
         let gt: Vec<f64> = serde_json::from_value(info["geoTransform"].clone()).unwrap();
         let want = [452_000.0, 0.5, 0.0, 3_430_015.0, 0.0, -0.5];
         for k in 0..6 {
-            assert!(
-                (gt[k] - want[k]).abs() < 1e-6,
-                "{driver} geotransform {gt:?}"
-            );
+            assert!((gt[k] - want[k]).abs() < 1e-6, "{driver} geotransform {gt:?}");
         }
         let crs = info["coordinateSystem"]["wkt"].as_str().unwrap_or("");
         assert!(crs.contains("UTM zone 48N"), "{driver}: CRS missing: {crs}");

@@ -6,9 +6,7 @@ use ascdams::io::trajectory::read_trajectory;
 use std::path::PathBuf;
 
 fn fixture(name: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/data/pcd")
-        .join(name)
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/data/pcd").join(name)
 }
 
 struct Expected {
@@ -56,21 +54,14 @@ fn pcl_ascii_binary_and_compressed_read_to_the_same_values() {
         // PCL's ASCII writer keeps 12 significant digits: times to 10 ms
         ("pcl_ascii.pcd", PcdEncoding::Ascii, 0.006),
         ("pcl_binary.pcd", PcdEncoding::Binary, 1e-6),
-        (
-            "pcl_binary_compressed.pcd",
-            PcdEncoding::BinaryCompressed,
-            1e-6,
-        ),
+        ("pcl_binary_compressed.pcd", PcdEncoding::BinaryCompressed, 1e-6),
     ] {
         let path = fixture(name);
         let pcd = read_pcd(&path).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(pcd.encoding, enc, "{name}");
         assert_eq!(pcd.points, 12);
         assert!(pcd.field("_").is_none(), "{name}: padding must be skipped");
-        let col = |n: &str| {
-            pcd.column_f64(n)
-                .unwrap_or_else(|| panic!("{name}: no {n}"))
-        };
+        let col = |n: &str| pcd.column_f64(n).unwrap_or_else(|| panic!("{name}: no {n}"));
         let normal = pcd.field("normal").unwrap();
         assert_eq!(normal.count, 3);
         let cloud = pcd.to_cloud(&path).unwrap();
@@ -86,10 +77,7 @@ fn pcl_ascii_binary_and_compressed_read_to_the_same_values() {
                     ascdams::io::pcd::PcdValues::F4(v) => v[i * 3 + k],
                     other => panic!("normal stored as {other:?}"),
                 };
-                assert!(
-                    (v - e.normal[k]).abs() < 1e-6,
-                    "{name} normal[{i}][{k}] {v}"
-                );
+                assert!((v - e.normal[k]).abs() < 1e-6, "{name} normal[{i}][{k}] {v}");
             }
             assert_eq!(col("ring")[i] as u64, e.ring);
             assert_eq!(col("label")[i] as u64, e.label);
@@ -98,11 +86,7 @@ fn pcl_ascii_binary_and_compressed_read_to_the_same_values() {
             assert_eq!(col("small")[i] as i64, e.small);
             assert_eq!(col("word")[i] as i64, e.word);
             assert_eq!(col("bigu")[i] as u64, e.bigu);
-            assert!(
-                (col("time")[i] - e.time).abs() < time_tol,
-                "{name} time[{i}] {}",
-                col("time")[i]
-            );
+            assert!((col("time")[i] - e.time).abs() < time_tol, "{name} time[{i}] {}", col("time")[i]);
             assert!((cloud.time.as_ref().unwrap()[i] - e.time).abs() < time_tol);
             assert_eq!(cloud.xyz[i][0], e.x as f64);
         }
@@ -114,10 +98,7 @@ fn lio_sam_transformations_keep_microsecond_times() {
     let path = fixture("lio_transformations.pcd");
     let pcd = read_pcd(&path).unwrap();
     let names: Vec<_> = pcd.fields.iter().map(|f| f.name.as_str()).collect();
-    assert_eq!(
-        names,
-        ["x", "y", "z", "intensity", "roll", "pitch", "yaw", "time"]
-    );
+    assert_eq!(names, ["x", "y", "z", "intensity", "roll", "pitch", "yaw", "time"]);
     let rec: usize = pcd.fields.iter().map(|f| f.ty.size() * f.count).sum();
     assert_eq!(rec, 36, "LIO-SAM's PointTypePose is 36 bytes on disk");
     let t = read_trajectory(&path).unwrap();

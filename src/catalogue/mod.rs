@@ -39,12 +39,7 @@ pub struct CatalogueError {
 impl fmt::Display for CatalogueError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let n = self.problems.len();
-        write!(
-            f,
-            "{}: {n} problem{} in the survey catalogue:",
-            self.file.display(),
-            if n == 1 { "" } else { "s" }
-        )?;
+        write!(f, "{}: {n} problem{} in the survey catalogue:", self.file.display(), if n == 1 { "" } else { "s" })?;
         for p in &self.problems {
             write!(f, "\n  {}", self.file.display())?;
             if let Some(l) = p.line {
@@ -117,10 +112,7 @@ pub struct Catalogue {
 
 /// `[A-Za-z0-9._-]+`
 fn valid_id(id: &str) -> bool {
-    !id.is_empty()
-        && id
-            .chars()
-            .all(|c| c.is_ascii_alphanumeric() || matches!(c, '.' | '_' | '-'))
+    !id.is_empty() && id.chars().all(|c| c.is_ascii_alphanumeric() || matches!(c, '.' | '_' | '-'))
 }
 
 /// A slug of free text: lower-case ASCII letters and digits joined by `-`.
@@ -144,20 +136,12 @@ struct Checker<'a> {
 
 impl Checker<'_> {
     fn line_of(&self, offset: usize) -> usize {
-        self.text[..offset.min(self.text.len())]
-            .bytes()
-            .filter(|&b| b == b'\n')
-            .count()
-            + 1
+        self.text[..offset.min(self.text.len())].bytes().filter(|&b| b == b'\n').count() + 1
     }
 
     fn at<T>(&mut self, key: impl Into<String>, spanned: &Spanned<T>, message: impl Into<String>) {
         let line = Some(self.line_of(spanned.span().start));
-        self.problems.push(Problem {
-            key: key.into(),
-            line,
-            message: message.into(),
-        });
+        self.problems.push(Problem { key: key.into(), line, message: message.into() });
     }
 
     fn file(&mut self, dir: &Path, key: String, value: &Spanned<String>) -> PathBuf {
@@ -198,53 +182,35 @@ impl Catalogue {
 
     /// Validates catalogue `text` as if read from `path`.
     pub fn parse(path: &Path, text: &str) -> Result<Catalogue, CatalogueError> {
-        let fail = |problems| CatalogueError {
-            file: path.to_path_buf(),
-            problems,
-        };
+        let fail = |problems| CatalogueError { file: path.to_path_buf(), problems };
         let raw: RawCatalogue = toml::from_str(text).map_err(|e: toml::de::Error| {
-            let mut c = Checker {
-                text,
-                problems: Vec::new(),
-            };
+            let mut c = Checker { text, problems: Vec::new() };
             let line = e.span().map(|s| c.line_of(s.start));
             let msg = e.message().to_string();
-            let key = msg
-                .split('`')
-                .nth(1)
-                .filter(|_| msg.contains("field"))
-                .unwrap_or("")
-                .to_string();
-            c.problems.push(Problem {
-                key,
-                line,
-                message: msg.trim().to_string(),
-            });
+            let key = msg.split('`').nth(1).filter(|_| msg.contains("field")).unwrap_or("").to_string();
+            c.problems.push(Problem { key, line, message: msg.trim().to_string() });
             fail(c.problems)
         })?;
         let dir = std::path::absolute(path)
             .ok()
             .and_then(|p| p.parent().map(Path::to_path_buf))
             .unwrap_or_else(|| PathBuf::from("."));
-        let mut c = Checker {
-            text,
-            problems: Vec::new(),
-        };
+        let mut c = Checker { text, problems: Vec::new() };
 
         let crs_wkt = match raster::crs_facts(raw.site.crs.get_ref()) {
             Err(e) => {
-                c.at(
-                    "site.crs",
-                    &raw.site.crs,
-                    format!("'{}' is not a CRS GDAL knows: {e}", raw.site.crs.get_ref()),
-                );
+                c.at("site.crs", &raw.site.crs, format!("'{}' is not a CRS GDAL knows: {e}", raw.site.crs.get_ref()));
                 String::new()
             }
             Ok(f) if !f.projected => {
                 c.at(
                     "site.crs",
                     &raw.site.crs,
-                    format!("'{}' ({}) is not a projected CRS: give one in metres, e.g. the UTM zone (EPSG:32648)", raw.site.crs.get_ref(), f.name),
+                    format!(
+                        "'{}' ({}) is not a projected CRS: give one in metres, e.g. the UTM zone (EPSG:32648)",
+                        raw.site.crs.get_ref(),
+                        f.name
+                    ),
                 );
                 String::new()
             }
@@ -252,11 +218,7 @@ impl Catalogue {
                 c.at(
                     "site.crs",
                     &raw.site.crs,
-                    format!(
-                        "'{}' is not in metres (1 unit = {} m)",
-                        raw.site.crs.get_ref(),
-                        f.linear_unit_m
-                    ),
+                    format!("'{}' is not in metres (1 unit = {} m)", raw.site.crs.get_ref(), f.linear_unit_m),
                 );
                 String::new()
             }
@@ -271,15 +233,7 @@ impl Catalogue {
         let mut defaults_ok = true;
         if let (Some(d), Err((key, msg))) = (&raw.defaults, Params::from_tables(defaults, &empty)) {
             defaults_ok = false;
-            c.at(
-                if key.is_empty() {
-                    "defaults".to_string()
-                } else {
-                    format!("defaults.{key}")
-                },
-                d,
-                msg,
-            );
+            c.at(if key.is_empty() { "defaults".to_string() } else { format!("defaults.{key}") }, d, msg);
         }
 
         if raw.epoch.is_empty() {
@@ -315,25 +269,14 @@ impl Catalogue {
             }
             if cmp.from.get_ref() == cmp.to.get_ref() {
                 ok = false;
-                c.at(
-                    format!("comparison[{i}].to"),
-                    &cmp.to,
-                    "an epoch cannot be compared with itself",
-                );
+                c.at(format!("comparison[{i}].to"), &cmp.to, "an epoch cannot be compared with itself");
             }
             if !seen.insert((cmp.from.get_ref().clone(), cmp.to.get_ref().clone())) {
                 ok = false;
-                c.at(
-                    format!("comparison[{i}]"),
-                    &cmp.from,
-                    "this pair is listed twice",
-                );
+                c.at(format!("comparison[{i}]"), &cmp.from, "this pair is listed twice");
             }
             if ok {
-                comparisons.push(Comparison {
-                    from: cmp.from.get_ref().clone(),
-                    to: cmp.to.get_ref().clone(),
-                });
+                comparisons.push(Comparison { from: cmp.from.get_ref().clone(), to: cmp.to.get_ref().clone() });
             }
         }
 
@@ -343,11 +286,7 @@ impl Catalogue {
         Ok(Catalogue {
             path: path.to_path_buf(),
             dir,
-            site: Site {
-                name: raw.site.name.into_inner(),
-                crs: raw.site.crs.into_inner(),
-                crs_wkt,
-            },
+            site: Site { name: raw.site.name.into_inner(), crs: raw.site.crs.into_inner(), crs_wkt },
             epochs,
             comparisons,
         })
@@ -379,17 +318,9 @@ fn check_epoch(
     let key = |k: &str| format!("epoch[{i}].{k}");
     let id = e.id.get_ref();
     if !valid_id(id) {
-        c.at(
-            key("id"),
-            &e.id,
-            format!("'{id}' is not a valid id: use letters, digits, '.', '_' and '-'"),
-        );
+        c.at(key("id"), &e.id, format!("'{id}' is not a valid id: use letters, digits, '.', '_' and '-'"));
     } else if let Some(first) = ids.get(id) {
-        c.at(
-            key("id"),
-            &e.id,
-            format!("duplicate epoch id '{id}' (already used by epoch[{first}])"),
-        );
+        c.at(key("id"), &e.id, format!("duplicate epoch id '{id}' (already used by epoch[{first}])"));
     } else {
         ids.insert(id.clone(), i);
     }
@@ -399,50 +330,28 @@ fn check_epoch(
             toml::Value::String(s) => s.clone(),
             other => other.to_string(),
         };
-        c.at(
-            key("date"),
-            &e.date,
-            format!("'{shown}' is not an ISO date (YYYY-MM-DD)"),
-        );
+        c.at(key("date"), &e.date, format!("'{shown}' is not an ISO date (YYYY-MM-DD)"));
     }
     let map = c.file(dir, key("map"), &e.map);
     let ext = crate::io::extension(&map);
     if !matches!(ext.as_str(), "las" | "laz" | "pcd") {
-        c.at(
-            key("map"),
-            &e.map,
-            format!("'.{ext}' is not a map format: give a .las, .laz or .pcd file"),
-        );
+        c.at(key("map"), &e.map, format!("'.{ext}' is not a map format: give a .las, .laz or .pcd file"));
     }
     let trajectory = c.file(dir, key("trajectory"), &e.trajectory);
-    let barometer = e
-        .barometer
-        .as_ref()
-        .map(|b| c.file(dir, key("barometer"), b));
+    let barometer = e.barometer.as_ref().map(|b| c.file(dir, key("barometer"), b));
     let dom = c.file(dir, key("dom"), &e.dom);
 
     let start = e.start.get_ref();
     if start.len() != 3 || !start.iter().all(|v| v.is_finite()) {
-        c.at(
-            key("start"),
-            &e.start,
-            format!("needs [x, y, elevation] in metres, found {start:?}"),
-        );
+        c.at(key("start"), &e.start, format!("needs [x, y, elevation] in metres, found {start:?}"));
     }
     let end = e.end.as_ref().and_then(|s| {
         let v = s.get_ref();
         if !(v.len() == 2 || v.len() == 3) || !v.iter().all(|x| x.is_finite()) {
-            c.at(
-                key("end"),
-                s,
-                format!("needs [x, y] or [x, y, elevation] in metres, found {v:?}"),
-            );
+            c.at(key("end"), s, format!("needs [x, y] or [x, y, elevation] in metres, found {v:?}"));
             None
         } else {
-            Some(EndPoint {
-                xy: [v[0], v[1]],
-                z: v.get(2).copied(),
-            })
+            Some(EndPoint { xy: [v[0], v[1]], z: v.get(2).copied() })
         }
     });
     if e.barometer.is_none() && e.end.as_ref().is_none_or(|s| s.get_ref().len() != 3) {
@@ -452,28 +361,17 @@ fn check_epoch(
             "no barometer and no end elevation: the vertical scale needs one of them (add `barometer` or `end = [x, y, z]`)",
         );
     }
-    let overrides = e
-        .params
-        .as_ref()
-        .map(|p| p.get_ref().clone())
-        .unwrap_or_default();
+    let overrides = e.params.as_ref().map(|p| p.get_ref().clone()).unwrap_or_default();
     let params = match Params::from_tables(defaults, &overrides) {
         Ok(p) => Some(p),
         Err((k, msg)) => {
             // a key that is bad in [defaults] already has its problem; name the epoch's own
-            let own = e.params.as_ref().filter(|_| {
-                defaults_ok || Params::from_tables(&toml::Table::new(), &overrides).is_err()
-            });
+            let own = e
+                .params
+                .as_ref()
+                .filter(|_| defaults_ok || Params::from_tables(&toml::Table::new(), &overrides).is_err());
             if let Some(p) = own {
-                c.at(
-                    if k.is_empty() {
-                        key("params")
-                    } else {
-                        key(&format!("params.{k}"))
-                    },
-                    p,
-                    msg,
-                );
+                c.at(if k.is_empty() { key("params") } else { key(&format!("params.{k}")) }, p, msg);
             }
             None
         }

@@ -26,18 +26,20 @@ pub fn write_atomic<T>(path: &Path, write: impl FnOnce(&Path) -> Result<T>) -> R
         .map_err(|e| IoError::os(path, e))?
         .into_temp_path();
     let value = write(&tmp)?;
-    std::fs::File::open(&tmp)
-        .and_then(|f| f.sync_all())
-        .map_err(|e| IoError::os(path, e))?;
+    // a product is an ordinary file (the temporary one is created private)
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(&tmp, std::fs::Permissions::from_mode(0o644)).map_err(|e| IoError::os(path, e))?;
+    }
+    std::fs::File::open(&tmp).and_then(|f| f.sync_all()).map_err(|e| IoError::os(path, e))?;
     tmp.persist(path).map_err(|e| IoError::os(path, e.error))?;
     Ok(value)
 }
 
 /// Creates (truncating) a buffered file for a writer running inside [`write_atomic`].
 pub(crate) fn create(path: &Path) -> Result<std::io::BufWriter<std::fs::File>> {
-    std::fs::File::create(path)
-        .map(|f| std::io::BufWriter::with_capacity(1 << 20, f))
-        .map_err(|e| IoError::os(path, e))
+    std::fs::File::create(path).map(|f| std::io::BufWriter::with_capacity(1 << 20, f)).map_err(|e| IoError::os(path, e))
 }
 
 #[cfg(test)]
@@ -46,10 +48,7 @@ mod tests {
     use std::io::Write;
 
     fn leftovers(dir: &Path) -> Vec<String> {
-        std::fs::read_dir(dir)
-            .unwrap()
-            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-            .collect()
+        std::fs::read_dir(dir).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect()
     }
 
     #[test]
@@ -65,21 +64,14 @@ mod tests {
         .unwrap_err();
         assert!(err.to_string().contains("simulated failure"));
         assert!(!path.exists());
-        assert!(
-            leftovers(dir.path()).is_empty(),
-            "{:?}",
-            leftovers(dir.path())
-        );
+        assert!(leftovers(dir.path()).is_empty(), "{:?}", leftovers(dir.path()));
     }
 
     #[test]
     fn a_failed_rewrite_keeps_the_old_product() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("a.csv");
-        write_atomic(&path, |tmp| {
-            std::fs::write(tmp, "old").map_err(|e| IoError::os(tmp, e))
-        })
-        .unwrap();
+        write_atomic(&path, |tmp| std::fs::write(tmp, "old").map_err(|e| IoError::os(tmp, e))).unwrap();
         let _ = write_atomic(&path, |tmp| {
             std::fs::write(tmp, "new but broken").unwrap();
             Err::<(), _>(IoError::content(tmp, "boom"))
@@ -92,14 +84,8 @@ mod tests {
     fn a_successful_write_appears_whole() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("sub/b.txt");
-        write_atomic(&path, |tmp| {
-            std::fs::write(tmp, "hello").map_err(|e| IoError::os(tmp, e))
-        })
-        .unwrap();
+        write_atomic(&path, |tmp| std::fs::write(tmp, "hello").map_err(|e| IoError::os(tmp, e))).unwrap();
         assert_eq!(std::fs::read_to_string(&path).unwrap(), "hello");
-        assert_eq!(
-            leftovers(&dir.path().join("sub")),
-            vec!["b.txt".to_string()]
-        );
+        assert_eq!(leftovers(&dir.path().join("sub")), vec!["b.txt".to_string()]);
     }
 }

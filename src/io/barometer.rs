@@ -39,10 +39,7 @@ impl Barometer {
 
     /// The longest interval between two samples, in seconds.
     pub fn largest_gap_s(&self) -> f64 {
-        self.time
-            .windows(2)
-            .map(|w| w[1] - w[0])
-            .fold(0.0, f64::max)
+        self.time.windows(2).map(|w| w[1] - w[0]).fold(0.0, f64::max)
     }
 }
 
@@ -67,31 +64,21 @@ pub fn read_barometer(path: &Path) -> Result<Barometer> {
     };
     let (it, ip) = (need("time")?, need("pressure_pa")?);
     let itemp = header_index(path, &headers, "temperature_c");
-    let mut b = Barometer {
-        temperature_c: itemp.map(|_| Vec::new()),
-        ..Default::default()
-    };
+    let mut b = Barometer { temperature_c: itemp.map(|_| Vec::new()), ..Default::default() };
     for rec in rdr.records() {
         let rec = rec.map_err(|e| csv_err(path, e))?;
         let line = rec.position().map_or(0, |p| p.line());
-        let t = csv_number(path, &rec, it, "time")?
-            .ok_or_else(|| IoError::line(path, line, "time is empty"))?;
+        let t = csv_number(path, &rec, it, "time")?.ok_or_else(|| IoError::line(path, line, "time is empty"))?;
         let p = csv_number(path, &rec, ip, "pressure_pa")?
             .ok_or_else(|| IoError::line(path, line, "pressure_pa is empty"))?;
         if !t.is_finite() || !p.is_finite() {
-            return Err(IoError::line(
-                path,
-                line,
-                "time and pressure_pa must be finite numbers",
-            ));
+            return Err(IoError::line(path, line, "time and pressure_pa must be finite numbers"));
         }
         if !PLAUSIBLE_PA.contains(&p) {
             return Err(IoError::line(
                 path,
                 line,
-                format!(
-                    "pressure_pa {p} is not a plausible air pressure in Pa (10000–120000; hPa or kPa given?)"
-                ),
+                format!("pressure_pa {p} is not a plausible air pressure in Pa (10000–120000; hPa or kPa given?)"),
             ));
         }
         if let Some(&last) = b.time.last()
@@ -112,10 +99,7 @@ pub fn read_barometer(path: &Path) -> Result<Barometer> {
     if b.len() < 2 {
         return Err(IoError::content(
             path,
-            format!(
-                "a barometer series needs at least 2 samples, this one has {}",
-                b.len()
-            ),
+            format!("a barometer series needs at least 2 samples, this one has {}", b.len()),
         ));
     }
     Ok(b)
@@ -135,9 +119,7 @@ pub fn write_barometer(path: &Path, b: &Barometer) -> Result<()> {
         }
         s.push('\n');
     }
-    atomic::write_atomic(path, |tmp| {
-        std::fs::write(tmp, &s).map_err(|e| IoError::os(tmp, e))
-    })
+    atomic::write_atomic(path, |tmp| std::fs::write(tmp, &s).map_err(|e| IoError::os(tmp, e)))
 }
 
 #[cfg(test)]
@@ -166,23 +148,10 @@ mod tests {
         let p = dir.path().join("p.csv");
         std::fs::write(&p, "time,pressure_pa\n1,83000\n2,830\n").unwrap();
         let e = read_barometer(&p).unwrap_err().to_string();
-        assert!(
-            e.contains("p.csv") && e.contains("line 3") && e.contains("plausible"),
-            "{e}"
-        );
+        assert!(e.contains("p.csv") && e.contains("line 3") && e.contains("plausible"), "{e}");
         std::fs::write(&p, "time,pressure_pa\n2,83000\n1,83000\n").unwrap();
-        assert!(
-            read_barometer(&p)
-                .unwrap_err()
-                .to_string()
-                .contains("time order")
-        );
+        assert!(read_barometer(&p).unwrap_err().to_string().contains("time order"));
         std::fs::write(&p, "time,pressure\n2,83000\n").unwrap();
-        assert!(
-            read_barometer(&p)
-                .unwrap_err()
-                .to_string()
-                .contains("'pressure_pa'")
-        );
+        assert!(read_barometer(&p).unwrap_err().to_string().contains("'pressure_pa'"));
     }
 }

@@ -40,19 +40,11 @@ pub struct LasSummary {
 }
 
 fn las_err(path: &Path) -> impl FnOnce(::las::Error) -> IoError + '_ {
-    move |source| IoError::Las {
-        path: path.to_path_buf(),
-        source,
-    }
+    move |source| IoError::Las { path: path.to_path_buf(), source }
 }
 
 fn wkt_of(header: &::las::Header) -> Option<String> {
-    header.get_wkt_crs_bytes().map(|b| {
-        String::from_utf8_lossy(b)
-            .trim_end_matches('\0')
-            .trim()
-            .to_string()
-    })
+    header.get_wkt_crs_bytes().map(|b| String::from_utf8_lossy(b).trim_end_matches('\0').trim().to_string())
 }
 
 /// Reads the header only: point count, bounds, version, format and CRS.
@@ -63,10 +55,7 @@ pub fn summarize_las(path: &Path) -> Result<LasSummary> {
     let points = h.number_of_points();
     Ok(LasSummary {
         points,
-        bounds: (points > 0).then_some(Bounds {
-            min: [b.min.x, b.min.y, b.min.z],
-            max: [b.max.x, b.max.y, b.max.z],
-        }),
+        bounds: (points > 0).then_some(Bounds { min: [b.min.x, b.min.y, b.min.z], max: [b.max.x, b.max.y, b.max.z] }),
         version: h.version().into(),
         point_format: h.point_format().to_u8().map_err(las_err(path))?,
         compressed: h.point_format().is_compressed,
@@ -148,18 +137,10 @@ pub fn read_las(path: &Path) -> Result<LasFile> {
         return Err(IoError::format(
             path,
             "LAS",
-            format!(
-                "header promises {expected} points but {} could be read (truncated?)",
-                data.len()
-            ),
+            format!("header promises {expected} points but {} could be read (truncated?)", data.len()),
         ));
     }
-    let xyz: Vec<[f64; 3]> = data
-        .x()
-        .zip(data.y())
-        .zip(data.z())
-        .map(|((x, y), z)| [x, y, z])
-        .collect();
+    let xyz: Vec<[f64; 3]> = data.x().zip(data.y()).zip(data.z()).map(|((x, y), z)| [x, y, z]).collect();
     let mut cloud = PointCloud::from_xyz(xyz);
     cloud.intensity = Some(data.intensity().collect());
     cloud.rgb = data.rgb().map(|it| it.map(|(r, g, b)| [r, g, b]).collect());
@@ -179,11 +160,7 @@ pub fn read_las(path: &Path) -> Result<LasFile> {
             if at + size > rec {
                 break;
             }
-            let values: Vec<f64> = data
-                .raw_bytes()
-                .chunks_exact(rec)
-                .map(|r| dim.decode(&r[at..at + size]))
-                .collect();
+            let values: Vec<f64> = data.raw_bytes().chunks_exact(rec).map(|r| dim.decode(&r[at..at + size])).collect();
             match dim.name.as_str() {
                 "keyframe" => cloud.keyframe = Some(values.iter().map(|&v| v as u32).collect()),
                 "unit" => cloud.unit = Some(values.iter().map(|&v| v as u32).collect()),
@@ -216,69 +193,34 @@ const BATCH: usize = 1 << 20;
 
 /// Writes `cloud` as LAS 1.4, compressed when `path` ends in `.laz`, atomically.
 pub fn write_las(path: &Path, cloud: &PointCloud, opts: &LasWriteOptions) -> Result<()> {
-    cloud
-        .validate()
-        .map_err(|d| IoError::content(path, format!("cannot write this cloud: {d}")))?;
+    cloud.validate().map_err(|d| IoError::content(path, format!("cannot write this cloud: {d}")))?;
     let compressed = match extension(path).as_str() {
         "laz" => true,
         "las" => false,
         other => {
-            return Err(IoError::content(
-                path,
-                format!("a LAS product must end in .las or .laz, not '.{other}'"),
-            ));
+            return Err(IoError::content(path, format!("a LAS product must end in .las or .laz, not '.{other}'")));
         }
     };
-    let n_format = opts
-        .point_format
-        .unwrap_or(if cloud.rgb.is_some() { 7 } else { 6 });
+    let n_format = opts.point_format.unwrap_or(if cloud.rgb.is_some() { 7 } else { 6 });
     let mut format = ::las::point::Format::new(n_format).map_err(las_err(path))?;
     format.is_compressed = compressed;
 
     let mut dims: Vec<(ExtraDim, Vec<f64>)> = Vec::new();
     let as_f64 = |v: &Vec<u32>| v.iter().map(|&x| x as f64).collect::<Vec<_>>();
     if let Some(k) = &cloud.keyframe {
-        dims.push((
-            ExtraDim {
-                name: "keyframe".into(),
-                data_type: 5,
-                scale: None,
-                offset: None,
-            },
-            as_f64(k),
-        ));
+        dims.push((ExtraDim { name: "keyframe".into(), data_type: 5, scale: None, offset: None }, as_f64(k)));
     }
     if let Some(u) = &cloud.unit {
-        dims.push((
-            ExtraDim {
-                name: "unit".into(),
-                data_type: 5,
-                scale: None,
-                offset: None,
-            },
-            as_f64(u),
-        ));
+        dims.push((ExtraDim { name: "unit".into(), data_type: 5, scale: None, offset: None }, as_f64(u)));
     }
     for (name, v) in &cloud.scalars {
-        dims.push((
-            ExtraDim {
-                name: name.clone(),
-                data_type: 10,
-                scale: None,
-                offset: None,
-            },
-            v.clone(),
-        ));
+        dims.push((ExtraDim { name: name.clone(), data_type: 10, scale: None, offset: None }, v.clone()));
     }
     format.extra_bytes = dims.iter().map(|(d, _)| d.size().unwrap() as u16).sum();
 
     let offset = |k: usize| {
         let min = cloud.xyz.iter().map(|p| p[k]).fold(f64::INFINITY, f64::min);
-        if min.is_finite() {
-            (min / 1000.0).floor() * 1000.0
-        } else {
-            0.0
-        }
+        if min.is_finite() { (min / 1000.0).floor() * 1000.0 } else { 0.0 }
     };
     let mut builder = Builder::from((1, 4));
     builder.point_format = format;
@@ -287,18 +229,9 @@ pub fn write_las(path: &Path, cloud: &PointCloud, opts: &LasWriteOptions) -> Res
     // no creation date: the same inputs must give the same bytes
     builder.date = None;
     builder.transforms = Vector {
-        x: Transform {
-            scale: SCALE_M,
-            offset: offset(0),
-        },
-        y: Transform {
-            scale: SCALE_M,
-            offset: offset(1),
-        },
-        z: Transform {
-            scale: SCALE_M,
-            offset: offset(2),
-        },
+        x: Transform { scale: SCALE_M, offset: offset(0) },
+        y: Transform { scale: SCALE_M, offset: offset(1) },
+        z: Transform { scale: SCALE_M, offset: offset(2) },
     };
     if !dims.is_empty() {
         builder.vlrs.push(Vlr {
@@ -310,9 +243,7 @@ pub fn write_las(path: &Path, cloud: &PointCloud, opts: &LasWriteOptions) -> Res
     }
     let mut header = builder.into_header().map_err(las_err(path))?;
     if let Some(wkt) = &opts.crs_wkt {
-        header
-            .set_wkt_crs(wkt.as_bytes().to_vec())
-            .map_err(las_err(path))?;
+        header.set_wkt_crs(wkt.as_bytes().to_vec()).map_err(las_err(path))?;
     }
 
     atomic::write_atomic(path, |tmp| {
@@ -348,10 +279,8 @@ pub fn write_las(path: &Path, cloud: &PointCloud, opts: &LasWriteOptions) -> Res
                     ..Default::default()
                 }
             });
-            let data = PointDataBuilder::new()
-                .for_header(writer.header())
-                .build_from_points(points)
-                .map_err(las_err(path))?;
+            let data =
+                PointDataBuilder::new().for_header(writer.header()).build_from_points(points).map_err(las_err(path))?;
             writer.write_points(&data).map_err(las_err(path))?;
         }
         writer.close().map_err(las_err(path))?;
@@ -367,19 +296,11 @@ mod tests {
         let xyz = (0..n)
             .map(|i| {
                 let t = i as f64;
-                [
-                    452_000.0 + t * 0.1234567,
-                    3_430_000.0 + t * 0.0456789,
-                    1600.0 + (t * 0.37).sin() * 30.0,
-                ]
+                [452_000.0 + t * 0.1234567, 3_430_000.0 + t * 0.0456789, 1600.0 + (t * 0.37).sin() * 30.0]
             })
             .collect();
         let mut c = PointCloud::from_xyz(xyz);
-        c.rgb = Some(
-            (0..n)
-                .map(|i| [(i * 7 % 65536) as u16, (i * 13 % 65536) as u16, 65535])
-                .collect(),
-        );
+        c.rgb = Some((0..n).map(|i| [(i * 7 % 65536) as u16, (i * 13 % 65536) as u16, 65535]).collect());
         c.intensity = Some((0..n).map(|i| (i % 1000) as u16).collect());
         c.time = Some((0..n).map(|i| 1_676_000_000.0 + i as f64 * 0.001).collect());
         c
@@ -390,16 +311,10 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let mut c = utm_cloud(5000);
         c.keyframe = Some((0..5000).map(|i| i as u32 / 10).collect());
-        c.set_scalar(
-            "m3c2_distance",
-            (0..5000).map(|i| i as f64 * 0.01 - 3.0).collect(),
-        );
+        c.set_scalar("m3c2_distance", (0..5000).map(|i| i as f64 * 0.01 - 3.0).collect());
         for ext in ["las", "laz"] {
             let path = dir.path().join(format!("m.{ext}"));
-            let opts = LasWriteOptions {
-                point_format: None,
-                crs_wkt: Some("PROJCS[\"test\"]".into()),
-            };
+            let opts = LasWriteOptions { point_format: None, crs_wkt: Some("PROJCS[\"test\"]".into()) };
             write_las(&path, &c, &opts).unwrap();
             let back = read_las(&path).unwrap();
             assert_eq!(back.point_format, 7);
@@ -412,10 +327,7 @@ mod tests {
             assert_eq!(back.cloud.rgb, c.rgb);
             assert_eq!(back.cloud.intensity, c.intensity);
             assert_eq!(back.cloud.keyframe, c.keyframe);
-            assert_eq!(
-                back.cloud.scalars["m3c2_distance"],
-                c.scalars["m3c2_distance"]
-            );
+            assert_eq!(back.cloud.scalars["m3c2_distance"], c.scalars["m3c2_distance"]);
             let t = back.cloud.time.unwrap();
             assert!((t[4999] - c.time.as_ref().unwrap()[4999]).abs() < 1e-6);
         }
@@ -448,12 +360,7 @@ mod tests {
     #[test]
     fn a_wrong_extension_is_refused() {
         let dir = tempfile::tempdir().unwrap();
-        let err = write_las(
-            &dir.path().join("m.xyz"),
-            &utm_cloud(3),
-            &LasWriteOptions::default(),
-        )
-        .unwrap_err();
+        let err = write_las(&dir.path().join("m.xyz"), &utm_cloud(3), &LasWriteOptions::default()).unwrap_err();
         assert!(err.to_string().contains(".las or .laz"));
     }
 }

@@ -31,24 +31,13 @@ pub use atomic::write_atomic;
 pub enum IoError {
     /// The operating system refused (missing file, permission, full disk...).
     #[error("{}: {source}", path.display())]
-    Os {
-        path: PathBuf,
-        source: std::io::Error,
-    },
+    Os { path: PathBuf, source: std::io::Error },
     /// The file is not valid in its format; `detail` says where and why.
     #[error("{}: not a valid {format} file: {detail}", path.display())]
-    Format {
-        path: PathBuf,
-        format: &'static str,
-        detail: String,
-    },
+    Format { path: PathBuf, format: &'static str, detail: String },
     /// A text table with a bad line.
     #[error("{}: line {line}: {detail}", path.display())]
-    Line {
-        path: PathBuf,
-        line: u64,
-        detail: String,
-    },
+    Line { path: PathBuf, line: u64, detail: String },
     /// The file is valid but its content cannot be used for this purpose.
     #[error("{}: {detail}", path.display())]
     Content { path: PathBuf, detail: String },
@@ -57,16 +46,10 @@ pub enum IoError {
     Las { path: PathBuf, source: ::las::Error },
     /// GDAL refused the file.
     #[error("{}: GDAL: {source}", path.display())]
-    Gdal {
-        path: PathBuf,
-        source: gdal::errors::GdalError,
-    },
+    Gdal { path: PathBuf, source: gdal::errors::GdalError },
     /// Polars could not write a table.
     #[error("{}: table: {source}", path.display())]
-    Table {
-        path: PathBuf,
-        source: polars::error::PolarsError,
-    },
+    Table { path: PathBuf, source: polars::error::PolarsError },
 }
 
 /// Result of an I/O operation.
@@ -87,42 +70,25 @@ impl IoError {
     }
 
     pub(crate) fn os(path: &Path, source: std::io::Error) -> Self {
-        IoError::Os {
-            path: path.to_path_buf(),
-            source,
-        }
+        IoError::Os { path: path.to_path_buf(), source }
     }
 
     pub(crate) fn format(path: &Path, format: &'static str, detail: impl Into<String>) -> Self {
-        IoError::Format {
-            path: path.to_path_buf(),
-            format,
-            detail: detail.into(),
-        }
+        IoError::Format { path: path.to_path_buf(), format, detail: detail.into() }
     }
 
     pub(crate) fn content(path: &Path, detail: impl Into<String>) -> Self {
-        IoError::Content {
-            path: path.to_path_buf(),
-            detail: detail.into(),
-        }
+        IoError::Content { path: path.to_path_buf(), detail: detail.into() }
     }
 
     pub(crate) fn line(path: &Path, line: u64, detail: impl Into<String>) -> Self {
-        IoError::Line {
-            path: path.to_path_buf(),
-            line,
-            detail: detail.into(),
-        }
+        IoError::Line { path: path.to_path_buf(), line, detail: detail.into() }
     }
 }
 
 /// The lower-case extension of a path, or "" when it has none.
 pub(crate) fn extension(path: &Path) -> String {
-    path.extension()
-        .and_then(|e| e.to_str())
-        .unwrap_or("")
-        .to_ascii_lowercase()
+    path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase()
 }
 
 /// Reads a point cloud in any supported map format, chosen by extension
@@ -131,9 +97,6 @@ pub fn read_map(path: &Path) -> Result<crate::cloud::PointCloud> {
     match extension(path).as_str() {
         "las" | "laz" => Ok(las::read_las(path)?.cloud),
         "pcd" => pcd::read_pcd(path)?.to_cloud(path),
-        other => Err(IoError::content(
-            path,
-            format!("unknown map format '.{other}': give a .las, .laz or .pcd file"),
-        )),
+        other => Err(IoError::content(path, format!("unknown map format '.{other}': give a .las, .laz or .pcd file"))),
     }
 }

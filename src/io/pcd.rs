@@ -147,22 +147,10 @@ impl Pcd {
                     PcdValues::Int(_) => PcdType::I4,
                     PcdValues::UInt(_) => PcdType::U4,
                 };
-                PcdField {
-                    name,
-                    ty,
-                    count: 1,
-                    values,
-                }
+                PcdField { name, ty, count: 1, values }
             })
             .collect();
-        Pcd {
-            fields,
-            width: points,
-            height: 1,
-            points,
-            viewpoint: [0., 0., 0., 1., 0., 0., 0.],
-            encoding,
-        }
+        Pcd { fields, width: points, height: 1, points, viewpoint: [0., 0., 0., 1., 0., 0., 0.], encoding }
     }
 
     pub fn field(&self, name: &str) -> Option<&PcdField> {
@@ -172,11 +160,7 @@ impl Pcd {
     /// A field (first component) as `f64` values, one per point.
     pub fn column_f64(&self, name: &str) -> Option<Vec<f64>> {
         let f = self.field(name)?;
-        Some(
-            (0..self.points)
-                .map(|i| f.values.get_f64(i * f.count))
-                .collect(),
-        )
+        Some((0..self.points).map(|i| f.values.get_f64(i * f.count)).collect())
     }
 
     /// A point cloud from `x y z` and, where present, `intensity`, `rgb`/`rgba`
@@ -184,11 +168,7 @@ impl Pcd {
     pub fn to_cloud(&self, path: &Path) -> Result<PointCloud> {
         let col = |name: &str| {
             self.column_f64(name).ok_or_else(|| {
-                IoError::format(
-                    path,
-                    FMT,
-                    format!("no '{name}' field (fields: {})", self.field_names()),
-                )
+                IoError::format(path, FMT, format!("no '{name}' field (fields: {})", self.field_names()))
             })
         };
         let (x, y, z) = (col("x")?, col("y")?, col("z")?);
@@ -199,21 +179,13 @@ impl Pcd {
                 continue;
             }
             if p.iter().any(|v| v.is_infinite()) {
-                return Err(IoError::format(
-                    path,
-                    FMT,
-                    format!("point {i} has an infinite coordinate {p:?}"),
-                ));
+                return Err(IoError::format(path, FMT, format!("point {i} has an infinite coordinate {p:?}")));
             }
             keep.push(i);
         }
         let mut cloud = PointCloud::from_xyz(keep.iter().map(|&i| [x[i], y[i], z[i]]).collect());
         if let Some(v) = self.column_f64("intensity") {
-            cloud.intensity = Some(
-                keep.iter()
-                    .map(|&i| v[i].round().clamp(0.0, 65535.0) as u16)
-                    .collect(),
-            );
+            cloud.intensity = Some(keep.iter().map(|&i| v[i].round().clamp(0.0, 65535.0) as u16).collect());
         }
         if let Some(v) = self.column_f64("time") {
             cloud.time = Some(keep.iter().map(|&i| v[i]).collect());
@@ -228,16 +200,8 @@ impl Pcd {
                     })
                     .collect(),
             );
-        } else if let (Some(r), Some(g), Some(b)) = (
-            self.column_f64("r"),
-            self.column_f64("g"),
-            self.column_f64("b"),
-        ) {
-            cloud.rgb = Some(
-                keep.iter()
-                    .map(|&i| [to16(r[i] as u32), to16(g[i] as u32), to16(b[i] as u32)])
-                    .collect(),
-            );
+        } else if let (Some(r), Some(g), Some(b)) = (self.column_f64("r"), self.column_f64("g"), self.column_f64("b")) {
+            cloud.rgb = Some(keep.iter().map(|&i| [to16(r[i] as u32), to16(g[i] as u32), to16(b[i] as u32)]).collect());
         }
         Ok(cloud)
     }
@@ -252,16 +216,9 @@ impl Pcd {
                 PcdValues::F4(cloud.xyz.iter().map(|p| p[k] as f32).collect())
             }
         };
-        let mut cols = vec![
-            ("x".to_string(), axis(0)),
-            ("y".to_string(), axis(1)),
-            ("z".to_string(), axis(2)),
-        ];
+        let mut cols = vec![("x".to_string(), axis(0)), ("y".to_string(), axis(1)), ("z".to_string(), axis(2))];
         if let Some(i) = &cloud.intensity {
-            cols.push((
-                "intensity".into(),
-                PcdValues::F4(i.iter().map(|&v| v as f32).collect()),
-            ));
+            cols.push(("intensity".into(), PcdValues::F4(i.iter().map(|&v| v as f32).collect())));
         }
         if let Some(c) = &cloud.rgb {
             let pack = |c: &[u16; 3]| {
@@ -277,11 +234,7 @@ impl Pcd {
     }
 
     fn field_names(&self) -> String {
-        self.fields
-            .iter()
-            .map(|f| f.name.as_str())
-            .collect::<Vec<_>>()
-            .join(" ")
+        self.fields.iter().map(|f| f.name.as_str()).collect::<Vec<_>>().join(" ")
     }
 
     fn record_len(&self) -> usize {
@@ -314,10 +267,7 @@ pub fn parse_header(path: &Path, bytes: &[u8]) -> Result<PcdHeader> {
         if pos >= bytes.len() {
             return Err(bad("the header ends before a DATA line".into()));
         }
-        let end = bytes[pos..]
-            .iter()
-            .position(|&b| b == b'\n')
-            .map_or(bytes.len(), |e| pos + e);
+        let end = bytes[pos..].iter().position(|&b| b == b'\n').map_or(bytes.len(), |e| pos + e);
         let line = std::str::from_utf8(&bytes[pos..end])
             .map_err(|_| bad(format!("header line {} is not text", line_no + 1)))?
             .trim();
@@ -331,34 +281,20 @@ pub fn parse_header(path: &Path, bytes: &[u8]) -> Result<PcdHeader> {
         let rest: Vec<&str> = it.collect();
         let num = |what: &str| -> Result<usize> {
             rest.first().and_then(|v| v.parse().ok()).ok_or_else(|| {
-                bad(format!(
-                    "header line {line_no}: {what} needs a whole number, found '{}'",
-                    rest.join(" ")
-                ))
+                bad(format!("header line {line_no}: {what} needs a whole number, found '{}'", rest.join(" ")))
             })
         };
         match key.as_str() {
             "VERSION" => {}
-            "FIELDS" | "COLUMNS" => {
-                names = Some(rest.iter().map(|s| s.to_string()).collect::<Vec<_>>())
-            }
+            "FIELDS" | "COLUMNS" => names = Some(rest.iter().map(|s| s.to_string()).collect::<Vec<_>>()),
             "SIZE" => sizes = Some(rest.iter().map(|s| s.to_string()).collect::<Vec<_>>()),
-            "TYPE" => {
-                types = Some(
-                    rest.iter()
-                        .map(|s| s.to_ascii_uppercase())
-                        .collect::<Vec<_>>(),
-                )
-            }
+            "TYPE" => types = Some(rest.iter().map(|s| s.to_ascii_uppercase()).collect::<Vec<_>>()),
             "COUNT" => {
                 counts = Some(
                     rest.iter()
                         .map(|s| {
-                            s.parse::<usize>().map_err(|_| {
-                                bad(format!(
-                                    "header line {line_no}: COUNT '{s}' is not a whole number"
-                                ))
-                            })
+                            s.parse::<usize>()
+                                .map_err(|_| bad(format!("header line {line_no}: COUNT '{s}' is not a whole number")))
                         })
                         .collect::<Result<Vec<_>>>()?,
                 )
@@ -368,9 +304,8 @@ pub fn parse_header(path: &Path, bytes: &[u8]) -> Result<PcdHeader> {
             "POINTS" => points = Some(num("POINTS")?),
             "VIEWPOINT" => {
                 for (k, v) in rest.iter().take(7).enumerate() {
-                    viewpoint[k] = v.parse().map_err(|_| {
-                        bad(format!("header line {line_no}: VIEWPOINT value '{v}'"))
-                    })?;
+                    viewpoint[k] =
+                        v.parse().map_err(|_| bad(format!("header line {line_no}: VIEWPOINT value '{v}'")))?;
                 }
             }
             "DATA" => {
@@ -389,10 +324,7 @@ pub fn parse_header(path: &Path, bytes: &[u8]) -> Result<PcdHeader> {
                 let sizes = sizes.ok_or_else(|| bad("no SIZE line".into()))?;
                 let types = types.ok_or_else(|| bad("no TYPE line".into()))?;
                 let counts = counts.unwrap_or_else(|| vec![1; names.len()]);
-                if sizes.len() != names.len()
-                    || types.len() != names.len()
-                    || counts.len() != names.len()
-                {
+                if sizes.len() != names.len() || types.len() != names.len() || counts.len() != names.len() {
                     return Err(bad(format!(
                         "FIELDS has {} entries but SIZE {}, TYPE {}, COUNT {}",
                         names.len(),
@@ -415,24 +347,12 @@ pub fn parse_header(path: &Path, bytes: &[u8]) -> Result<PcdHeader> {
                 let height = height.unwrap_or(1);
                 let points = points.unwrap_or(width * height);
                 if points != width * height {
-                    return Err(bad(format!(
-                        "POINTS {points} is not WIDTH {width} × HEIGHT {height}"
-                    )));
+                    return Err(bad(format!("POINTS {points} is not WIDTH {width} × HEIGHT {height}")));
                 }
-                return Ok(PcdHeader {
-                    fields,
-                    width,
-                    height,
-                    points,
-                    viewpoint,
-                    encoding,
-                    data_start: pos,
-                });
+                return Ok(PcdHeader { fields, width, height, points, viewpoint, encoding, data_start: pos });
             }
             other => {
-                return Err(bad(format!(
-                    "header line {line_no}: unknown keyword '{other}'"
-                )));
+                return Err(bad(format!("header line {line_no}: unknown keyword '{other}'")));
             }
         }
     }
@@ -474,17 +394,10 @@ impl Column {
         let values = match ty {
             PcdType::F4 => PcdValues::F4(Vec::with_capacity(cap)),
             PcdType::F8 => PcdValues::F8(Vec::with_capacity(cap)),
-            PcdType::I1 | PcdType::I2 | PcdType::I4 | PcdType::I8 => {
-                PcdValues::Int(Vec::with_capacity(cap))
-            }
+            PcdType::I1 | PcdType::I2 | PcdType::I4 | PcdType::I8 => PcdValues::Int(Vec::with_capacity(cap)),
             _ => PcdValues::UInt(Vec::with_capacity(cap)),
         };
-        Column {
-            name: name.to_string(),
-            ty,
-            count,
-            values,
-        }
+        Column { name: name.to_string(), ty, count, values }
     }
 
     fn push(&mut self, v: Val) {
@@ -540,17 +453,12 @@ pub fn parse_pcd(path: &Path, bytes: &[u8]) -> Result<Pcd> {
     let h = parse_header(path, bytes)?;
     let bad = |d: String| IoError::format(path, FMT, d);
     let n = h.points;
-    let mut cols: Vec<Column> = h
-        .fields
-        .iter()
-        .map(|(name, ty, count)| Column::new(name, *ty, *count, n))
-        .collect();
+    let mut cols: Vec<Column> = h.fields.iter().map(|(name, ty, count)| Column::new(name, *ty, *count, n)).collect();
     let rec: usize = cols.iter().map(|c| c.ty.size() * c.count).sum();
     let data = &bytes[h.data_start..];
     match h.encoding {
         PcdEncoding::Ascii => {
-            let text =
-                std::str::from_utf8(data).map_err(|_| bad("the ascii data is not text".into()))?;
+            let text = std::str::from_utf8(data).map_err(|_| bad("the ascii data is not text".into()))?;
             let mut read = 0;
             for (k, line) in text.lines().enumerate() {
                 let line = line.trim();
@@ -558,10 +466,7 @@ pub fn parse_pcd(path: &Path, bytes: &[u8]) -> Result<Pcd> {
                     continue;
                 }
                 if read == n {
-                    return Err(bad(format!(
-                        "more data lines than POINTS {n} (data line {})",
-                        k + 1
-                    )));
+                    return Err(bad(format!("more data lines than POINTS {n} (data line {})", k + 1)));
                 }
                 let mut toks = line.split_whitespace();
                 for c in cols.iter_mut() {
@@ -573,17 +478,13 @@ pub fn parse_pcd(path: &Path, bytes: &[u8]) -> Result<Pcd> {
                                 c.name
                             ))
                         })?;
-                        c.push_text(tok).map_err(|e| {
-                            bad(format!("data line {}, field '{}': {e}", k + 1, c.name))
-                        })?;
+                        c.push_text(tok).map_err(|e| bad(format!("data line {}, field '{}': {e}", k + 1, c.name)))?;
                     }
                 }
                 read += 1;
             }
             if read != n {
-                return Err(bad(format!(
-                    "POINTS says {n} but the data has {read} points"
-                )));
+                return Err(bad(format!("POINTS says {n} but the data has {read} points")));
             }
         }
         PcdEncoding::Binary => {
@@ -607,16 +508,12 @@ pub fn parse_pcd(path: &Path, bytes: &[u8]) -> Result<Pcd> {
         }
         PcdEncoding::BinaryCompressed => {
             if data.len() < 8 {
-                return Err(bad(
-                    "binary_compressed data is shorter than its 8-byte size header".into(),
-                ));
+                return Err(bad("binary_compressed data is shorter than its 8-byte size header".into()));
             }
             let csize = u32::from_le_bytes(data[0..4].try_into().unwrap()) as usize;
             let usize_ = u32::from_le_bytes(data[4..8].try_into().unwrap()) as usize;
             if usize_ != rec * n {
-                return Err(bad(format!(
-                    "binary_compressed data unpacks to {usize_} bytes, not POINTS {n} × {rec}"
-                )));
+                return Err(bad(format!("binary_compressed data unpacks to {usize_} bytes, not POINTS {n} × {rec}")));
             }
             if data.len() < 8 + csize {
                 return Err(bad(format!(
@@ -627,14 +524,10 @@ pub fn parse_pcd(path: &Path, bytes: &[u8]) -> Result<Pcd> {
             let raw = if n == 0 {
                 Vec::new()
             } else {
-                lzf::decompress(&data[8..8 + csize], usize_)
-                    .map_err(|e| bad(format!("corrupt LZF data: {e:?}")))?
+                lzf::decompress(&data[8..8 + csize], usize_).map_err(|e| bad(format!("corrupt LZF data: {e:?}")))?
             };
             if raw.len() != usize_ {
-                return Err(bad(format!(
-                    "LZF data unpacked to {} bytes, not {usize_}",
-                    raw.len()
-                )));
+                return Err(bad(format!("LZF data unpacked to {} bytes, not {usize_}", raw.len())));
             }
             let mut at = 0;
             for c in cols.iter_mut() {
@@ -650,21 +543,9 @@ pub fn parse_pcd(path: &Path, bytes: &[u8]) -> Result<Pcd> {
     let fields = cols
         .into_iter()
         .filter(|c| c.name != "_")
-        .map(|c| PcdField {
-            name: c.name,
-            ty: c.ty,
-            count: c.count,
-            values: c.values,
-        })
+        .map(|c| PcdField { name: c.name, ty: c.ty, count: c.count, values: c.values })
         .collect();
-    Ok(Pcd {
-        fields,
-        width: h.width,
-        height: h.height,
-        points: n,
-        viewpoint: h.viewpoint,
-        encoding: h.encoding,
-    })
+    Ok(Pcd { fields, width: h.width, height: h.height, points: n, viewpoint: h.viewpoint, encoding: h.encoding })
 }
 
 fn encode_binary(values: &PcdValues, ty: PcdType, i: usize, out: &mut Vec<u8>) {
@@ -705,28 +586,17 @@ pub fn encode_pcd(path: &Path, pcd: &Pcd) -> Result<Vec<u8>> {
         if f.values.len() != n * f.count {
             return Err(IoError::content(
                 path,
-                format!(
-                    "field '{}' has {} values for {n} points × COUNT {}",
-                    f.name,
-                    f.values.len(),
-                    f.count
-                ),
+                format!("field '{}' has {} values for {n} points × COUNT {}", f.name, f.values.len(), f.count),
             ));
         }
     }
-    let join =
-        |g: &dyn Fn(&PcdField) -> String| pcd.fields.iter().map(g).collect::<Vec<_>>().join(" ");
+    let join = |g: &dyn Fn(&PcdField) -> String| pcd.fields.iter().map(g).collect::<Vec<_>>().join(" ");
     let encoding = match pcd.encoding {
         PcdEncoding::Ascii => "ascii",
         PcdEncoding::Binary => "binary",
         PcdEncoding::BinaryCompressed => "binary_compressed",
     };
-    let vp = pcd
-        .viewpoint
-        .iter()
-        .map(|v| v.to_string())
-        .collect::<Vec<_>>()
-        .join(" ");
+    let vp = pcd.viewpoint.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(" ");
     let mut out = format!(
         "# .PCD v0.7 - Point Cloud Data file format\nVERSION 0.7\nFIELDS {}\nSIZE {}\nTYPE {}\nCOUNT {}\nWIDTH {}\nHEIGHT {}\nVIEWPOINT {vp}\nPOINTS {n}\nDATA {encoding}\n",
         join(&|f| f.name.clone()),
@@ -770,11 +640,7 @@ pub fn encode_pcd(path: &Path, pcd: &Pcd) -> Result<Vec<u8>> {
             }
             // LZF refuses data it cannot shrink; PCL stores such data as it is then too
             // (a literal-only LZF stream), which `lzf` cannot make, so fall back to binary.
-            let packed = if raw.is_empty() {
-                Ok(Vec::new())
-            } else {
-                lzf::compress(&raw)
-            };
+            let packed = if raw.is_empty() { Ok(Vec::new()) } else { lzf::compress(&raw) };
             match packed {
                 Ok(packed) => {
                     out.extend_from_slice(&(packed.len() as u32).to_le_bytes());
@@ -782,10 +648,7 @@ pub fn encode_pcd(path: &Path, pcd: &Pcd) -> Result<Vec<u8>> {
                     out.extend_from_slice(&packed);
                 }
                 Err(_) => {
-                    let plain = Pcd {
-                        encoding: PcdEncoding::Binary,
-                        ..pcd.clone()
-                    };
+                    let plain = Pcd { encoding: PcdEncoding::Binary, ..pcd.clone() };
                     return encode_pcd(path, &plain);
                 }
             }
@@ -799,9 +662,7 @@ pub fn write_pcd(path: &Path, pcd: &Pcd) -> Result<()> {
     let bytes = encode_pcd(path, pcd)?;
     atomic::write_atomic(path, |tmp| {
         let mut f = atomic::create(tmp)?;
-        f.write_all(&bytes)
-            .and_then(|_| f.flush())
-            .map_err(|e| IoError::os(tmp, e))
+        f.write_all(&bytes).and_then(|_| f.flush()).map_err(|e| IoError::os(tmp, e))
     })
 }
 
@@ -813,34 +674,15 @@ mod tests {
         let n = 50;
         let mut pcd = Pcd::from_columns(
             vec![
-                (
-                    "x".into(),
-                    PcdValues::F4((0..n).map(|i| i as f32 * 0.5).collect()),
-                ),
-                (
-                    "y".into(),
-                    PcdValues::F4((0..n).map(|i| -(i as f32)).collect()),
-                ),
-                (
-                    "z".into(),
-                    PcdValues::F4((0..n).map(|i| 100.0 + i as f32 * 0.01).collect()),
-                ),
-                (
-                    "intensity".into(),
-                    PcdValues::F4((0..n).map(|i| i as f32).collect()),
-                ),
+                ("x".into(), PcdValues::F4((0..n).map(|i| i as f32 * 0.5).collect())),
+                ("y".into(), PcdValues::F4((0..n).map(|i| -(i as f32)).collect())),
+                ("z".into(), PcdValues::F4((0..n).map(|i| 100.0 + i as f32 * 0.01).collect())),
+                ("intensity".into(), PcdValues::F4((0..n).map(|i| i as f32).collect())),
                 (
                     "rgb".into(),
-                    PcdValues::F4(
-                        (0..n)
-                            .map(|i| f32::from_bits(0xff00_0000 | (i as u32 * 5) << 16 | 0x80))
-                            .collect(),
-                    ),
+                    PcdValues::F4((0..n).map(|i| f32::from_bits(0xff00_0000 | (i as u32 * 5) << 16 | 0x80)).collect()),
                 ),
-                (
-                    "time".into(),
-                    PcdValues::F8((0..n).map(|i| 1_676_012_345.123456 + i as f64).collect()),
-                ),
+                ("time".into(), PcdValues::F8((0..n).map(|i| 1_676_012_345.123456 + i as f64).collect())),
             ],
             encoding,
         );
@@ -855,11 +697,7 @@ mod tests {
 
     #[test]
     fn every_encoding_round_trips_exactly() {
-        for enc in [
-            PcdEncoding::Ascii,
-            PcdEncoding::Binary,
-            PcdEncoding::BinaryCompressed,
-        ] {
+        for enc in [PcdEncoding::Ascii, PcdEncoding::Binary, PcdEncoding::BinaryCompressed] {
             let p = Path::new("mem.pcd");
             let pcd = sample(enc);
             let back = parse_pcd(p, &encode_pcd(p, &pcd).unwrap()).unwrap();
@@ -913,9 +751,6 @@ mod tests {
             PcdEncoding::Ascii,
         );
         let back = parse_pcd(p, &encode_pcd(p, &pcd).unwrap()).unwrap();
-        assert_eq!(
-            back.to_cloud(p).unwrap().xyz,
-            vec![[1.0, 1.0, 1.0], [3.0, 3.0, 3.0]]
-        );
+        assert_eq!(back.to_cloud(p).unwrap().xyz, vec![[1.0, 1.0, 1.0], [3.0, 3.0, 3.0]]);
     }
 }

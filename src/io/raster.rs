@@ -15,10 +15,7 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 fn gdal_err(path: &Path) -> impl FnOnce(gdal::errors::GdalError) -> IoError + '_ {
-    move |source| IoError::Gdal {
-        path: path.to_path_buf(),
-        source,
-    }
+    move |source| IoError::Gdal { path: path.to_path_buf(), source }
 }
 
 /// A regular north-up grid of `f32` cells, row 0 at the north edge.
@@ -41,15 +38,7 @@ pub struct Grid {
 impl Grid {
     /// A grid filled with `nodata`.
     pub fn new(width: usize, height: usize, x0: f64, y0: f64, cell_m: f64, nodata: f32) -> Grid {
-        Grid {
-            width,
-            height,
-            x0,
-            y0,
-            cell_m,
-            data: vec![nodata; width * height],
-            nodata,
-        }
+        Grid { width, height, x0, y0, cell_m, data: vec![nodata; width * height], nodata }
     }
 
     /// GDAL's geotransform of this grid.
@@ -94,20 +83,9 @@ impl RasterInfo {
     /// World bounds `[xmin, ymin, xmax, ymax]` (north-up rasters).
     pub fn bounds(&self) -> [f64; 4] {
         let g = self.geotransform;
-        let xs = [
-            g[0],
-            g[0] + g[1] * self.width as f64 + g[2] * self.height as f64,
-        ];
-        let ys = [
-            g[3],
-            g[3] + g[4] * self.width as f64 + g[5] * self.height as f64,
-        ];
-        [
-            xs[0].min(xs[1]),
-            ys[0].min(ys[1]),
-            xs[0].max(xs[1]),
-            ys[0].max(ys[1]),
-        ]
+        let xs = [g[0], g[0] + g[1] * self.width as f64 + g[2] * self.height as f64];
+        let ys = [g[3], g[3] + g[4] * self.width as f64 + g[5] * self.height as f64];
+        [xs[0].min(xs[1]), ys[0].min(ys[1]), xs[0].max(xs[1]), ys[0].max(ys[1])]
     }
 
     pub fn contains(&self, x: f64, y: f64) -> bool {
@@ -124,10 +102,7 @@ fn info_of(path: &Path, ds: &Dataset) -> Result<RasterInfo> {
         height,
         bands: ds.raster_count(),
         geotransform: ds.geo_transform().map_err(gdal_err(path))?,
-        crs_wkt: srs
-            .as_ref()
-            .and_then(|s| s.to_wkt().ok())
-            .filter(|w| !w.is_empty()),
+        crs_wkt: srs.as_ref().and_then(|s| s.to_wkt().ok()).filter(|w| !w.is_empty()),
         crs_name: srs.as_ref().and_then(|s| s.name()),
         projected: srs.as_ref().is_some_and(|s| s.is_projected()),
         geographic: srs.as_ref().is_some_and(|s| s.is_geographic()),
@@ -136,10 +111,7 @@ fn info_of(path: &Path, ds: &Dataset) -> Result<RasterInfo> {
 
 fn open(path: &Path) -> Result<Dataset> {
     if !path.exists() {
-        return Err(IoError::os(
-            path,
-            std::io::Error::from(std::io::ErrorKind::NotFound),
-        ));
+        return Err(IoError::os(path, std::io::Error::from(std::io::ErrorKind::NotFound)));
     }
     Dataset::open(path).map_err(gdal_err(path))
 }
@@ -177,10 +149,7 @@ pub fn check_dom_info(path: &Path, info: &RasterInfo) -> Result<()> {
     }
     let g = info.geotransform;
     if g[2] != 0.0 || g[4] != 0.0 || g[5] >= 0.0 {
-        return Err(IoError::content(
-            path,
-            "the orthophoto is rotated or not north-up: warp it with `gdalwarp` first",
-        ));
+        return Err(IoError::content(path, "the orthophoto is rotated or not north-up: warp it with `gdalwarp` first"));
     }
     Ok(())
 }
@@ -193,11 +162,7 @@ pub fn read_dom(path: &Path) -> Result<Dom> {
     let bands = (1..=info.bands)
         .map(|b| {
             let band = ds.rasterband(b).map_err(gdal_err(path))?;
-            Ok(band
-                .read_band_as::<f32>()
-                .map_err(gdal_err(path))?
-                .into_shape_and_vec()
-                .1)
+            Ok(band.read_band_as::<f32>().map_err(gdal_err(path))?.into_shape_and_vec().1)
         })
         .collect::<Result<Vec<_>>>()?;
     Ok(Dom { info, bands })
@@ -209,63 +174,35 @@ pub fn read_grid(path: &Path) -> Result<(Grid, Option<String>)> {
     let info = info_of(path, &ds)?;
     let g = info.geotransform;
     if g[2] != 0.0 || g[4] != 0.0 || g[5] >= 0.0 || (g[1] + g[5]).abs() > 1e-9 * g[1].abs() {
-        return Err(IoError::content(
-            path,
-            "the raster must be north-up with square cells",
-        ));
+        return Err(IoError::content(path, "the raster must be north-up with square cells"));
     }
     let band = ds.rasterband(1).map_err(gdal_err(path))?;
     let nodata = band.no_data_value().unwrap_or(f32::MIN as f64) as f32;
-    let data = band
-        .read_band_as::<f32>()
-        .map_err(gdal_err(path))?
-        .into_shape_and_vec()
-        .1;
-    Ok((
-        Grid {
-            width: info.width,
-            height: info.height,
-            x0: g[0],
-            y0: g[3],
-            cell_m: g[1],
-            data,
-            nodata,
-        },
-        info.crs_wkt,
-    ))
+    let data = band.read_band_as::<f32>().map_err(gdal_err(path))?.into_shape_and_vec().1;
+    Ok((Grid { width: info.width, height: info.height, x0: g[0], y0: g[3], cell_m: g[1], data, nodata }, info.crs_wkt))
 }
 
 /// Writes a Float32 GeoTIFF (tiled, DEFLATE) with CRS and nodata, atomically.
 pub fn write_geotiff(path: &Path, grid: &Grid, crs_wkt: &str) -> Result<()> {
     atomic::write_atomic(path, |tmp| {
         let driver = DriverManager::get_driver_by_name("GTiff").map_err(gdal_err(path))?;
-        let opts = RasterCreationOptions::from_iter([
-            "TILED=YES",
-            "COMPRESS=DEFLATE",
-            "PREDICTOR=3",
-            "BIGTIFF=IF_SAFER",
-        ]);
+        let opts =
+            RasterCreationOptions::from_iter(["TILED=YES", "COMPRESS=DEFLATE", "PREDICTOR=3", "BIGTIFF=IF_SAFER"]);
         let mut ds = driver
             .create_with_band_type_with_options::<f32, _>(tmp, grid.width, grid.height, 1, &opts)
             .map_err(gdal_err(path))?;
-        ds.set_geo_transform(&grid.geotransform())
-            .map_err(gdal_err(path))?;
+        ds.set_geo_transform(&grid.geotransform()).map_err(gdal_err(path))?;
         ds.set_projection(crs_wkt).map_err(gdal_err(path))?;
         {
             let mut band = ds.rasterband(1).map_err(gdal_err(path))?;
-            band.set_no_data_value(Some(grid.nodata as f64))
-                .map_err(gdal_err(path))?;
+            band.set_no_data_value(Some(grid.nodata as f64)).map_err(gdal_err(path))?;
             // strips of rows, so a large grid is not copied whole
             let rows = (4 << 20) / grid.width.max(1) / 4;
             let rows = rows.clamp(1, grid.height.max(1));
             for r0 in (0..grid.height).step_by(rows) {
                 let r1 = (r0 + rows).min(grid.height);
-                let mut buf = Buffer::new(
-                    (grid.width, r1 - r0),
-                    grid.data[r0 * grid.width..r1 * grid.width].to_vec(),
-                );
-                band.write((0, r0 as isize), (grid.width, r1 - r0), &mut buf)
-                    .map_err(gdal_err(path))?;
+                let mut buf = Buffer::new((grid.width, r1 - r0), grid.data[r0 * grid.width..r1 * grid.width].to_vec());
+                band.write((0, r0 as isize), (grid.width, r1 - r0), &mut buf).map_err(gdal_err(path))?;
             }
         }
         ds.close().map_err(gdal_err(path))
@@ -284,9 +221,7 @@ pub fn write_ascii_grid(path: &Path, grid: &Grid, crs_wkt: &str) -> Result<()> {
     srs.morph_to_esri().map_err(gdal_err(path))?;
     let esri = srs.to_wkt().map_err(gdal_err(path))?;
     let prj = prj_path(path);
-    atomic::write_atomic(&prj, |tmp| {
-        std::fs::write(tmp, &esri).map_err(|e| IoError::os(tmp, e))
-    })?;
+    atomic::write_atomic(&prj, |tmp| std::fs::write(tmp, &esri).map_err(|e| IoError::os(tmp, e)))?;
     atomic::write_atomic(path, |tmp| {
         let mut f = atomic::create(tmp)?;
         let yll = grid.y0 - grid.cell_m * grid.height as f64;
@@ -307,14 +242,11 @@ pub fn write_ascii_grid(path: &Path, grid: &Grid, crs_wkt: &str) -> Result<()> {
             }
             text.push('\n');
             if text.len() > 1 << 20 {
-                f.write_all(text.as_bytes())
-                    .map_err(|e| IoError::os(tmp, e))?;
+                f.write_all(text.as_bytes()).map_err(|e| IoError::os(tmp, e))?;
                 text.clear();
             }
         }
-        f.write_all(text.as_bytes())
-            .and_then(|_| f.flush())
-            .map_err(|e| IoError::os(tmp, e))
+        f.write_all(text.as_bytes()).and_then(|_| f.flush()).map_err(|e| IoError::os(tmp, e))
     })
 }
 
@@ -347,10 +279,7 @@ pub fn crs_facts(definition: &str) -> std::result::Result<CrsFacts, String> {
 
 /// Whether two CRS definitions (WKT or anything GDAL accepts) describe the same CRS.
 pub fn same_crs(a: &str, b: &str) -> bool {
-    match (
-        SpatialRef::from_definition(a),
-        SpatialRef::from_definition(b),
-    ) {
+    match (SpatialRef::from_definition(a), SpatialRef::from_definition(b)) {
         (Ok(a), Ok(b)) => a == b,
         _ => false,
     }
@@ -358,12 +287,7 @@ pub fn same_crs(a: &str, b: &str) -> bool {
 
 /// Writes an 8-bit GeoTIFF (one band per slice in `bands`), atomically: used for
 /// orthophotos the synthetic generator makes.
-pub fn write_geotiff_u8(
-    path: &Path,
-    info: (usize, usize, [f64; 6]),
-    bands: &[Vec<u8>],
-    crs_wkt: &str,
-) -> Result<()> {
+pub fn write_geotiff_u8(path: &Path, info: (usize, usize, [f64; 6]), bands: &[Vec<u8>], crs_wkt: &str) -> Result<()> {
     let (w, h, gt) = info;
     atomic::write_atomic(path, |tmp| {
         let driver = DriverManager::get_driver_by_name("GTiff").map_err(gdal_err(path))?;
@@ -378,8 +302,7 @@ pub fn write_geotiff_u8(
         for (i, data) in bands.iter().enumerate() {
             let mut band = ds.rasterband(i + 1).map_err(gdal_err(path))?;
             let mut buf = Buffer::new((w, h), data.clone());
-            band.write((0, 0), (w, h), &mut buf)
-                .map_err(gdal_err(path))?;
+            band.write((0, 0), (w, h), &mut buf).map_err(gdal_err(path))?;
         }
         ds.close().map_err(gdal_err(path))
     })
@@ -421,23 +344,11 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("dom.tif");
         let wgs = crs_wkt("EPSG:4326").unwrap();
-        write_geotiff_u8(
-            &p,
-            (4, 4, [103.5, 1e-5, 0.0, 31.0, 0.0, -1e-5]),
-            &[vec![0; 16]],
-            &wgs,
-        )
-        .unwrap();
+        write_geotiff_u8(&p, (4, 4, [103.5, 1e-5, 0.0, 31.0, 0.0, -1e-5]), &[vec![0; 16]], &wgs).unwrap();
         let e = read_dom(&p).unwrap_err().to_string();
         assert!(e.contains("dom.tif") && e.contains("not projected"), "{e}");
         let p2 = dir.path().join("nocrs.tif");
-        write_geotiff_u8(
-            &p2,
-            (4, 4, [452_000.0, 1.0, 0.0, 3_430_000.0, 0.0, -1.0]),
-            &[vec![0; 16]],
-            "",
-        )
-        .unwrap();
+        write_geotiff_u8(&p2, (4, 4, [452_000.0, 1.0, 0.0, 3_430_000.0, 0.0, -1.0]), &[vec![0; 16]], "").unwrap();
         let e = read_dom(&p2).unwrap_err().to_string();
         assert!(e.contains("nocrs.tif") && e.contains("no CRS"), "{e}");
     }

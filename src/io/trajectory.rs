@@ -35,10 +35,7 @@ impl Trajectory {
 
     /// Path length along the keyframes, horizontal (XY) only.
     pub fn horizontal_length(&self) -> f64 {
-        self.xyz
-            .windows(2)
-            .map(|w| ((w[1][0] - w[0][0]).powi(2) + (w[1][1] - w[0][1]).powi(2)).sqrt())
-            .sum()
+        self.xyz.windows(2).map(|w| ((w[1][0] - w[0][0]).powi(2) + (w[1][1] - w[0][1]).powi(2)).sqrt()).sum()
     }
 
     /// Duration in seconds, where times are known.
@@ -49,29 +46,15 @@ impl Trajectory {
 
     /// Checks the keyframes; `path` names the source in the error.
     pub fn validate(&self, path: &Path) -> Result<()> {
-        if let Some(i) = self
-            .xyz
-            .iter()
-            .position(|p| !p.iter().all(|v| v.is_finite()))
-        {
-            return Err(IoError::content(
-                path,
-                format!("keyframe {i} has a non-finite position {:?}", self.xyz[i]),
-            ));
+        if let Some(i) = self.xyz.iter().position(|p| !p.iter().all(|v| v.is_finite())) {
+            return Err(IoError::content(path, format!("keyframe {i} has a non-finite position {:?}", self.xyz[i])));
         }
         if let Some(t) = &self.time {
             if let Some(i) = t.iter().position(|v| !v.is_finite()) {
-                return Err(IoError::content(
-                    path,
-                    format!("keyframe {i} has a non-finite time"),
-                ));
+                return Err(IoError::content(path, format!("keyframe {i} has a non-finite time")));
             }
             if let Some(i) = t.windows(2).position(|w| w[1] <= w[0]) {
-                let what = if t[i + 1] == t[i] {
-                    "repeats"
-                } else {
-                    "goes back from"
-                };
+                let what = if t[i + 1] == t[i] { "repeats" } else { "goes back from" };
                 return Err(IoError::content(
                     path,
                     format!(
@@ -101,23 +84,15 @@ pub fn read_trajectory(path: &Path) -> Result<Trajectory> {
 
 fn read_pcd_trajectory(path: &Path) -> Result<Trajectory> {
     let p = pcd::read_pcd(path)?;
-    let col = |n: &str| {
-        p.column_f64(n)
-            .ok_or_else(|| IoError::format(path, "PCD trajectory", format!("no '{n}' field")))
-    };
+    let col =
+        |n: &str| p.column_f64(n).ok_or_else(|| IoError::format(path, "PCD trajectory", format!("no '{n}' field")));
     let (x, y, z) = (col("x")?, col("y")?, col("z")?);
-    Ok(Trajectory {
-        time: p.column_f64("time"),
-        xyz: (0..p.points).map(|i| [x[i], y[i], z[i]]).collect(),
-    })
+    Ok(Trajectory { time: p.column_f64("time"), xyz: (0..p.points).map(|i| [x[i], y[i], z[i]]).collect() })
 }
 
 fn read_tum(path: &Path) -> Result<Trajectory> {
     let text = std::fs::read_to_string(path).map_err(|e| IoError::os(path, e))?;
-    let mut t = Trajectory {
-        time: Some(Vec::new()),
-        xyz: Vec::new(),
-    };
+    let mut t = Trajectory { time: Some(Vec::new()), xyz: Vec::new() };
     for (k, line) in text.lines().enumerate() {
         let line = line.trim();
         if line.is_empty() || line.starts_with('#') {
@@ -129,20 +104,13 @@ fn read_tum(path: &Path) -> Result<Trajectory> {
             .map(|s| s.parse::<f64>())
             .collect::<std::result::Result<_, _>>()
             .map_err(|_| {
-                IoError::line(
-                    path,
-                    k as u64 + 1,
-                    format!("'{line}' is not TUM 'timestamp tx ty tz qx qy qz qw'"),
-                )
+                IoError::line(path, k as u64 + 1, format!("'{line}' is not TUM 'timestamp tx ty tz qx qy qz qw'"))
             })?;
         if vals.len() != 8 {
             return Err(IoError::line(
                 path,
                 k as u64 + 1,
-                format!(
-                    "TUM lines have 8 numbers (timestamp tx ty tz qx qy qz qw), this one has {}",
-                    vals.len()
-                ),
+                format!("TUM lines have 8 numbers (timestamp tx ty tz qx qy qz qw), this one has {}", vals.len()),
             ));
         }
         t.time.as_mut().unwrap().push(vals[0]);
@@ -154,17 +122,12 @@ fn read_tum(path: &Path) -> Result<Trajectory> {
 /// Column positions of a CSV header, by name (case-insensitive, trimmed).
 pub(crate) fn header_index(path: &Path, headers: &csv::StringRecord, name: &str) -> Option<usize> {
     let _ = path;
-    headers
-        .iter()
-        .position(|h| h.trim().eq_ignore_ascii_case(name))
+    headers.iter().position(|h| h.trim().eq_ignore_ascii_case(name))
 }
 
 pub(crate) fn csv_reader(path: &Path) -> Result<csv::Reader<std::fs::File>> {
     let f = std::fs::File::open(path).map_err(|e| IoError::os(path, e))?;
-    Ok(csv::ReaderBuilder::new()
-        .trim(csv::Trim::All)
-        .comment(Some(b'#'))
-        .from_reader(f))
+    Ok(csv::ReaderBuilder::new().trim(csv::Trim::All).comment(Some(b'#')).from_reader(f))
 }
 
 pub(crate) fn csv_err(path: &Path, e: csv::Error) -> IoError {
@@ -175,19 +138,13 @@ pub(crate) fn csv_err(path: &Path, e: csv::Error) -> IoError {
 }
 
 /// A numeric field of a CSV record; `None` when empty.
-pub(crate) fn csv_number(
-    path: &Path,
-    rec: &csv::StringRecord,
-    idx: usize,
-    name: &str,
-) -> Result<Option<f64>> {
+pub(crate) fn csv_number(path: &Path, rec: &csv::StringRecord, idx: usize, name: &str) -> Result<Option<f64>> {
     let line = rec.position().map_or(0, |p| p.line());
     match rec.get(idx).map(str::trim) {
         None | Some("") => Ok(None),
-        Some(s) => s
-            .parse::<f64>()
-            .map(Some)
-            .map_err(|_| IoError::line(path, line, format!("{name} '{s}' is not a number"))),
+        Some(s) => {
+            s.parse::<f64>().map(Some).map_err(|_| IoError::line(path, line, format!("{name} '{s}' is not a number")))
+        }
     }
 }
 
@@ -215,8 +172,7 @@ fn read_csv_trajectory(path: &Path) -> Result<Trajectory> {
         let line = rec.position().map_or(0, |p| p.line());
         let mut p = [0.0; 3];
         for (k, (i, n)) in [(ix, "x"), (iy, "y"), (iz, "z")].into_iter().enumerate() {
-            p[k] = csv_number(path, &rec, i, n)?
-                .ok_or_else(|| IoError::line(path, line, format!("{n} is empty")))?;
+            p[k] = csv_number(path, &rec, i, n)?.ok_or_else(|| IoError::line(path, line, format!("{n} is empty")))?;
         }
         xyz.push(p);
         times.push(match it {
@@ -229,10 +185,7 @@ fn read_csv_trajectory(path: &Path) -> Result<Trajectory> {
     } else if times.iter().all(Option::is_none) {
         None
     } else {
-        return Err(IoError::content(
-            path,
-            "some rows have a time and others not: give every time or none",
-        ));
+        return Err(IoError::content(path, "some rows have a time and others not: give every time or none"));
     };
     Ok(Trajectory { time, xyz })
 }
@@ -263,17 +216,12 @@ pub fn write_trajectory_csv(path: &Path, t: &Trajectory) -> Result<()> {
 
 /// Writes a TUM text trajectory (identity orientation; times required), atomically.
 pub fn write_tum(path: &Path, t: &Trajectory) -> Result<()> {
-    let times = t
-        .time
-        .as_ref()
-        .ok_or_else(|| IoError::content(path, "TUM needs keyframe times"))?;
+    let times = t.time.as_ref().ok_or_else(|| IoError::content(path, "TUM needs keyframe times"))?;
     let mut s = String::from("# timestamp tx ty tz qx qy qz qw\n");
     for (ti, p) in times.iter().zip(&t.xyz) {
         s.push_str(&format!("{ti:.6} {} {} {} 0 0 0 1\n", p[0], p[1], p[2]));
     }
-    atomic::write_atomic(path, |tmp| {
-        std::fs::write(tmp, &s).map_err(|e| IoError::os(tmp, e))
-    })
+    atomic::write_atomic(path, |tmp| std::fs::write(tmp, &s).map_err(|e| IoError::os(tmp, e)))
 }
 
 #[cfg(test)]
@@ -301,10 +249,7 @@ mod tests {
     #[test]
     fn csv_without_times_writes_empty_time() {
         let dir = tempfile::tempdir().unwrap();
-        let t = Trajectory {
-            time: None,
-            xyz: vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]],
-        };
+        let t = Trajectory { time: None, xyz: vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]] };
         let csv = dir.path().join("t.csv");
         write_trajectory_csv(&csv, &t).unwrap();
         let text = std::fs::read_to_string(&csv).unwrap();
@@ -318,10 +263,7 @@ mod tests {
         let p = dir.path().join("t.csv");
         std::fs::write(&p, "time,x,y,z\n1,0,0,0\n2,1,zz,0\n").unwrap();
         let e = read_trajectory(&p).unwrap_err().to_string();
-        assert!(
-            e.contains("t.csv") && e.contains("line 3") && e.contains("zz"),
-            "{e}"
-        );
+        assert!(e.contains("t.csv") && e.contains("line 3") && e.contains("zz"), "{e}");
         std::fs::write(&p, "time,x,y,z\n1,0,0,0\n1,1,0,0\n").unwrap();
         let e = read_trajectory(&p).unwrap_err().to_string();
         assert!(e.contains("repeats"), "{e}");

@@ -16,9 +16,8 @@ pub struct DomImage {
 }
 
 fn hash(ix: i64, iy: i64, seed: u64) -> f64 {
-    let mut h = (ix as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
-        ^ (iy as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F)
-        ^ seed;
+    let mut h =
+        (ix as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ (iy as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F) ^ seed;
     h ^= h >> 33;
     h = h.wrapping_mul(0xFF51_AFD7_ED55_8CCD);
     h ^= h >> 33;
@@ -62,11 +61,8 @@ pub fn render(g: &Gully, pixel_m: f64, margin_m: f64, seed: u64) -> DomImage {
                 .collect()
         })
         .collect();
-    let mut bands = [
-        Vec::with_capacity(width * height),
-        Vec::with_capacity(width * height),
-        Vec::with_capacity(width * height),
-    ];
+    let mut bands =
+        [Vec::with_capacity(width * height), Vec::with_capacity(width * height), Vec::with_capacity(width * height)];
     for row in rows {
         for px in row {
             for k in 0..3 {
@@ -74,20 +70,14 @@ pub fn render(g: &Gully, pixel_m: f64, margin_m: f64, seed: u64) -> DomImage {
             }
         }
     }
-    DomImage {
-        width,
-        height,
-        geotransform: [west, pixel_m, 0.0, north, 0.0, -pixel_m],
-        bands,
-    }
+    DomImage { width, height, geotransform: [west, pixel_m, 0.0, north, 0.0, -pixel_m], bands }
 }
 
 fn pixel(g: &Gully, x: f64, y: f64, seed: u64) -> [u8; 3] {
     let tex = value_noise(x, y, 6.0, seed) - 0.5 + 0.5 * (value_noise(x, y, 1.5, seed ^ 7) - 0.5);
     let (s, n) = g.locate(x, y);
-    let shade = |c: [f64; 3], k: f64| -> [u8; 3] {
-        [0, 1, 2].map(|i| (c[i] * (1.0 + k * tex)).clamp(0.0, 255.0) as u8)
-    };
+    let shade =
+        |c: [f64; 3], k: f64| -> [u8; 3] { [0, 1, 2].map(|i| (c[i] * (1.0 + k * tex)).clamp(0.0, 255.0) as u8) };
     let vegetation = shade([62.0, 98.0, 48.0], 0.6);
     if s < 0.0 || s > g.length() {
         return vegetation;
@@ -103,11 +93,7 @@ fn pixel(g: &Gully, x: f64, y: f64, seed: u64) -> [u8; 3] {
             return shade([95.0, 92.0, 90.0], 0.3);
         }
         let deposit = g.deposit_thickness(x, y, s, true, Epoch::From) > 0.05;
-        let base = if deposit {
-            [205.0, 200.0, 192.0]
-        } else {
-            [188.0, 184.0, 176.0]
-        };
+        let base = if deposit { [205.0, 200.0, 192.0] } else { [188.0, 184.0, 176.0] };
         shade(base, 0.25)
     } else if a <= reach {
         shade([112.0, 104.0, 96.0], 0.35)

@@ -30,22 +30,13 @@ impl Smooth {
         Smooth {
             terms: wavelengths
                 .iter()
-                .map(|&l| {
-                    (
-                        l * rng.random_range(0.8..1.25),
-                        rng.random_range(0.0..2.0 * PI),
-                        1.0 / total,
-                    )
-                })
+                .map(|&l| (l * rng.random_range(0.8..1.25), rng.random_range(0.0..2.0 * PI), 1.0 / total))
                 .collect(),
         }
     }
 
     fn at(&self, s: f64) -> f64 {
-        self.terms
-            .iter()
-            .map(|(l, p, w)| w * (2.0 * PI * s / l + p).sin())
-            .sum()
+        self.terms.iter().map(|(l, p, w)| w * (2.0 * PI * s / l + p).sin()).sum()
     }
 }
 
@@ -85,55 +76,32 @@ pub struct Boulder {
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum Shape {
-    /// A prism lying against a wall: triangular section of height `height_m` at the
-    /// wall face tapering to 0 at `width_m` from it, `length_m` along `axis_rad`;
-    /// `face_xy` is the middle of the tall face's foot, `out_rad` the direction from
-    /// the face into the channel.
-    Prism {
-        face_xy: [f64; 2],
-        axis_rad: f64,
-        out_rad: f64,
-        length_m: f64,
-        width_m: f64,
-        height_m: f64,
-    },
+    /// A talus prism lying against a wall, `length_m` along `axis_rad`. Its section is
+    /// a triangle in plan distance `b` from `back_xy` (a point on the wall, in the
+    /// direction `out_rad` into the channel): thickness rises from 0 at the wall
+    /// (`b = 0`) to `height_m` at the wall foot (`b = inner_m`, where the wall is
+    /// `height_m` high, so the top is level) and falls to 0 `width_m` into the bed.
+    Prism { back_xy: [f64; 2], axis_rad: f64, out_rad: f64, length_m: f64, inner_m: f64, width_m: f64, height_m: f64 },
     /// A lying pyramid on a `a_m × b_m` rectangle (side `a` along `axis_rad`).
-    Pyramid {
-        centre_xy: [f64; 2],
-        axis_rad: f64,
-        a_m: f64,
-        b_m: f64,
-        height_m: f64,
-    },
+    Pyramid { centre_xy: [f64; 2], axis_rad: f64, a_m: f64, b_m: f64, height_m: f64 },
 }
 
 impl Shape {
     pub fn thickness(&self, x: f64, y: f64) -> f64 {
         match *self {
-            Shape::Prism {
-                face_xy,
-                axis_rad,
-                out_rad,
-                length_m,
-                width_m,
-                height_m,
-            } => {
-                let (dx, dy) = (x - face_xy[0], y - face_xy[1]);
+            Shape::Prism { back_xy, axis_rad, out_rad, length_m, inner_m, width_m, height_m } => {
+                let (dx, dy) = (x - back_xy[0], y - back_xy[1]);
                 let a = dx * axis_rad.cos() + dy * axis_rad.sin();
                 let b = dx * out_rad.cos() + dy * out_rad.sin();
-                if a.abs() > length_m / 2.0 || !(0.0..=width_m).contains(&b) {
+                if a.abs() > length_m / 2.0 || !(0.0..=inner_m + width_m).contains(&b) {
                     0.0
+                } else if b < inner_m {
+                    height_m * b / inner_m
                 } else {
-                    height_m * (1.0 - b / width_m)
+                    height_m * (1.0 - (b - inner_m) / width_m)
                 }
             }
-            Shape::Pyramid {
-                centre_xy,
-                axis_rad,
-                a_m,
-                b_m,
-                height_m,
-            } => {
+            Shape::Pyramid { centre_xy, axis_rad, a_m, b_m, height_m } => {
                 let (dx, dy) = (x - centre_xy[0], y - centre_xy[1]);
                 let a = dx * axis_rad.cos() + dy * axis_rad.sin();
                 let b = -dx * axis_rad.sin() + dy * axis_rad.cos();
@@ -146,30 +114,21 @@ impl Shape {
     /// Exact volume (m³).
     pub fn volume(&self) -> f64 {
         match *self {
-            Shape::Prism {
-                length_m,
-                width_m,
-                height_m,
-                ..
-            } => 0.5 * width_m * height_m * length_m,
-            Shape::Pyramid {
-                a_m, b_m, height_m, ..
-            } => a_m * b_m * height_m / 3.0,
+            Shape::Prism { length_m, inner_m, width_m, height_m, .. } => {
+                0.5 * (inner_m + width_m) * height_m * length_m
+            }
+            Shape::Pyramid { a_m, b_m, height_m, .. } => a_m * b_m * height_m / 3.0,
         }
     }
 
     /// Exact horizontal centroid of the body.
     pub fn centroid_xy(&self) -> [f64; 2] {
         match *self {
-            Shape::Prism {
-                face_xy,
-                out_rad,
-                width_m,
-                ..
-            } => [
-                face_xy[0] + width_m / 3.0 * out_rad.cos(),
-                face_xy[1] + width_m / 3.0 * out_rad.sin(),
-            ],
+            Shape::Prism { back_xy, out_rad, inner_m, width_m, .. } => {
+                // centroid of the triangle (0, inner, inner + width) in b
+                let b = (2.0 * inner_m + width_m) / 3.0;
+                [back_xy[0] + b * out_rad.cos(), back_xy[1] + b * out_rad.sin()]
+            }
             Shape::Pyramid { centre_xy, .. } => centre_xy,
         }
     }
@@ -177,18 +136,10 @@ impl Shape {
     /// A bounding box `[xmin, ymin, xmax, ymax]` of the footprint.
     pub fn bbox(&self) -> [f64; 4] {
         let r = match *self {
-            Shape::Prism {
-                face_xy,
-                length_m,
-                width_m,
-                ..
-            } => (face_xy, 0.5 * length_m.hypot(2.0 * width_m)),
-            Shape::Pyramid {
-                centre_xy,
-                a_m,
-                b_m,
-                ..
-            } => (centre_xy, 0.5 * a_m.hypot(b_m)),
+            Shape::Prism { back_xy, length_m, inner_m, width_m, .. } => {
+                (back_xy, 0.5 * length_m.hypot(2.0 * (inner_m + width_m)))
+            }
+            Shape::Pyramid { centre_xy, a_m, b_m, .. } => (centre_xy, 0.5 * a_m.hypot(b_m)),
         };
         [r.0[0] - r.1, r.0[1] - r.1, r.0[0] + r.1, r.0[1] + r.1]
     }
@@ -297,20 +248,11 @@ pub struct Gully {
 impl Gully {
     /// Builds the gully; every random choice comes from `spec.seed`.
     pub fn new(spec: GullySpec) -> Gully {
-        let mut rng = ChaCha8Rng::seed_from_u64(spec.seed ^ 0x6775_6c6c_79);
-        let heading = Smooth::new(&mut rng, &[320.0, 170.0, 90.0]);
-        let half_width = [
-            Smooth::new(&mut rng, &[260.0, 110.0, 45.0]),
-            Smooth::new(&mut rng, &[230.0, 95.0, 50.0]),
-        ];
-        let wall_height = [
-            Smooth::new(&mut rng, &[300.0, 130.0]),
-            Smooth::new(&mut rng, &[280.0, 120.0]),
-        ];
-        let wall_angle = [
-            Smooth::new(&mut rng, &[210.0, 70.0]),
-            Smooth::new(&mut rng, &[190.0, 80.0]),
-        ];
+        let mut rng = ChaCha8Rng::seed_from_u64(spec.seed ^ 0x0067_756c_6c79);
+        let heading = Smooth::new(&mut rng, &[700.0, 330.0, 160.0]);
+        let half_width = [Smooth::new(&mut rng, &[260.0, 110.0, 45.0]), Smooth::new(&mut rng, &[230.0, 95.0, 50.0])];
+        let wall_height = [Smooth::new(&mut rng, &[300.0, 130.0]), Smooth::new(&mut rng, &[280.0, 120.0])];
+        let wall_angle = [Smooth::new(&mut rng, &[210.0, 70.0]), Smooth::new(&mut rng, &[190.0, 80.0])];
         let bed_wave = Smooth::new(&mut rng, &[150.0, 60.0, 25.0]);
         let n = (spec.length_m / DS).ceil() as usize + 1;
         let h0 = spec.heading_deg.to_radians();
@@ -319,11 +261,11 @@ impl Gully {
         let mut p = [spec.origin[0], spec.origin[1]];
         for i in 0..n {
             let s = i as f64 * DS;
-            let th = h0 + 0.65 * heading.at(s) - 0.65 * heading.at(0.0);
+            let th = h0 + 0.9 * (heading.at(s) - heading.at(0.0));
             xy.push(p);
             tangent.push([th.cos(), th.sin()]);
             // midpoint rule for the next point
-            let thm = h0 + 0.65 * heading.at(s + DS / 2.0) - 0.65 * heading.at(0.0);
+            let thm = h0 + 0.9 * (heading.at(s + DS / 2.0) - heading.at(0.0));
             p = [p[0] + DS * thm.cos(), p[1] + DS * thm.sin()];
         }
         let tree = ImmutableKdTree::new_from_slice(&xy).expect("a centreline has points");
@@ -340,12 +282,7 @@ impl Gully {
             boulders: Vec::new(),
             pools: Vec::new(),
             deposits: Vec::new(),
-            aggradation: Aggradation {
-                s0: 0.0,
-                s1: 0.0,
-                thickness_m: 0.0,
-                ramp_m: 1.0,
-            },
+            aggradation: Aggradation { s0: 0.0, s1: 0.0, thickness_m: 0.0, ramp_m: 1.0 },
             tree,
         };
         g.place_features(&mut rng);
@@ -358,20 +295,8 @@ impl Gully {
         let l = self.spec.length_m;
         let at = |f: f64| f * l;
         self.undercuts = vec![
-            Undercut {
-                side: 1.0,
-                s0: at(0.30),
-                s1: at(0.30) + 45.0,
-                depth_m: 3.0,
-                height_m: 2.5,
-            },
-            Undercut {
-                side: -1.0,
-                s0: at(0.72),
-                s1: at(0.72) + 35.0,
-                depth_m: 2.5,
-                height_m: 2.0,
-            },
+            Undercut { side: 1.0, s0: at(0.30), s1: at(0.30) + 45.0, depth_m: 3.0, height_m: 2.5 },
+            Undercut { side: -1.0, s0: at(0.72), s1: at(0.72) + 35.0, depth_m: 2.5, height_m: 2.0 },
         ];
         self.pools = vec![(at(0.22), at(0.22) + 12.0), (at(0.66), at(0.66) + 15.0)];
         for _ in 0..((l / 25.0) as usize) {
@@ -388,14 +313,15 @@ impl Gully {
         // deposits: (name, station, side, change)
         let prism = |g: &Gully, s: f64, side: f64, len: f64, width: f64, h: f64| {
             let w = g.half_width_at(s, side);
+            let inner = h / g.wall_angle_at(s, side).tan();
             let t = g.tangent_at(s);
-            let face = g.world_xy(s, side * w);
             let axis = t[1].atan2(t[0]);
             Shape::Prism {
-                face_xy: face,
+                back_xy: g.world_xy(s, side * (w + inner)),
                 axis_rad: axis,
                 out_rad: axis - side * PI / 2.0,
                 length_m: len,
+                inner_m: inner,
                 width_m: width,
                 height_m: h,
             }
@@ -418,9 +344,7 @@ impl Gully {
         let s_e = at(0.40);
         let eroded = prism(self, s_e, -1.0, 24.0, 6.0, 5.0); // 360 m³
         let s_n = at(0.50);
-        let wn = self
-            .half_width_at(s_n, 1.0)
-            .min(self.half_width_at(s_n, -1.0));
+        let wn = self.half_width_at(s_n, 1.0).min(self.half_width_at(s_n, -1.0));
         let tn = self.tangent_at(s_n);
         let new = Shape::Pyramid {
             centre_xy: self.world_xy(s_n, 0.0),
@@ -434,38 +358,13 @@ impl Gully {
         let s_k = at(0.07);
         let unchanged_low = prism(self, s_k, -1.0, 16.0, 5.0, 3.0); // 120 m³, in both
         self.deposits = vec![
-            Deposit {
-                name: "collapse".into(),
-                from: Some(collapsed_from),
-                to: Some(collapsed_to),
-            },
-            Deposit {
-                name: "eroded".into(),
-                from: Some(eroded),
-                to: Some(eroded.scaled(0.55)),
-            },
-            Deposit {
-                name: "new".into(),
-                from: None,
-                to: Some(new),
-            },
-            Deposit {
-                name: "stable_low".into(),
-                from: Some(unchanged_low),
-                to: Some(unchanged_low),
-            },
-            Deposit {
-                name: "stable_high".into(),
-                from: Some(unchanged),
-                to: Some(unchanged),
-            },
+            Deposit { name: "collapse".into(), from: Some(collapsed_from), to: Some(collapsed_to) },
+            Deposit { name: "eroded".into(), from: Some(eroded), to: Some(eroded.scaled(0.55)) },
+            Deposit { name: "new".into(), from: None, to: Some(new) },
+            Deposit { name: "stable_low".into(), from: Some(unchanged_low), to: Some(unchanged_low) },
+            Deposit { name: "stable_high".into(), from: Some(unchanged), to: Some(unchanged) },
         ];
-        self.aggradation = Aggradation {
-            s0: at(0.17),
-            s1: at(0.17) + 40.0,
-            thickness_m: 0.6,
-            ramp_m: 5.0,
-        };
+        self.aggradation = Aggradation { s0: at(0.17), s1: at(0.17) + 40.0, thickness_m: 0.6, ramp_m: 5.0 };
     }
 
     fn index_at(&self, s: f64) -> (usize, f64) {
@@ -499,11 +398,7 @@ impl Gully {
 
     /// Channel coordinates (s, n) of a world point.
     pub fn locate(&self, x: f64, y: f64) -> (f64, f64) {
-        let nn = self
-            .tree
-            .query(&[x, y])
-            .nearest_one::<SquaredEuclidean<f64>>()
-            .execute();
+        let nn = self.tree.query(&[x, y]).nearest_one::<SquaredEuclidean<f64>>().execute();
         let i = nn.item as usize;
         let (c, t) = (self.xy[i], self.tangent[i]);
         let (dx, dy) = (x - c[0], y - c[1]);
@@ -570,29 +465,11 @@ impl Gully {
         let hill = [top[0] + 25.0, h + 25.0 * 0.35];
         if u > hu * cot {
             (
-                vec![
-                    [0.0, 0.0],
-                    [w, 0.0],
-                    [w + u, 0.0],
-                    [w + u, hu],
-                    [w + hu * cot, hu],
-                    top,
-                    hill,
-                ],
-                vec![
-                    Part::Bed,
-                    Part::NotchFloor,
-                    Part::NotchWall,
-                    Part::NotchRoof,
-                    Part::Wall,
-                    Part::Hillslope,
-                ],
+                vec![[0.0, 0.0], [w, 0.0], [w + u, 0.0], [w + u, hu], [w + hu * cot, hu], top, hill],
+                vec![Part::Bed, Part::NotchFloor, Part::NotchWall, Part::NotchRoof, Part::Wall, Part::Hillslope],
             )
         } else {
-            (
-                vec![[0.0, 0.0], [w, 0.0], top, hill],
-                vec![Part::Bed, Part::Wall, Part::Hillslope],
-            )
+            (vec![[0.0, 0.0], [w, 0.0], top, hill], vec![Part::Bed, Part::Wall, Part::Hillslope])
         }
     }
 
@@ -640,15 +517,7 @@ impl Gully {
 
     /// The surface point of profile position (s, side, |n|, z above bed) with its
     /// additions (boulders and deposits on upward-facing parts).
-    pub fn surface_point(
-        &self,
-        s: f64,
-        side: f64,
-        n_abs: f64,
-        z_rel: f64,
-        part: Part,
-        epoch: Epoch,
-    ) -> [f64; 3] {
+    pub fn surface_point(&self, s: f64, side: f64, n_abs: f64, z_rel: f64, part: Part, epoch: Epoch) -> [f64; 3] {
         let [x, y] = self.world_xy(s, side * n_abs);
         let mut z = self.bed_z(s) + z_rel;
         if matches!(part, Part::Bed | Part::NotchFloor | Part::Wall) {
@@ -677,11 +546,7 @@ impl Gully {
             if q[0] == p[0] {
                 continue;
             }
-            let (lo, hi) = if p[0] < q[0] {
-                (p[0], q[0])
-            } else {
-                (q[0], p[0])
-            };
+            let (lo, hi) = if p[0] < q[0] { (p[0], q[0]) } else { (q[0], p[0]) };
             if a >= lo && a <= hi && *part != Part::NotchRoof {
                 let z_rel = p[1] + (a - p[0]) / (q[0] - p[0]) * (q[1] - p[1]);
                 return Some(self.surface_point(s, side, a, z_rel, *part, epoch)[2]);
@@ -736,30 +601,22 @@ mod tests {
         for &(s, n) in &[(10.0, 0.0), (300.0, 7.5), (612.3, -11.0), (1000.0, 30.0)] {
             let [x, y] = g.world_xy(s, n);
             let (s2, n2) = g.locate(x, y);
-            assert!(
-                (s - s2).abs() < 0.01 && (n - n2).abs() < 0.01,
-                "({s},{n}) -> ({s2},{n2})"
-            );
+            assert!((s - s2).abs() < 0.01 && (n - n2).abs() < 0.01, "({s},{n}) -> ({s2},{n2})");
         }
     }
 
     #[test]
     fn shapes_have_their_volumes() {
         let p = Shape::Prism {
-            face_xy: [0.0, 0.0],
+            back_xy: [0.0, 0.0],
+            inner_m: 2.0,
             axis_rad: 0.3,
             out_rad: 0.3 - PI / 2.0,
             length_m: 30.0,
             width_m: 7.0,
             height_m: 6.0,
         };
-        let q = Shape::Pyramid {
-            centre_xy: [5.0, 5.0],
-            axis_rad: 1.1,
-            a_m: 26.0,
-            b_m: 10.0,
-            height_m: 2.0,
-        };
+        let q = Shape::Pyramid { centre_xy: [5.0, 5.0], axis_rad: 1.1, a_m: 26.0, b_m: 10.0, height_m: 2.0 };
         for sh in [p, q] {
             let b = sh.bbox();
             let h = 0.02;
@@ -776,11 +633,7 @@ mod tests {
                 }
                 x += h;
             }
-            assert!(
-                (v - sh.volume()).abs() / sh.volume() < 0.005,
-                "{v} vs {}",
-                sh.volume()
-            );
+            assert!((v - sh.volume()).abs() / sh.volume() < 0.005, "{v} vs {}", sh.volume());
             assert!((cx / v - sh.centroid_xy()[0]).abs() < 0.05);
         }
     }

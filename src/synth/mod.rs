@@ -97,23 +97,13 @@ impl Default for SynthOptions {
                     date: "2023-02-10".into(),
                     survey: SurveySpec::first(),
                     // the paper's raw SLAM: 16.8 % horizontal and ~3× vertical over-estimate
-                    drift: Drift {
-                        f_h: 0.856,
-                        f_e: 0.33,
-                        yaw_deg: 63.0,
-                        heading_drift_deg: 1.0,
-                    },
+                    drift: Drift { f_h: 0.856, f_e: 0.33, yaw_deg: 63.0, heading_drift_deg: 1.0 },
                 },
                 EpochOptions {
                     id: "2023-11".into(),
                     date: "2023-11-08".into(),
                     survey: SurveySpec::second(),
-                    drift: Drift {
-                        f_h: 1.09,
-                        f_e: 0.45,
-                        yaw_deg: -41.0,
-                        heading_drift_deg: -0.8,
-                    },
+                    drift: Drift { f_h: 1.09, f_e: 0.45, yaw_deg: -41.0, heading_drift_deg: -0.8 },
                 },
             ],
             map_format: MapFormat::Laz,
@@ -122,7 +112,7 @@ impl Default for SynthOptions {
             end_point: EndPointMode::Xy,
             dom_pixel_m: 1.0,
             barometer_noise_pa: 5.0,
-            weather_drift_pa_per_h: 15.0,
+            weather_drift_pa_per_h: 3.0,
         }
     }
 }
@@ -131,12 +121,7 @@ impl SynthOptions {
     /// A survey with no drift at all (scale 1, yaw 0): corrections must leave it unchanged.
     pub fn undrifted(mut self) -> Self {
         for e in &mut self.epochs {
-            e.drift = Drift {
-                f_h: 1.0,
-                f_e: 1.0,
-                yaw_deg: 0.0,
-                heading_drift_deg: 0.0,
-            };
+            e.drift = Drift { f_h: 1.0, f_e: 1.0, yaw_deg: 0.0, heading_drift_deg: 0.0 };
         }
         self
     }
@@ -244,11 +229,7 @@ impl Chainage {
             let (a, b) = (self.xy[i], self.xy[i + 1]);
             let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
             let l2 = dx * dx + dy * dy;
-            let t = if l2 > 0.0 {
-                (((x - a[0]) * dx + (y - a[1]) * dy) / l2).clamp(0.0, 1.0)
-            } else {
-                0.0
-            };
+            let t = if l2 > 0.0 { (((x - a[0]) * dx + (y - a[1]) * dy) / l2).clamp(0.0, 1.0) } else { 0.0 };
             let d = (x - a[0] - t * dx).powi(2) + (y - a[1] - t * dy).powi(2);
             if d < best.0 {
                 best = (d, self.cum[i] + t * l2.sqrt());
@@ -268,23 +249,14 @@ pub fn integrate_box(b: [f64; 4], h: f64, f: impl Fn(f64, f64) -> f64 + Sync) ->
         .into_par_iter()
         .map(|i| {
             let x = b[0] + (i as f64 + 0.5) * h;
-            (0..ny)
-                .map(|j| f(x, b[1] + (j as f64 + 0.5) * h))
-                .sum::<f64>()
-                * h
-                * h
+            (0..ny).map(|j| f(x, b[1] + (j as f64 + 0.5) * h)).sum::<f64>() * h * h
         })
         .collect();
     rows.iter().sum()
 }
 
 fn union(a: [f64; 4], b: [f64; 4]) -> [f64; 4] {
-    [
-        a[0].min(b[0]),
-        a[1].min(b[1]),
-        a[2].max(b[2]),
-        a[3].max(b[3]),
-    ]
+    [a[0].min(b[0]), a[1].min(b[1]), a[2].max(b[2]), a[3].max(b[3])]
 }
 
 /// Centroid of a deposit body: exact in xy, z by integration over its footprint.
@@ -304,19 +276,11 @@ fn centroid(g: &Gully, shape: &Shape, epoch: Epoch) -> [f64; 3] {
 }
 
 /// The true comparison of the pair.
-pub fn comparison_truth(
-    g: &Gully,
-    from: &Survey,
-    to: &Survey,
-    ids: (&str, &str),
-) -> ComparisonTruth {
+pub fn comparison_truth(g: &Gully, from: &Survey, to: &Survey, ids: (&str, &str)) -> ComparisonTruth {
     let ch = Chainage::new(&from.smooth_path);
     let last = to.smooth_path.last().unwrap();
     let first = to.smooth_path[0];
-    let range = [
-        ch.station_of(first[0], first[1]),
-        ch.station_of(last[0], last[1]),
-    ];
+    let range = [ch.station_of(first[0], first[1]), ch.station_of(last[0], last[1])];
     let mut deposits = Vec::new();
     let mut outside = Vec::new();
     let (mut erosion, mut deposition) = (0.0, 0.0);
@@ -348,19 +312,16 @@ pub fn comparison_truth(
                 (Some(a), None) | (None, Some(a)) => a.bbox(),
                 (None, None) => continue,
             };
-            let diff = |x: f64, y: f64| {
-                d.to.map_or(0.0, |s| s.thickness(x, y)) - d.from.map_or(0.0, |s| s.thickness(x, y))
-            };
+            let diff =
+                |x: f64, y: f64| d.to.map_or(0.0, |s| s.thickness(x, y)) - d.from.map_or(0.0, |s| s.thickness(x, y));
             deposition += integrate_box(bbox, 0.02, |x, y| diff(x, y).max(0.0));
             erosion += integrate_box(bbox, 0.02, |x, y| (-diff(x, y)).max(0.0));
         }
     }
     // the aggradation reach: thickness over the bed, (1 − κn) area element
     let a = g.aggradation;
-    let agg_station = [
-        ch.station_of(g.centre(a.s0)[0], g.centre(a.s0)[1]),
-        ch.station_of(g.centre(a.s1)[0], g.centre(a.s1)[1]),
-    ];
+    let agg_station =
+        [ch.station_of(g.centre(a.s0)[0], g.centre(a.s0)[1]), ch.station_of(g.centre(a.s1)[0], g.centre(a.s1)[1])];
     let ds = 0.01;
     let mut s = a.s0 + ds / 2.0;
     while s < a.s1 {
@@ -372,10 +333,8 @@ pub fn comparison_truth(
         s += ds;
     }
     let u = g.undercuts.iter().find(|u| u.side > 0.0).unwrap();
-    let bank = [
-        ch.station_of(g.centre(u.s0)[0], g.centre(u.s0)[1]),
-        ch.station_of(g.centre(u.s1)[0], g.centre(u.s1)[1]),
-    ];
+    let bank =
+        [ch.station_of(g.centre(u.s0)[0], g.centre(u.s0)[1]), ch.station_of(g.centre(u.s1)[0], g.centre(u.s1)[1])];
     ComparisonTruth {
         from: ids.0.into(),
         to: ids.1.into(),
@@ -393,10 +352,7 @@ pub fn comparison_truth(
 }
 
 fn rel(root: &Path, p: &Path) -> String {
-    p.strip_prefix(root)
-        .unwrap_or(p)
-        .to_string_lossy()
-        .replace('\\', "/")
+    p.strip_prefix(root).unwrap_or(p).to_string_lossy().replace('\\', "/")
 }
 
 fn write_trajectory(path: &Path, t: &Trajectory, format: TrajectoryFormat) -> Result<()> {
@@ -408,31 +364,19 @@ fn write_trajectory(path: &Path, t: &Trajectory, format: TrajectoryFormat) -> Re
         TrajectoryFormat::Trajectory => write_pcd(
             path,
             &Pcd::from_columns(
-                vec![
-                    ("x".into(), axis(0)),
-                    ("y".into(), axis(1)),
-                    ("z".into(), axis(2)),
-                    ("intensity".into(), index),
-                ],
+                vec![("x".into(), axis(0)), ("y".into(), axis(1)), ("z".into(), axis(2)), ("intensity".into(), index)],
                 PcdEncoding::Binary,
             ),
         ),
         TrajectoryFormat::Transformations => {
             let yaw: Vec<f32> = (0..t.len())
                 .map(|i| {
-                    let (a, b) = if i + 1 < t.len() {
-                        (i, i + 1)
-                    } else {
-                        (i.saturating_sub(1), i)
-                    };
+                    let (a, b) = if i + 1 < t.len() { (i, i + 1) } else { (i.saturating_sub(1), i) };
                     (t.xyz[b][1] - t.xyz[a][1]).atan2(t.xyz[b][0] - t.xyz[a][0]) as f32
                 })
                 .collect();
             let zeros = || PcdValues::F4(vec![0.0; t.len()]);
-            let time = t
-                .time
-                .clone()
-                .ok_or_else(|| IoError::content(path, "transformations.pcd needs times"))?;
+            let time = t.time.clone().ok_or_else(|| IoError::content(path, "transformations.pcd needs times"))?;
             write_pcd(
                 path,
                 &Pcd::from_columns(
@@ -472,19 +416,12 @@ pub struct Generated {
 }
 
 fn fmt_point(v: &[f64]) -> String {
-    format!(
-        "[{}]",
-        v.iter()
-            .map(|x| format!("{x:.3}"))
-            .collect::<Vec<_>>()
-            .join(", ")
-    )
+    format!("[{}]", v.iter().map(|x| format!("{x:.3}")).collect::<Vec<_>>().join(", "))
 }
 
 /// Generates a synthetic survey pair under `out` and returns it.
 pub fn generate(out: &Path, opts: &SynthOptions, progress: &dyn Fn(&str)) -> Result<Generated> {
-    let crs = crs_wkt(&opts.crs)
-        .map_err(|e| IoError::content(Path::new(&opts.crs), format!("not a CRS: {e}")))?;
+    let crs = crs_wkt(&opts.crs).map_err(|e| IoError::content(Path::new(&opts.crs), format!("not a CRS: {e}")))?;
     let mut gspec = opts.gully.clone();
     gspec.seed = opts.seed;
     let g = Gully::new(gspec);
@@ -492,27 +429,14 @@ pub fn generate(out: &Path, opts: &SynthOptions, progress: &dyn Fn(&str)) -> Res
     let walk = |i: usize, epoch: Epoch| {
         let e = &opts.epochs[i];
         let seed = opts.seed.wrapping_mul(31).wrapping_add(i as u64 + 1);
-        survey::walk(
-            &g,
-            epoch,
-            &e.survey,
-            &e.drift,
-            seed,
-            opts.barometer_noise_pa,
-            opts.weather_drift_pa_per_h,
-        )
+        survey::walk(&g, epoch, &e.survey, &e.drift, seed, opts.barometer_noise_pa, opts.weather_drift_pa_per_h)
     };
     let surveys = [walk(0, Epoch::From), walk(1, Epoch::To)];
 
     progress("rendering the orthophoto");
     let dom = dom::render(&g, opts.dom_pixel_m, 150.0, opts.seed);
     let dom_path = out.join("dom/orthophoto.tif");
-    write_geotiff_u8(
-        &dom_path,
-        (dom.width, dom.height, dom.geotransform),
-        &dom.bands,
-        &crs,
-    )?;
+    write_geotiff_u8(&dom_path, (dom.width, dom.height, dom.geotransform), &dom.bands, &crs)?;
 
     let mut epoch_truth = std::collections::BTreeMap::new();
     let mut cat = format!(
@@ -531,10 +455,7 @@ pub fn generate(out: &Path, opts: &SynthOptions, progress: &dyn Fn(&str)) -> Res
             }
             MapFormat::Pcd => {
                 let p = dir.join("GlobalMap.pcd");
-                write_pcd(
-                    &p,
-                    &Pcd::from_cloud(&without_extras(&s.map), PcdEncoding::Binary, false),
-                )?;
+                write_pcd(&p, &Pcd::from_cloud(&without_extras(&s.map), PcdEncoding::Binary, false))?;
                 p
             }
         };
@@ -565,11 +486,7 @@ pub fn generate(out: &Path, opts: &SynthOptions, progress: &dyn Fn(&str)) -> Res
         if let Some(b) = &baro_path {
             cat.push_str(&format!("barometer  = \"{}\"\n", rel(out, b)));
         }
-        cat.push_str(&format!(
-            "dom        = \"{}\"\nstart      = {}\n",
-            rel(out, &dom_path),
-            fmt_point(&start)
-        ));
+        cat.push_str(&format!("dom        = \"{}\"\nstart      = {}\n", rel(out, &dom_path), fmt_point(&start)));
         match opts.end_point {
             EndPointMode::None => {}
             EndPointMode::Xy => cat.push_str(&format!("end        = {}\n", fmt_point(&end[..2]))),
@@ -595,10 +512,7 @@ pub fn generate(out: &Path, opts: &SynthOptions, progress: &dyn Fn(&str)) -> Res
         );
     }
     let ids = (opts.epochs[0].id.as_str(), opts.epochs[1].id.as_str());
-    cat.push_str(&format!(
-        "\n[[comparison]]\nfrom = \"{}\"\nto   = \"{}\"\n",
-        ids.0, ids.1
-    ));
+    cat.push_str(&format!("\n[[comparison]]\nfrom = \"{}\"\nto   = \"{}\"\n", ids.0, ids.1));
     progress("computing the true change");
     let cmp = comparison_truth(&g, &surveys[0], &surveys[1], ids);
     let mut typical: Vec<f64> = cmp.deposits.iter().map(|d| d.station_m).collect();
@@ -608,37 +522,20 @@ pub fn generate(out: &Path, opts: &SynthOptions, progress: &dyn Fn(&str)) -> Res
         options: opts.clone(),
         crs: opts.crs.clone(),
         epochs: epoch_truth,
-        comparisons: [(format!("{}__{}", ids.0, ids.1), cmp)]
-            .into_iter()
-            .collect(),
+        comparisons: [(format!("{}__{}", ids.0, ids.1), cmp)].into_iter().collect(),
         dom: rel(out, &dom_path),
         typical_stations_m: typical,
     };
     let json = serde_json::to_string_pretty(&truth).expect("truth serialises");
-    atomic::write_atomic(&out.join("truth.json"), |tmp| {
-        std::fs::write(tmp, &json).map_err(|e| IoError::os(tmp, e))
-    })?;
+    atomic::write_atomic(&out.join("truth.json"), |tmp| std::fs::write(tmp, &json).map_err(|e| IoError::os(tmp, e)))?;
     let catalogue = out.join("catalogue.toml");
-    atomic::write_atomic(&catalogue, |tmp| {
-        std::fs::write(tmp, &cat).map_err(|e| IoError::os(tmp, e))
-    })?;
-    Ok(Generated {
-        gully: g,
-        surveys,
-        truth,
-        catalogue,
-        dom,
-    })
+    atomic::write_atomic(&catalogue, |tmp| std::fs::write(tmp, &cat).map_err(|e| IoError::os(tmp, e)))?;
+    Ok(Generated { gully: g, surveys, truth, catalogue, dom })
 }
 
 /// The cloud without the columns PCD maps have no field for (LIO-SAM's maps are x y z intensity).
 fn without_extras(c: &PointCloud) -> PointCloud {
-    PointCloud {
-        keyframe: None,
-        unit: None,
-        scalars: Default::default(),
-        ..c.clone()
-    }
+    PointCloud { keyframe: None, unit: None, scalars: Default::default(), ..c.clone() }
 }
 
 /// Reads `truth.json`.

@@ -56,12 +56,7 @@ impl SurveySpec {
     }
 
     pub fn second() -> SurveySpec {
-        SurveySpec {
-            coverage: 0.55,
-            points: 900_000,
-            start_time_s: 1_699_430_400.0,
-            ..SurveySpec::first()
-        }
+        SurveySpec { coverage: 0.55, points: 900_000, start_time_s: 1_699_430_400.0, ..SurveySpec::first() }
     }
 }
 
@@ -82,11 +77,7 @@ pub struct Drift {
 impl Drift {
     /// Keyframe k's rotation from SLAM to world (rad).
     pub fn yaw_at(&self, k: usize, keyframes: usize) -> f64 {
-        let frac = if keyframes > 1 {
-            k as f64 / (keyframes - 1) as f64
-        } else {
-            0.0
-        };
+        let frac = if keyframes > 1 { k as f64 / (keyframes - 1) as f64 } else { 0.0 };
         (self.yaw_deg + self.heading_drift_deg * frac).to_radians()
     }
 
@@ -98,11 +89,7 @@ impl Drift {
         out.push(p);
         for k in 1..slam.len() {
             let a = self.yaw_at(k, slam.len());
-            let (dx, dy, dz) = (
-                slam[k][0] - slam[k - 1][0],
-                slam[k][1] - slam[k - 1][1],
-                slam[k][2] - slam[k - 1][2],
-            );
+            let (dx, dy, dz) = (slam[k][0] - slam[k - 1][0], slam[k][1] - slam[k - 1][1], slam[k][2] - slam[k - 1][2]);
             p = [
                 p[0] + self.f_h * (a.cos() * dx - a.sin() * dy),
                 p[1] + self.f_h * (a.sin() * dx + a.cos() * dy),
@@ -138,8 +125,7 @@ const SENSOR_HEIGHT_M: f64 = 1.4;
 /// The walker's lateral offset from the centreline (m), smooth and sway.
 fn walker_offsets(g: &Gully, s: f64, phase: f64) -> (f64, f64) {
     let w = g.half_width_at(s, 1.0).min(g.half_width_at(s, -1.0));
-    let wander =
-        0.35 * w * (2.0 * PI * s / 140.0 + phase).sin() * (2.0 * PI * s / 57.0 + 1.3 * phase).cos();
+    let wander = 0.35 * w * (2.0 * PI * s / 140.0 + phase).sin() * (2.0 * PI * s / 57.0 + 1.3 * phase).cos();
     let sway = 0.18 * (2.0 * PI * s / 1.7 + phase).sin();
     (wander, sway)
 }
@@ -172,12 +158,7 @@ pub fn walk(
     for k in 0..k_count {
         let s = s_start + k as f64 * spec.keyframe_spacing_m;
         let (wander, sway) = walker_offsets(g, s, phase);
-        let floor = g.bed_z(s)
-            + if epoch == Epoch::To {
-                g.aggradation.at(s)
-            } else {
-                0.0
-            };
+        let floor = g.bed_z(s) + if epoch == Epoch::To { g.aggradation.at(s) } else { 0.0 };
         let bob = 0.04 * (2.0 * PI * s / 0.85 + phase).sin();
         let [x, y] = g.world_xy(s, wander + sway);
         let [xs, ys] = g.world_xy(s, wander);
@@ -191,11 +172,8 @@ pub fn walk(
     let mut t = spec.start_time_s;
     for k in 0..k_count {
         if k > 0 {
-            let d = ((truth[k][0] - truth[k - 1][0]).powi(2)
-                + (truth[k][1] - truth[k - 1][1]).powi(2))
-            .sqrt();
-            let speed =
-                spec.speed_m_s * (1.0 + 0.25 * (2.0 * PI * stations[k] / 90.0 + phase).sin());
+            let d = ((truth[k][0] - truth[k - 1][0]).powi(2) + (truth[k][1] - truth[k - 1][1]).powi(2)).sqrt();
+            let speed = spec.speed_m_s * (1.0 + 0.25 * (2.0 * PI * stations[k] / 90.0 + phase).sin());
             t += d / speed;
         }
         times.push(t);
@@ -207,11 +185,8 @@ pub fn walk(
     slam.push(q);
     for k in 1..k_count {
         let a = drift.yaw_at(k, k_count);
-        let (dx, dy, dz) = (
-            truth[k][0] - truth[k - 1][0],
-            truth[k][1] - truth[k - 1][1],
-            truth[k][2] - truth[k - 1][2],
-        );
+        let (dx, dy, dz) =
+            (truth[k][0] - truth[k - 1][0], truth[k][1] - truth[k - 1][1], truth[k][2] - truth[k - 1][2]);
         q = [
             q[0] + (a.cos() * dx + a.sin() * dy) / drift.f_h,
             q[1] + (-a.sin() * dx + a.cos() * dy) / drift.f_h,
@@ -226,25 +201,17 @@ pub fn walk(
     let chunks: Vec<_> = (0..k_count)
         .into_par_iter()
         .map(|k| {
-            let mut rng = ChaCha8Rng::seed_from_u64(
-                seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ (k as u64 + 1),
-            );
+            let mut rng = ChaCha8Rng::seed_from_u64(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ (k as u64 + 1));
             let jit_t = Normal::new(0.0, spec.jitter_m.max(1e-12)).unwrap();
             let jit_r = Normal::new(0.0, spec.jitter_deg.max(1e-12).to_radians()).unwrap();
-            let jitter = Rotation3::from_euler_angles(
-                jit_r.sample(&mut rng),
-                jit_r.sample(&mut rng),
-                jit_r.sample(&mut rng),
-            );
-            let jitter_t = Vector3::new(
-                jit_t.sample(&mut rng),
-                jit_t.sample(&mut rng),
-                jit_t.sample(&mut rng),
-            );
+            let jitter =
+                Rotation3::from_euler_angles(jit_r.sample(&mut rng), jit_r.sample(&mut rng), jit_r.sample(&mut rng));
+            let jitter_t = Vector3::new(jit_t.sample(&mut rng), jit_t.sample(&mut rng), jit_t.sample(&mut rng));
             let sensor = Vector3::from(truth[k]);
             let half_fov = spec.camera_half_fov_deg.to_radians();
-            let mut out: Vec<([f64; 3], [f64; 3], [u8; 3], bool, u16, f64)> =
-                Vec::with_capacity(per_kf);
+            // (sway error, true point, colour, in the camera's view, intensity, time)
+            type Sample = ([f64; 3], [f64; 3], [u8; 3], bool, u16, f64);
+            let mut out: Vec<Sample> = Vec::with_capacity(per_kf);
             let scale_s = 8.0_f64;
             let atan_r = (spec.max_range_m / scale_s).atan();
             let mut tries = 0;
@@ -296,8 +263,7 @@ pub fn walk(
                 let err = (jitter * measured + jitter_t) - rel;
                 let err = [err.x, err.y, err.z];
                 let colour = g.colour(p, part, s, side, epoch);
-                let bearing =
-                    (rel.y.atan2(rel.x) - headings[k] + 3.0 * PI).rem_euclid(2.0 * PI) - PI;
+                let bearing = (rel.y.atan2(rel.x) - headings[k] + 3.0 * PI).rem_euclid(2.0 * PI) - PI;
                 let elev = (rel.z / rel.xy().norm().max(1e-9)).atan();
                 let seen = bearing.abs() < half_fov && elev.abs() < 21.0f64.to_radians();
                 let intensity = match part {
@@ -305,14 +271,7 @@ pub fn walk(
                     Part::Wall | Part::Hillslope => 75,
                     _ => 60,
                 } + rng.random_range(0..20u16);
-                out.push((
-                    err,
-                    p,
-                    colour,
-                    seen,
-                    intensity,
-                    times[k] + rng.random_range(0.0..0.1),
-                ));
+                out.push((err, p, colour, seen, intensity, times[k] + rng.random_range(0.0..0.1)));
             }
             out
         })
@@ -337,9 +296,7 @@ pub fn walk(
             true_colour.push(c);
             let stored = if seen {
                 let j = |v: u8, r: &mut ChaCha8Rng| {
-                    (v as i32 + r.random_range(-(colour_noise as i32)..=colour_noise as i32))
-                        .clamp(1, 255) as u16
-                        * 257
+                    (v as i32 + r.random_range(-(colour_noise as i32)..=colour_noise as i32)).clamp(1, 255) as u16 * 257
                 };
                 [j(c[0], &mut crng), j(c[1], &mut crng), j(c[2], &mut crng)]
             } else {
@@ -356,23 +313,11 @@ pub fn walk(
     map.time = Some(ptime);
     map.keyframe = Some(keyframe);
 
-    let barometer = barometer_series(
-        &truth,
-        &times,
-        seed,
-        barometer_noise_pa,
-        weather_drift_pa_per_h,
-    );
+    let barometer = barometer_series(&truth, &times, seed, barometer_noise_pa, weather_drift_pa_per_h);
     Survey {
-        truth: Trajectory {
-            time: Some(times.clone()),
-            xyz: truth,
-        },
+        truth: Trajectory { time: Some(times.clone()), xyz: truth },
         smooth_path: smooth,
-        slam: Trajectory {
-            time: Some(times),
-            xyz: slam,
-        },
+        slam: Trajectory { time: Some(times), xyz: slam },
         map,
         true_points,
         true_colour,
@@ -397,24 +342,13 @@ impl<'a> Anchor<'a> {
     fn new(truth: &'a [[f64; 3]], slam: &'a [[f64; 3]], drift: &Drift) -> Self {
         let xy: Vec<[f64; 2]> = truth.iter().map(|p| [p[0], p[1]]).collect();
         let tree = kiddo::ImmutableKdTree::new_from_slice(&xy).expect("a trajectory has keyframes");
-        let yaws = (0..truth.len())
-            .map(|k| drift.yaw_at(k, truth.len()))
-            .collect();
-        Anchor {
-            truth,
-            slam,
-            yaws,
-            tree,
-        }
+        let yaws = (0..truth.len()).map(|k| drift.yaw_at(k, truth.len())).collect();
+        Anchor { truth, slam, yaws, tree }
     }
 
     fn rigid(&self, k: usize, p: [f64; 3], err: [f64; 3]) -> [f64; 3] {
         let a = -self.yaws[k];
-        let r = [
-            p[0] + err[0] - self.truth[k][0],
-            p[1] + err[1] - self.truth[k][1],
-            p[2] + err[2] - self.truth[k][2],
-        ];
+        let r = [p[0] + err[0] - self.truth[k][0], p[1] + err[1] - self.truth[k][1], p[2] + err[2] - self.truth[k][2]];
         [
             self.slam[k][0] + a.cos() * r[0] - a.sin() * r[1],
             self.slam[k][1] + a.sin() * r[0] + a.cos() * r[1],
@@ -424,12 +358,7 @@ impl<'a> Anchor<'a> {
 
     fn to_slam(&self, p: [f64; 3], err: [f64; 3]) -> [f64; 3] {
         let n = self.truth.len();
-        let k = self
-            .tree
-            .query(&[p[0], p[1]])
-            .nearest_one::<kiddo::SquaredEuclidean<f64>>()
-            .execute()
-            .item as usize;
+        let k = self.tree.query(&[p[0], p[1]]).nearest_one::<kiddo::SquaredEuclidean<f64>>().execute().item as usize;
         if n < 2 {
             return self.rigid(k, p, err);
         }
@@ -448,24 +377,14 @@ impl<'a> Anchor<'a> {
         };
         let a = self.rigid(k0, p, err);
         let b = self.rigid(k0 + 1, p, err);
-        [
-            a[0] + f * (b[0] - a[0]),
-            a[1] + f * (b[1] - a[1]),
-            a[2] + f * (b[2] - a[2]),
-        ]
+        [a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1]), a[2] + f * (b[2] - a[2])]
     }
 }
 
 /// 50 Hz pressure from the sensor's true altitude through the standard atmosphere,
 /// with weather drift, a slow oscillation, noise, jittered sampling and a few gaps;
 /// the temperature column is the sensor's (warmer than the air), as Xsens reports it.
-fn barometer_series(
-    truth: &[[f64; 3]],
-    times: &[f64],
-    seed: u64,
-    noise_pa: f64,
-    drift_pa_per_h: f64,
-) -> Barometer {
+fn barometer_series(truth: &[[f64; 3]], times: &[f64], seed: u64, noise_pa: f64, drift_pa_per_h: f64) -> Barometer {
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xBA20);
     let noise = Normal::new(0.0, noise_pa.max(1e-9)).unwrap();
     let (t0, t1) = (times[0] - 5.0, times[times.len() - 1] + 5.0);
@@ -476,10 +395,7 @@ fn barometer_series(
         })
         .collect();
     let phase = rng.random_range(0.0..2.0 * PI);
-    let mut b = Barometer {
-        temperature_c: Some(Vec::new()),
-        ..Default::default()
-    };
+    let mut b = Barometer { temperature_c: Some(Vec::new()), ..Default::default() };
     let mut k = 0;
     let mut i = 0u64;
     loop {
@@ -502,15 +418,10 @@ fn barometer_series(
             let f = (t - times[k]) / (times[k + 1] - times[k]);
             truth[k][2] + f * (truth[k + 1][2] - truth[k][2])
         };
-        let weather =
-            drift_pa_per_h * (t - t0) / 3600.0 + 4.0 * (2.0 * PI * (t - t0) / 2400.0 + phase).sin();
+        let weather = drift_pa_per_h * (t - t0) / 3600.0 + 1.0 * (2.0 * PI * (t - t0) / 2400.0 + phase).sin();
         b.time.push(t);
-        b.pressure_pa
-            .push(isa_pressure_pa(z) + weather + noise.sample(&mut rng));
-        b.temperature_c
-            .as_mut()
-            .unwrap()
-            .push(31.0 + 2.0 * ((t - t0) / 1800.0).sin() + rng.random_range(-0.2..0.2));
+        b.pressure_pa.push(isa_pressure_pa(z) + weather + noise.sample(&mut rng));
+        b.temperature_c.as_mut().unwrap().push(31.0 + 2.0 * ((t - t0) / 1800.0).sin() + rng.random_range(-0.2..0.2));
     }
     b
 }
@@ -523,17 +434,8 @@ mod tests {
     #[test]
     fn the_drift_inverts_exactly() {
         let g = Gully::new(GullySpec::default());
-        let spec = SurveySpec {
-            points: 20_000,
-            coverage: 0.3,
-            ..SurveySpec::first()
-        };
-        let drift = Drift {
-            f_h: 0.856,
-            f_e: 0.33,
-            yaw_deg: 73.0,
-            heading_drift_deg: 1.0,
-        };
+        let spec = SurveySpec { points: 20_000, coverage: 0.3, ..SurveySpec::first() };
+        let drift = Drift { f_h: 0.856, f_e: 0.33, yaw_deg: 73.0, heading_drift_deg: 1.0 };
         let s = walk(&g, Epoch::From, &spec, &drift, 7, 5.0, 15.0);
         let back = drift.correct(&s.slam.xyz, s.truth.xyz[0]);
         for (a, b) in back.iter().zip(&s.truth.xyz) {
@@ -542,14 +444,7 @@ mod tests {
             }
         }
         assert!(s.map.len() > 15_000, "{}", s.map.len());
-        let coloured = s
-            .map
-            .rgb
-            .as_ref()
-            .unwrap()
-            .iter()
-            .filter(|c| **c != [0, 0, 0])
-            .count();
+        let coloured = s.map.rgb.as_ref().unwrap().iter().filter(|c| **c != [0, 0, 0]).count();
         let frac = coloured as f64 / s.map.len() as f64;
         assert!((0.05..0.4).contains(&frac), "coloured fraction {frac}");
     }

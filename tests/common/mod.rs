@@ -21,16 +21,11 @@ pub fn write_epoch_files(dir: &Path, id: &str) {
     let n = 50;
     let traj = Trajectory {
         time: Some((0..n).map(|i| 1000.0 + i as f64).collect()),
-        xyz: (0..n)
-            .map(|i| [i as f64, 0.1 * i as f64, 0.05 * i as f64])
-            .collect(),
+        xyz: (0..n).map(|i| [i as f64, 0.1 * i as f64, 0.05 * i as f64]).collect(),
     };
     write_trajectory_csv(&d.join("trajectory.csv"), &traj).unwrap();
-    let cloud = PointCloud::from_xyz(
-        (0..2000)
-            .map(|i| [i as f64 * 0.025, (i % 7) as f64 - 3.0, (i % 5) as f64])
-            .collect(),
-    );
+    let cloud =
+        PointCloud::from_xyz((0..2000).map(|i| [i as f64 * 0.025, (i % 7) as f64 - 3.0, (i % 5) as f64]).collect());
     write_las(&d.join("map.laz"), &cloud, &LasWriteOptions::default()).unwrap();
     let baro = Barometer {
         time: (0..500).map(|i| 999.0 + i as f64 * 0.1).collect(),

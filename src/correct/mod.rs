@@ -1,0 +1,336 @@
+//! DBADC: DOM- and barometer-aided deviation correction (paper section 3.2.2).
+//!
+//! Takes a SLAM map and keyframe trajectory in the SLAM frame (gravity-aligned,
+//! heading unknown, scales drifted) to the site CRS:
+//!
+//! 1. [`channel`]: the channel area in the DOM (Bradley–Roth) and its centreline.
+//! 2. [`path`]: the trajectory's low-pass and densification (Eq. 4–5).
+//! 3. [`fit`]: the horizontal similarity with heading drift (Eq. 1–2, generalised).
+//! 4. [`vertical`]: `f_e` from the barometer or the end elevation (Eq. 3), or a
+//!    continuous barometric correction.
+//! 5. Units (Eq. 9–11): each map point joins the unit of its nearest densified
+//!    trajectory point in XY and moves rigidly with it. **Erratum, Eq. 10**: the
+//!    paper writes `ũ = u − A_j`, which moves points against their trajectory point;
+//!    here `ũ = u + A_j`, then the unit's rotation, so an undrifted survey comes out
+//!    unchanged and a drifted one lands on the true surface (tests against truth).
+//!
+//! Errors are [`CorrectError`]; the pipeline names the files.
+
+pub mod channel;
+pub mod fit;
+pub mod path;
+pub mod vertical;
+
+use crate::catalogue::EndPoint;
+use crate::cloud::PointCloud;
+use crate::io::barometer::Barometer;
+use crate::io::trajectory::Trajectory;
+use crate::params::{Params, VerticalMode};
+use channel::{ChannelError, Gray};
+use fit::{Centreline, Similarity};
+use kiddo::{ImmutableKdTree, SquaredEuclidean};
+use rayon::prelude::*;
+use serde::Serialize;
+use vertical::{VerticalError, VerticalInputs};
+
+/// Fewest keyframes a trajectory can be corrected from.
+pub const MIN_KEYFRAMES: usize = 5;
+/// Median XY distance (m) of map points to the trajectory above which the map is
+/// taken to be in another frame than the trajectory.
+pub const MAX_MAP_OFFSET_M: f64 = 150.0;
+
+/// Why an epoch cannot be corrected.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CorrectError {
+    #[error("the trajectory has {found} keyframes; at least {MIN_KEYFRAMES} are needed")]
+    TooFewKeyframes { found: usize },
+    #[error("the orthophoto does not cover the start point ({x:.1}, {y:.1})")]
+    StartOutsideDom { x: f64, y: f64 },
+    #[error(
+        "no channel found in the orthophoto within {searched_m} m of the start point: check `start`, or lower `bradley_t`"
+    )]
+    NoChannelNearStart { searched_m: f64 },
+    #[error("the channel found in the orthophoto is only {length_m:.0} m long: check the DOM and `bradley_window_m`")]
+    ChannelTooShort { length_m: f64 },
+    #[error("the barometer (times {:.1}..{:.1} s) does not overlap the trajectory ({:.1}..{:.1} s): different clocks?", barometer.0, barometer.1, trajectory.0, trajectory.1)]
+    BarometerNoOverlap { barometer: (f64, f64), trajectory: (f64, f64) },
+    #[error("the trajectory has no times, so the barometer cannot be read at its keyframes")]
+    NoTrajectoryTimes,
+    #[error("no vertical reference: give a barometer or an end point with an elevation")]
+    NoVerticalReference,
+    #[error("the trajectory climbs only {delta_m:.2} m in the SLAM frame: no vertical scale can be fitted")]
+    FlatTrajectory { delta_m: f64 },
+    #[error(
+        "the map's points lie a median {median_m:.0} m from the trajectory: map and trajectory are not in the same SLAM frame"
+    )]
+    MapFarFromTrajectory { median_m: f64 },
+}
+
+/// The inputs of one epoch's correction, in memory.
+pub struct Inputs<'a> {
+    pub dom: &'a Gray,
+    pub trajectory: &'a Trajectory,
+    pub barometer: Option<&'a Barometer>,
+    pub start: [f64; 3],
+    pub end: Option<EndPoint>,
+    pub params: &'a Params,
+}
+
+/// A fitted correction: everything needed to move trajectory and map points.
+#[derive(Debug, Clone)]
+pub struct Correction {
+    pub sim: Similarity,
+    pub f_e: f64,
+    pub start: [f64; 3],
+    /// The first raw keyframe (SLAM frame): the start.
+    pub origin: [f64; 3],
+    /// The smoothed, densified SLAM path (the units' division index).
+    pub dense: path::DensePath,
+    /// The corrected dense path (site CRS).
+    pub dense_corrected: Vec<[f64; 3]>,
+    /// The DOM centreline (site CRS).
+    pub centreline: Vec<[f64; 2]>,
+    pub report: CorrectionReport,
+}
+
+/// What `correction.json` holds (contract section 3 keys first).
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct CorrectionReport {
+    pub f_h: f64,
+    pub f_e: f64,
+    pub yaw_deg: f64,
+    pub trajectory_start: [f64; 3],
+    pub trajectory_end: [f64; 3],
+    /// Heading drift removed over the whole path (degrees).
+    pub heading_drift_deg: f64,
+    /// RMS distance of the corrected path to the DOM centreline (m).
+    pub fit_residual_m: f64,
+    /// Length of the matched DOM centreline fragment (m).
+    pub fragment_length_m: f64,
+    pub fragment_chainage_m: [f64; 2],
+    /// Fragment matching's own estimate, before refinement.
+    pub coarse_f_h: f64,
+    pub coarse_yaw_deg: f64,
+    pub coarse_score: f64,
+    /// Miss of the referred end point after the fit (m), when one was given.
+    pub end_point_miss_m: Option<f64>,
+    pub vertical_source: vertical::VerticalSource,
+    pub l_e_m: f64,
+    pub delta_l_e_m: f64,
+    pub barometer_climb_m: Option<f64>,
+    pub weather_drift_removed_m: Option<f64>,
+    pub keyframes: usize,
+    pub dense_points: usize,
+    pub unit_spacing_m: f64,
+    pub channel_pixels: usize,
+}
+
+/// Fits the correction of one epoch.
+pub fn fit_correction(inp: &Inputs) -> Result<Correction, CorrectError> {
+    let traj = inp.trajectory;
+    if traj.len() < MIN_KEYFRAMES {
+        return Err(CorrectError::TooFewKeyframes { found: traj.len() });
+    }
+    let p = inp.params;
+    let start_xy = [inp.start[0], inp.start[1]];
+    if inp.dom.pixel_of(start_xy[0], start_xy[1]).is_none() {
+        return Err(CorrectError::StartOutsideDom { x: start_xy[0], y: start_xy[1] });
+    }
+    let ch = channel::extract(inp.dom, p.bradley_window_m, p.bradley_t, start_xy).map_err(|e| match e {
+        ChannelError::StartOutside => CorrectError::StartOutsideDom { x: start_xy[0], y: start_xy[1] },
+        ChannelError::NoChannelNearStart { searched_m } => CorrectError::NoChannelNearStart { searched_m },
+        ChannelError::TooShort { length_m } => CorrectError::ChannelTooShort { length_m },
+    })?;
+    let centre = Centreline::new(&ch.centreline, 0.5);
+
+    let smoothed = path::lowpass(&traj.xyz, p.lowpass_wavelength_m);
+    let dense = path::densify(&smoothed, traj.time.as_deref(), p.unit_spacing_m);
+    let origin = traj.xyz[0];
+    let xy: Vec<[f64; 2]> = dense.xyz.iter().map(|q| [q[0], q[1]]).collect();
+    // the dense path starts where the smoothed first keyframe is; the raw first
+    // keyframe is the referred start point
+    let off = [dense.xyz[0][0] - origin[0], dense.xyz[0][1] - origin[1]];
+    let base = |s: &Similarity| {
+        let a = s.yaw;
+        [
+            start_xy[0] + s.f_h * (a.cos() * off[0] - a.sin() * off[1]),
+            start_xy[1] + s.f_h * (a.sin() * off[0] + a.cos() * off[1]),
+        ]
+    };
+    let last = dense.xyz.len() - 1;
+    let q_last = traj.xyz[traj.len() - 1];
+    let end = inp.end.map(|e| fit::EndConstraint {
+        xy: e.xy,
+        index: last,
+        offset: [q_last[0] - dense.xyz[last][0], q_last[1] - dense.xyz[last][1]],
+    });
+    let h = fit::fit(&xy, &dense.frac, base, &centre, end);
+
+    let zs = (traj.xyz[0][2], traj.xyz[traj.len() - 1][2]);
+    let v = vertical::vertical(&VerticalInputs {
+        barometer: inp.barometer,
+        t_first_last: traj.time.as_ref().map(|t| (t[0], t[t.len() - 1])),
+        z_first_last: zs,
+        start_z: inp.start[2],
+        end_z: inp.end.and_then(|e| e.z),
+        dense_time: dense.time.as_deref(),
+        continuous: p.vertical == VerticalMode::Continuous,
+    })
+    .map_err(|e| match e {
+        VerticalError::NoReference => CorrectError::NoVerticalReference,
+        VerticalError::NoTimes => CorrectError::NoTrajectoryTimes,
+        VerticalError::NoOverlap { barometer, trajectory } => {
+            CorrectError::BarometerNoOverlap { barometer, trajectory }
+        }
+        VerticalError::Flat { delta_m } => CorrectError::FlatTrajectory { delta_m },
+    })?;
+
+    let placed = fit::place(&xy, &dense.frac, &h.sim, base(&h.sim));
+    let dense_corrected: Vec<[f64; 3]> = placed
+        .iter()
+        .enumerate()
+        .map(|(j, q)| {
+            let z = match &v.dense_z {
+                Some(z) => z[j],
+                None => inp.start[2] + v.f_e * (dense.xyz[j][2] - origin[2]),
+            };
+            [q[0], q[1], z]
+        })
+        .collect();
+    let mut corr = Correction {
+        sim: h.sim,
+        f_e: v.f_e,
+        start: inp.start,
+        origin,
+        dense_corrected,
+        centreline: ch.centreline.clone(),
+        report: CorrectionReport {
+            f_h: h.sim.f_h,
+            f_e: v.f_e,
+            yaw_deg: h.sim.yaw.to_degrees(),
+            trajectory_start: [0.0; 3],
+            trajectory_end: [0.0; 3],
+            heading_drift_deg: h.sim.drift.to_degrees(),
+            fit_residual_m: h.residual_m,
+            fragment_length_m: (h.fragment_m[1] - h.fragment_m[0]).abs(),
+            fragment_chainage_m: h.fragment_m,
+            coarse_f_h: h.coarse.0,
+            coarse_yaw_deg: h.coarse.1.to_degrees(),
+            coarse_score: h.coarse.2,
+            end_point_miss_m: h.end_miss_m,
+            vertical_source: v.source,
+            l_e_m: v.l_e,
+            delta_l_e_m: v.delta_l_e,
+            barometer_climb_m: v.barometer_climb_m,
+            weather_drift_removed_m: v.drift_removed_m,
+            keyframes: traj.len(),
+            dense_points: dense.xyz.len(),
+            unit_spacing_m: p.unit_spacing_m,
+            channel_pixels: ch.channel_pixels,
+        },
+        dense,
+    };
+    let t = corr.correct_trajectory(traj);
+    corr.report.trajectory_start = t.xyz[0];
+    corr.report.trajectory_end = *t.xyz.last().unwrap();
+    Ok(corr)
+}
+
+impl Correction {
+    /// Moves a SLAM point that belongs to dense unit `j`, rigidly with the unit.
+    fn move_with(&self, j: usize, q: [f64; 3]) -> [f64; 3] {
+        let t = self.dense.xyz[j];
+        let c = self.dense_corrected[j];
+        let a = self.sim.rotation_at(self.dense.frac[j]);
+        let (dx, dy) = (q[0] - t[0], q[1] - t[1]);
+        [c[0] + a.cos() * dx - a.sin() * dy, c[1] + a.sin() * dx + a.cos() * dy, c[2] + (q[2] - t[2])]
+    }
+
+    /// The corrected keyframes: each keyframe's smoothed dense point is corrected and
+    /// the keyframe's offset from it (its sway) scaled and rotated with the unit.
+    pub fn correct_trajectory(&self, raw: &Trajectory) -> Trajectory {
+        let xyz = raw
+            .xyz
+            .iter()
+            .enumerate()
+            .map(|(k, q)| {
+                let j = self.dense.keyframe_at[k.min(self.dense.keyframe_at.len() - 1)];
+                let t = self.dense.xyz[j];
+                let c = self.dense_corrected[j];
+                let a = self.sim.rotation_at(self.dense.frac[j]);
+                let f = self.sim.f_h;
+                let (dx, dy) = (q[0] - t[0], q[1] - t[1]);
+                [
+                    c[0] + f * (a.cos() * dx - a.sin() * dy),
+                    c[1] + f * (a.sin() * dx + a.cos() * dy),
+                    c[2] + self.f_e * (q[2] - t[2]),
+                ]
+            })
+            .collect();
+        Trajectory { time: raw.time.clone(), xyz }
+    }
+
+    /// The corrected map: each point joins its nearest dense unit (XY) and moves with
+    /// it; the unit index is kept as the `unit` attribute.
+    pub fn correct_map(&self, map: &PointCloud) -> Result<PointCloud, CorrectError> {
+        let xy: Vec<[f64; 2]> = self.dense.xyz.iter().map(|q| [q[0], q[1]]).collect();
+        let tree = ImmutableKdTree::new_from_slice(&xy).expect("a dense path has points");
+        // a map in another frame than the trajectory: refuse before moving anything
+        let step = (map.len() / 2000).max(1);
+        let mut d: Vec<f64> = map
+            .xyz
+            .iter()
+            .step_by(step)
+            .map(|p| tree.query(&[p[0], p[1]]).nearest_one::<SquaredEuclidean<f64>>().execute().distance.sqrt())
+            .collect();
+        d.sort_by(f64::total_cmp);
+        if let Some(&median) = d.get(d.len() / 2)
+            && median > MAX_MAP_OFFSET_M
+        {
+            return Err(CorrectError::MapFarFromTrajectory { median_m: median });
+        }
+        let moved: Vec<([f64; 3], u32)> = map
+            .xyz
+            .par_iter()
+            .map(|p| {
+                let j = tree.query(&[p[0], p[1]]).nearest_one::<SquaredEuclidean<f64>>().execute().item as usize;
+                (self.move_with(j, *p), j as u32)
+            })
+            .collect();
+        let mut out = map.clone();
+        out.xyz = moved.iter().map(|m| m.0).collect();
+        out.unit = Some(moved.iter().map(|m| m.1).collect());
+        Ok(out)
+    }
+}
+
+/// Table 3–4 figures of a corrected (or raw) trajectory against a reference one.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct TrajectoryErrors {
+    /// Horizontal distance between the end points (m).
+    pub end_point_bias_m: f64,
+    /// End-point bias over the reference's start–end displacement (%).
+    pub displacement_error_pct: f64,
+    /// |horizontal path length − reference's| over the reference's (%).
+    pub distance_error_pct: f64,
+    /// Mean elevation difference (m), keyframe by keyframe.
+    pub elevation_bias_m: f64,
+    pub elevation_rmse_m: f64,
+}
+
+/// Compares a trajectory with a reference of the same keyframes.
+pub fn trajectory_errors(t: &[[f64; 3]], reference: &[[f64; 3]]) -> TrajectoryErrors {
+    let n = t.len().min(reference.len());
+    let (a, b) = (t[n - 1], reference[n - 1]);
+    let bias = (a[0] - b[0]).hypot(a[1] - b[1]);
+    let disp = (b[0] - reference[0][0]).hypot(b[1] - reference[0][1]);
+    let len = |p: &[[f64; 3]]| p[..n].windows(2).map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1])).sum::<f64>();
+    let dz: Vec<f64> = (0..n).map(|i| t[i][2] - reference[i][2]).collect();
+    TrajectoryErrors {
+        end_point_bias_m: bias,
+        displacement_error_pct: 100.0 * bias / disp.max(1e-9),
+        distance_error_pct: 100.0 * (len(t) - len(reference)).abs() / len(reference).max(1e-9),
+        elevation_bias_m: dz.iter().sum::<f64>() / n as f64,
+        elevation_rmse_m: (dz.iter().map(|v| v * v).sum::<f64>() / n as f64).sqrt(),
+    }
+}

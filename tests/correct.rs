@@ -1,0 +1,218 @@
+//! DBADC against the synthetic truth (issue figures: f_h within 0.5 %, yaw within
+//! 0.5°, f_e within 2 %, end point within 0.5 % of the displacement, elevation bias
+//! under 0.3 m and RMSE under 1.5 m, corrected map within 0.3 m of the truth), and
+//! the errors that must stop it with nothing written.
+
+mod common;
+
+use ascdams::correct::trajectory_errors;
+use ascdams::io::las::read_las;
+use ascdams::io::trajectory::read_trajectory;
+use ascdams::synth::{EndPointMode, Generated, SynthOptions, generate};
+use common::bin;
+use std::path::Path;
+
+fn process(catalogue: &Path, out: &Path) -> std::process::Output {
+    bin().args(["process", "--quiet"]).arg(catalogue).arg("--out").arg(out).output().unwrap()
+}
+
+fn assert_corrected(g: &Generated, out: &Path, case: &str) {
+    for (i, s) in g.surveys.iter().enumerate() {
+        let id = &g.truth.options.epochs[i].id;
+        let truth = &g.truth.epochs[id];
+        let dir = out.join("epochs").join(id);
+        let c: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(dir.join("correction.json")).unwrap()).unwrap();
+        let f_h = c["f_h"].as_f64().unwrap();
+        let f_e = c["f_e"].as_f64().unwrap();
+        let yaw = c["yaw_deg"].as_f64().unwrap();
+        assert!((f_h / truth.f_h - 1.0).abs() < 0.005, "{case} {id}: f_h {f_h} vs {}", truth.f_h);
+        let dyaw = (yaw - truth.yaw_deg + 540.0).rem_euclid(360.0) - 180.0;
+        assert!(dyaw.abs() < 0.5, "{case} {id}: yaw {yaw} vs {}", truth.yaw_deg);
+        assert!((f_e / truth.f_e - 1.0).abs() < 0.02, "{case} {id}: f_e {f_e} vs {}", truth.f_e);
+
+        let corrected = read_trajectory(&dir.join("trajectory.csv")).unwrap();
+        let err = trajectory_errors(&corrected.xyz, &s.truth.xyz);
+        let raw = trajectory_errors(
+            &s.slam
+                .xyz
+                .iter()
+                .map(|q| {
+                    [
+                        q[0] + truth.trajectory_start[0],
+                        q[1] + truth.trajectory_start[1],
+                        q[2] + truth.trajectory_start[2],
+                    ]
+                })
+                .collect::<Vec<_>>(),
+            &s.truth.xyz,
+        );
+        eprintln!("{case} {id}: raw {raw:?}\n{case} {id}: corrected {err:?}");
+        assert!(err.displacement_error_pct < 0.5, "{case} {id}: {err:?}");
+        assert!(err.elevation_bias_m.abs() < 0.3 && err.elevation_rmse_m < 1.5, "{case} {id}: {err:?}");
+        assert!(
+            raw.displacement_error_pct > 5.0 * err.displacement_error_pct.max(0.1),
+            "the raw SLAM must be far worse"
+        );
+        let start = c["trajectory_start"].as_array().unwrap();
+        assert!(
+            (start[0].as_f64().unwrap() - truth.trajectory_start[0]).abs() < 1e-3,
+            "the start is the referred start"
+        );
+
+        let map = read_las(&dir.join("map_corrected.laz")).unwrap();
+        assert!(map.crs_wkt.unwrap().contains("UTM zone 48N"));
+        let mut d: Vec<f64> = map
+            .cloud
+            .xyz
+            .iter()
+            .zip(&s.true_points)
+            .map(|(a, b)| ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt())
+            .collect();
+        d.sort_by(f64::total_cmp);
+        let median = d[d.len() / 2];
+        eprintln!("{case} {id}: corrected map median distance to the true points {median:.3} m");
+        assert!(median < 0.3, "{case} {id}: median {median}");
+        assert!(map.cloud.unit.is_some() && map.cloud.rgb.is_some(), "unit index and colour travel");
+        assert!(dir.join("correction.png").exists());
+    }
+}
+
+fn run_case(case: &str, opts: SynthOptions) {
+    let dir = tempfile::tempdir().unwrap();
+    let g = generate(&dir.path().join("in"), &opts, &|_| {}).unwrap();
+    let out = dir.path().join("out");
+    let o = process(&g.catalogue, &out);
+    assert!(o.status.success(), "{case}: {}", String::from_utf8_lossy(&o.stderr));
+    assert_corrected(&g, &out, case);
+}
+
+#[test]
+fn corrects_the_paper_like_drift() {
+    run_case("default", SynthOptions::default().with_points(60_000));
+}
+
+#[test]
+fn corrects_a_yaw_near_minus_120_with_scales_1_12_and_0_6() {
+    let mut o = SynthOptions { seed: 3, ..SynthOptions::default() }.with_points(60_000);
+    o.epochs[0].drift.yaw_deg = -120.0;
+    o.epochs[0].drift.f_h = 1.12;
+    o.epochs[0].drift.f_e = 0.6;
+    run_case("yaw-120", o);
+}
+
+#[test]
+fn corrects_without_a_barometer_from_the_end_elevation() {
+    let mut o = SynthOptions { seed: 4, ..SynthOptions::default() }.with_points(60_000);
+    o.barometer = false;
+    o.end_point = EndPointMode::Xyz;
+    run_case("no-barometer", o);
+}
+
+#[test]
+fn an_undrifted_survey_comes_out_unchanged() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut o = SynthOptions::default().with_points(30_000).undrifted();
+    o.barometer = false;
+    o.end_point = EndPointMode::Xyz;
+    let g = generate(&dir.path().join("in"), &o, &|_| {}).unwrap();
+    let out = dir.path().join("out");
+    let p = process(&g.catalogue, &out);
+    assert!(p.status.success(), "{}", String::from_utf8_lossy(&p.stderr));
+    for (i, s) in g.surveys.iter().enumerate() {
+        let id = &g.truth.options.epochs[i].id;
+        let start = g.truth.epochs[id].trajectory_start;
+        let map = read_las(&out.join("epochs").join(id).join("map_corrected.laz")).unwrap();
+        // undrifted SLAM = world − start: the correction only adds the start back
+        let worst = map
+            .cloud
+            .xyz
+            .iter()
+            .zip(&s.map.xyz)
+            .map(|(a, q)| (0..3).map(|k| (a[k] - (q[k] + start[k])).abs()).fold(0.0, f64::max))
+            .fold(0.0, f64::max);
+        assert!(worst < 0.01, "epoch {id}: a point moved {worst} m");
+    }
+}
+
+/// Makes a small survey, lets `spoil` break one input, and returns process's stderr;
+/// asserts it failed and wrote nothing.
+fn failure(spoil: impl Fn(&Generated, &Path)) -> String {
+    let dir = tempfile::tempdir().unwrap();
+    let g = generate(&dir.path().join("in"), &SynthOptions::default().with_points(20_000), &|_| {}).unwrap();
+    spoil(&g, &dir.path().join("in"));
+    let out = dir.path().join("out");
+    let o = process(&g.catalogue, &out);
+    assert!(!o.status.success(), "must fail");
+    let leftovers: Vec<_> = walk(&out);
+    assert!(leftovers.is_empty(), "a failed run wrote {leftovers:?}");
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn walk(d: &Path) -> Vec<std::path::PathBuf> {
+    let Ok(rd) = std::fs::read_dir(d) else { return Vec::new() };
+    rd.flat_map(|e| {
+        let p = e.unwrap().path();
+        if p.is_dir() { walk(&p) } else { vec![p] }
+    })
+    .collect()
+}
+
+fn edit_catalogue(g: &Generated, f: impl Fn(&str) -> String) {
+    let text = std::fs::read_to_string(&g.catalogue).unwrap();
+    std::fs::write(&g.catalogue, f(&text)).unwrap();
+}
+
+#[test]
+fn a_dom_that_does_not_cover_the_start_is_refused() {
+    let e = failure(|g, _| {
+        let s = g.truth.epochs["2023-02"].trajectory_start;
+        edit_catalogue(g, |t| {
+            t.replacen(&format!("start      = [{:.3}", s[0]), &format!("start      = [{:.3}", s[0] - 5000.0), 1)
+        });
+    });
+    assert!(e.contains("orthophoto.tif") && e.contains("does not cover the start point"), "{e}");
+}
+
+#[test]
+fn a_dom_in_a_geographic_crs_is_refused() {
+    let e = failure(|_, dir| {
+        let wgs = ascdams::io::raster::crs_wkt("EPSG:4326").unwrap();
+        let gt = [103.5, 1e-5, 0.0, 31.0, 0.0, -1e-5];
+        ascdams::io::raster::write_geotiff_u8(&dir.join("dom/orthophoto.tif"), (10, 10, gt), &[vec![100; 100]], &wgs)
+            .unwrap();
+    });
+    assert!(e.contains("orthophoto.tif") && e.contains("not projected"), "{e}");
+}
+
+#[test]
+fn a_barometer_on_another_clock_is_refused() {
+    let e = failure(|_, dir| {
+        let p = dir.join("2023-02/pressure.csv");
+        let mut b = ascdams::io::barometer::read_barometer(&p).unwrap();
+        b.time.iter_mut().for_each(|t| *t += 86_400.0 * 30.0);
+        ascdams::io::barometer::write_barometer(&p, &b).unwrap();
+    });
+    assert!(e.contains("pressure.csv") && e.contains("does not overlap"), "{e}");
+}
+
+#[test]
+fn a_map_in_another_frame_is_refused() {
+    let e = failure(|_, dir| {
+        let p = dir.join("2023-02/GlobalMap.laz");
+        let mut m = read_las(&p).unwrap().cloud;
+        m.xyz.iter_mut().for_each(|q| q[0] += 3000.0);
+        ascdams::io::las::write_las(&p, &m, &Default::default()).unwrap();
+    });
+    assert!(e.contains("GlobalMap.laz") && e.contains("not in the same SLAM frame"), "{e}");
+}
+
+#[test]
+fn a_trajectory_of_a_few_keyframes_is_refused() {
+    let e = failure(|g, dir| {
+        let p = dir.join("2023-02/trajectory.csv");
+        std::fs::write(&p, "time,x,y,z\n1,0,0,0\n2,1,0,0.1\n3,2,0,0.2\n").unwrap();
+        edit_catalogue(g, |t| t.replacen("2023-02/transformations.pcd", "2023-02/trajectory.csv", 1));
+    });
+    assert!(e.contains("trajectory.csv") && e.contains("3 keyframes"), "{e}");
+}
