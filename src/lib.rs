@@ -10,11 +10,14 @@
 pub mod catalogue;
 pub mod check;
 pub mod cloud;
+pub mod colour;
 pub mod correct;
+pub mod dem;
 pub mod io;
 pub mod params;
 pub mod pipeline;
 pub mod plot;
+pub mod smooth;
 pub mod synth;
 
 pub use catalogue::Catalogue;

@@ -41,9 +41,9 @@ enum Command {
     Synth(SynthArgs),
     /// Run each epoch (all by default) through the processing stages.
     ///
-    /// Stages so far: DBADC deviation correction, writing under
-    /// OUT/epochs/<id>/ correction.json, trajectory.csv, map_corrected.laz and
-    /// correction.png.
+    /// DBADC deviation correction, WEVG smoothing, colouring and the floor DEM,
+    /// writing under OUT/epochs/<id>/ correction.json, trajectory.csv,
+    /// map_corrected.laz, map_smoothed.laz, dem.tif, dem.asc and PNG pictures.
     Process {
         /// The survey catalogue (TOML).
         catalogue: PathBuf,
@@ -167,6 +167,16 @@ fn run(cli: Cli) -> Result<ExitCode> {
                     r.points,
                     r.seconds,
                     r.dir.display()
+                );
+                let stages: Vec<String> = r.stage_seconds.iter().map(|(n, s)| format!("{n} {s:.1} s")).collect();
+                println!(
+                    "  stages: {}; recoloured {} of {} uncoloured points; DEM {} × {} cells of {} m",
+                    stages.join(", "),
+                    r.colour.recoloured,
+                    r.colour.recoloured + r.colour.still_uncoloured,
+                    r.dem.width,
+                    r.dem.height,
+                    r.dem.cell_m
                 );
             }
             Ok(ExitCode::SUCCESS)

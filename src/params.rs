@@ -42,6 +42,8 @@ pub struct Params {
     pub wevg_half_voxel: usize,
     /// Colouring: coloured neighbours an uncoloured point takes its colour from.
     pub colour_k: usize,
+    /// Colouring: farthest a coloured neighbour may be (m).
+    pub colour_max_distance_m: f64,
     /// Colouring: drop points that are still uncoloured (the paper does; off by default
     /// so geometry is never lost).
     pub drop_uncoloured: bool,
@@ -69,6 +71,7 @@ impl Default for Params {
             wevg_density_k: 8,
             wevg_half_voxel: 8,
             colour_k: 5,
+            colour_max_distance_m: 2.0,
             drop_uncoloured: false,
             section_spacing_m: 10.0,
             section_units_a: 2,
@@ -102,6 +105,7 @@ impl Params {
             ("bradley_window_m", self.bradley_window_m),
             ("section_spacing_m", self.section_spacing_m),
             ("dem_cell_m", self.dem_cell_m),
+            ("colour_max_distance_m", self.colour_max_distance_m),
         ];
         for (k, v) in positive {
             if !(v.is_finite() && v > 0.0) {

@@ -1,17 +1,23 @@
 //! `process`: runs each epoch through the stages and writes its products
 //! (contract section 3). Reading and writing happen here; the stages work in memory.
 //!
-//! Stages so far: DBADC deviation correction (`correction.json`, `trajectory.csv`,
-//! `map_corrected.laz`, `correction.png`). Every product is written atomically and
-//! only after every stage has succeeded, so a failed epoch leaves nothing new.
+//! Stages: DBADC deviation correction (`correction.json`, `trajectory.csv`,
+//! `map_corrected.laz`, `correction.png`), WEVG smoothing and colouring
+//! (`map_smoothed.laz`) and the floor DEM (`dem.tif`, `dem.asc`, `hillshade.png`).
+//! Every product is written atomically and only after every stage has succeeded,
+//! so a failed epoch leaves nothing new.
 
 use crate::catalogue::{Catalogue, Epoch};
+use crate::colour::{self, ColourParams, ColourStats};
 use crate::correct::{self, CorrectError, Correction, channel::Gray};
+use crate::dem::{self, DemParams};
 use crate::io::las::{LasWriteOptions, write_las};
+use crate::io::raster::{Grid, write_ascii_grid, write_geotiff};
 use crate::io::raster::{read_dom, same_crs};
 use crate::io::trajectory::{read_trajectory, write_trajectory_csv};
 use crate::io::{self, IoError, atomic, barometer::read_barometer};
 use crate::plot::{err, write_png};
+use crate::smooth::{self, WevgParams};
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -34,7 +40,11 @@ pub struct EpochOutput {
     pub dir: PathBuf,
     pub correction: Correction,
     pub points: usize,
+    pub colour: ColourStats,
+    pub dem: Grid,
     pub seconds: f64,
+    /// Seconds per stage, in order.
+    pub stage_seconds: Vec<(&'static str, f64)>,
 }
 
 /// The folder of an epoch's products.
@@ -90,6 +100,32 @@ pub fn process_epoch(
     })?;
     let corrected_traj = corr.correct_trajectory(&traj);
     let corrected_map = corr.correct_map(&map).map_err(stage_err(&e.map))?;
+    let mut stage_seconds = vec![("DBADC", started.elapsed().as_secs_f64())];
+    let mut lap = Instant::now();
+    let mut tick = |name: &'static str| {
+        stage_seconds.push((name, lap.elapsed().as_secs_f64()));
+        lap = Instant::now();
+    };
+
+    progress(&format!("epoch {}: WEVG smoothing", e.id));
+    let smoothed = smooth::wevg(&corrected_map, &WevgParams::from(&e.params));
+    tick("WEVG");
+    progress(&format!("epoch {}: colouring", e.id));
+    let (smoothed, colour_stats) = colour::recolour(
+        &smoothed,
+        &ColourParams {
+            k: e.params.colour_k,
+            max_distance_m: e.params.colour_max_distance_m,
+            drop_uncoloured: e.params.drop_uncoloured,
+        },
+    );
+    tick("colouring");
+    progress(&format!("epoch {}: DEM at {} m", e.id, e.params.dem_cell_m));
+    // from the corrected points: the cell's own floor fit averages their noise, and
+    // WEVG's elastic voxels, which straddle a low notch's floor and roof, would lift
+    // the floor under an overhang
+    let dem_grid = dem::grid(&corrected_map, &DemParams { cell_m: e.params.dem_cell_m, fill_m: e.params.dem_fill_m });
+    tick("DEM");
 
     progress(&format!("epoch {}: writing products", e.id));
     let dir = epoch_dir(out, &e.id);
@@ -105,13 +141,30 @@ pub fn process_epoch(
     )
     .map_err(io_err)?;
     plot_correction(&dir.join("correction.png"), &gray, &corr, &traj, &corrected_traj, &e.id).map_err(io_err)?;
+    let las_opts = LasWriteOptions { point_format: None, crs_wkt: Some(cat.site.crs_wkt.clone()) };
+    write_las(&dir.join("map_smoothed.laz"), &smoothed, &las_opts).map_err(io_err)?;
+    write_geotiff(&dir.join("dem.tif"), &dem_grid, &cat.site.crs_wkt).map_err(io_err)?;
+    write_ascii_grid(&dir.join("dem.asc"), &dem_grid, &cat.site.crs_wkt).map_err(io_err)?;
+    write_hillshade(&dir.join("hillshade.png"), &dem_grid).map_err(io_err)?;
     write("correction.json", &json).map_err(io_err)?;
     Ok(EpochOutput {
         id: e.id.clone(),
         dir,
         points: corrected_map.len(),
         correction: corr,
+        colour: colour_stats,
+        dem: dem_grid,
         seconds: started.elapsed().as_secs_f64(),
+        stage_seconds,
+    })
+}
+
+/// `hillshade.png`: the DEM's hillshade, one pixel a cell, for people to look at.
+fn write_hillshade(path: &Path, g: &Grid) -> io::Result<()> {
+    let shade = dem::hillshade(g);
+    let img = image::GrayImage::from_raw(g.width as u32, g.height as u32, shade).expect("one value a cell");
+    atomic::write_atomic(path, |tmp| {
+        img.save_with_format(tmp, image::ImageFormat::Png).map_err(|err| IoError::content(path, format!("PNG: {err}")))
     })
 }
 

@@ -84,10 +84,16 @@ pub struct Correction {
     pub start: [f64; 3],
     /// The first raw keyframe (SLAM frame): the start.
     pub origin: [f64; 3],
-    /// The smoothed, densified SLAM path (the units' division index).
+    /// The densified SLAM keyframes: the units' division index. The units move with
+    /// the keyframes as recorded (the scans were registered at those poses), so
+    /// these are not low-passed.
     pub dense: path::DensePath,
-    /// The corrected dense path (site CRS).
+    /// The corrected units (site CRS).
     pub dense_corrected: Vec<[f64; 3]>,
+    /// The smoothed, densified SLAM path the fit used (Eq. 4), and corrected: the
+    /// basis of chainage and cross-section planes.
+    pub smooth: path::DensePath,
+    pub smooth_corrected: Vec<[f64; 3]>,
     /// The DOM centreline (site CRS).
     pub centreline: Vec<[f64; 2]>,
     pub report: CorrectionReport,
@@ -144,12 +150,13 @@ pub fn fit_correction(inp: &Inputs) -> Result<Correction, CorrectError> {
     let centre = Centreline::new(&ch.centreline, 0.5);
 
     let smoothed = path::lowpass(&traj.xyz, p.lowpass_wavelength_m);
-    let dense = path::densify(&smoothed, traj.time.as_deref(), p.unit_spacing_m);
+    let smooth = path::densify(&smoothed, traj.time.as_deref(), p.unit_spacing_m);
+    let dense = path::densify(&traj.xyz, traj.time.as_deref(), p.unit_spacing_m);
     let origin = traj.xyz[0];
-    let xy: Vec<[f64; 2]> = dense.xyz.iter().map(|q| [q[0], q[1]]).collect();
+    let xy: Vec<[f64; 2]> = smooth.xyz.iter().map(|q| [q[0], q[1]]).collect();
     // the dense path starts where the smoothed first keyframe is; the raw first
     // keyframe is the referred start point
-    let off = [dense.xyz[0][0] - origin[0], dense.xyz[0][1] - origin[1]];
+    let off = [smooth.xyz[0][0] - origin[0], smooth.xyz[0][1] - origin[1]];
     let base = |s: &Similarity| {
         let a = s.yaw;
         [
@@ -157,14 +164,14 @@ pub fn fit_correction(inp: &Inputs) -> Result<Correction, CorrectError> {
             start_xy[1] + s.f_h * (a.sin() * off[0] + a.cos() * off[1]),
         ]
     };
-    let last = dense.xyz.len() - 1;
+    let last = smooth.xyz.len() - 1;
     let q_last = traj.xyz[traj.len() - 1];
     let end = inp.end.map(|e| fit::EndConstraint {
         xy: e.xy,
         index: last,
-        offset: [q_last[0] - dense.xyz[last][0], q_last[1] - dense.xyz[last][1]],
+        offset: [q_last[0] - smooth.xyz[last][0], q_last[1] - smooth.xyz[last][1]],
     });
-    let h = fit::fit(&xy, &dense.frac, base, &centre, end);
+    let h = fit::fit(&xy, &smooth.frac, base, &centre, end);
 
     let zs = (traj.xyz[0][2], traj.xyz[traj.len() - 1][2]);
     let v = vertical::vertical(&VerticalInputs {
@@ -185,14 +192,21 @@ pub fn fit_correction(inp: &Inputs) -> Result<Correction, CorrectError> {
         VerticalError::Flat { delta_m } => CorrectError::FlatTrajectory { delta_m },
     })?;
 
-    let placed = fit::place(&xy, &dense.frac, &h.sim, base(&h.sim));
+    let factor_z = |z: f64| inp.start[2] + v.f_e * (z - origin[2]);
+    let smooth_corrected: Vec<[f64; 3]> = fit::place(&xy, &smooth.frac, &h.sim, base(&h.sim))
+        .iter()
+        .zip(&smooth.xyz)
+        .map(|(q, t)| [q[0], q[1], factor_z(t[2])])
+        .collect();
+    let xy_units: Vec<[f64; 2]> = dense.xyz.iter().map(|q| [q[0], q[1]]).collect();
+    let placed = fit::place(&xy_units, &dense.frac, &h.sim, start_xy);
     let dense_corrected: Vec<[f64; 3]> = placed
         .iter()
         .enumerate()
         .map(|(j, q)| {
             let z = match &v.dense_z {
                 Some(z) => z[j],
-                None => inp.start[2] + v.f_e * (dense.xyz[j][2] - origin[2]),
+                None => factor_z(dense.xyz[j][2]),
             };
             [q[0], q[1], z]
         })
@@ -203,6 +217,8 @@ pub fn fit_correction(inp: &Inputs) -> Result<Correction, CorrectError> {
         start: inp.start,
         origin,
         dense_corrected,
+        smooth,
+        smooth_corrected,
         centreline: ch.centreline.clone(),
         report: CorrectionReport {
             f_h: h.sim.f_h,
@@ -246,8 +262,8 @@ impl Correction {
         [c[0] + a.cos() * dx - a.sin() * dy, c[1] + a.sin() * dx + a.cos() * dy, c[2] + (q[2] - t[2])]
     }
 
-    /// The corrected keyframes: each keyframe's smoothed dense point is corrected and
-    /// the keyframe's offset from it (its sway) scaled and rotated with the unit.
+    /// The corrected keyframes: each keyframe is a unit point, corrected with it (an
+    /// offset from the unit, were there one, scaled and rotated with it).
     pub fn correct_trajectory(&self, raw: &Trajectory) -> Trajectory {
         let xyz = raw
             .xyz

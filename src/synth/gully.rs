@@ -555,6 +555,35 @@ impl Gully {
         None
     }
 
+    /// Distance (m) of a world point to the true surface, measured in the cross
+    /// section through it (the profile with boulders and deposits, sampled every 0.1 m).
+    pub fn distance_to_surface(&self, p: [f64; 3], epoch: Epoch) -> f64 {
+        let (s, n) = self.locate(p[0], p[1]);
+        let s = s.clamp(0.0, self.length());
+        let side = if n >= 0.0 { 1.0 } else { -1.0 };
+        let (v, parts) = self.side_profile(s, side, epoch);
+        let mut line: Vec<[f64; 2]> = Vec::new();
+        for (k, part) in parts.iter().enumerate() {
+            let len = (v[k + 1][0] - v[k][0]).hypot(v[k + 1][1] - v[k][1]);
+            let steps = ((len / 0.1).ceil() as usize).max(1);
+            for i in 0..=steps {
+                let f = i as f64 / steps as f64;
+                let (na, z) = (v[k][0] + f * (v[k + 1][0] - v[k][0]), v[k][1] + f * (v[k + 1][1] - v[k][1]));
+                line.push([na, self.surface_point(s, side, na, z, *part, epoch)[2]]);
+            }
+        }
+        let q = [n.abs(), p[2]];
+        line.windows(2)
+            .map(|w| {
+                let (a, b) = (w[0], w[1]);
+                let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+                let l2 = dx * dx + dy * dy;
+                let t = if l2 > 0.0 { (((q[0] - a[0]) * dx + (q[1] - a[1]) * dy) / l2).clamp(0.0, 1.0) } else { 0.0 };
+                (q[0] - a[0] - t * dx).hypot(q[1] - a[1] - t * dy)
+            })
+            .fold(f64::INFINITY, f64::min)
+    }
+
     /// True colour (8 bits a channel) of a surface point of a given part.
     pub fn colour(&self, p: [f64; 3], part: Part, s: f64, side: f64, epoch: Epoch) -> [u8; 3] {
         let h_rel = p[2] - self.bed_z(s);

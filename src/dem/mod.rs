@@ -1,0 +1,264 @@
+//! The channel DEM (paper section 4.1) for flow models (r.avaflow, EDDA, FLO-2D).
+//!
+//! Square cells on an origin that is a whole multiple of the cell size, so grids
+//! of different epochs align cell for cell (as GCD wants). Each cell takes the
+//! **floor**: a plane fitted to the cell's points, refitted after dropping the
+//! points more than 0.3 m above it until none is, then read at the cell centre.
+//! Under an overhang a cell holds floor, back wall and roof; the refits peel the
+//! upper layers off and leave the floor, so no cell takes the overhang's
+//! elevation; on a plain slope nothing is dropped and the plane gives the centre.
+//! Empty cells within `fill_m` of data are filled by inverse-distance weighting of
+//! the data cells around them; farther ones stay nodata.
+//!
+//! Points are bucketed by sorting on their cell index, so memory is the points'
+//! keys plus one output grid (a 0.1 m grid of a 1-km gully's bounding box is about
+//! 70 M cells, 280 MB of f32, held once).
+
+use crate::cloud::PointCloud;
+use crate::io::raster::Grid;
+use rayon::prelude::*;
+
+/// The value written for cells without data.
+pub const NODATA: f32 = -9999.0;
+
+/// DEM parameters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DemParams {
+    pub cell_m: f64,
+    pub fill_m: f64,
+}
+
+/// Height above a cell's floor plane beyond which a point is not floor (m).
+const ABOVE_FLOOR_M: f64 = 0.3;
+
+/// Least-squares plane `z = a + b x + c y` and its RMS residual.
+fn plane(pts: &[[f64; 3]]) -> ([f64; 3], f64) {
+    let n = pts.len() as f64;
+    let (mut sx, mut sy, mut sz, mut sxx, mut syy, mut sxy, mut sxz, mut syz) =
+        (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+    for p in pts {
+        sx += p[0];
+        sy += p[1];
+        sz += p[2];
+        sxx += p[0] * p[0];
+        syy += p[1] * p[1];
+        sxy += p[0] * p[1];
+        sxz += p[0] * p[2];
+        syz += p[1] * p[2];
+    }
+    let m = nalgebra::Matrix3::new(n, sx, sy, sx, sxx, sxy, sy, sxy, syy);
+    let c =
+        m.lu().solve(&nalgebra::Vector3::new(sz, sxz, syz)).unwrap_or_else(|| nalgebra::Vector3::new(sz / n, 0.0, 0.0));
+    let c = [c[0], c[1], c[2]];
+    let rms = (pts.iter().map(|p| (p[2] - c[0] - c[1] * p[0] - c[2] * p[1]).powi(2)).sum::<f64>() / n).sqrt();
+    (c, rms)
+}
+
+/// RMS residual (m) up to which a cell holds one surface.
+const ONE_SURFACE_RMS_M: f64 = 0.2;
+
+/// The floor elevation of one cell from its points (x, y relative to the centre).
+///
+/// One surface (a plane fits within 0.2 m RMS): the plane at the centre. Several
+/// (an overhang: floor, back wall, roof): the lowest layer, the points within
+/// 0.5 m of the 5th percentile, then planes refitted after dropping points more
+/// than 0.3 m above them.
+fn cell_floor(pts: &mut Vec<[f64; 3]>) -> f64 {
+    if pts.len() < 3 {
+        return pts.iter().map(|p| p[2]).fold(f64::INFINITY, f64::min);
+    }
+    let clamp = |v: f64, pts: &[[f64; 3]]| {
+        let lo = pts.iter().map(|p| p[2]).fold(f64::INFINITY, f64::min);
+        let hi = pts.iter().map(|p| p[2]).fold(f64::NEG_INFINITY, f64::max);
+        v.clamp(lo, hi)
+    };
+    let (c, rms) = plane(pts);
+    if rms <= ONE_SURFACE_RMS_M {
+        return clamp(c[0], pts);
+    }
+    let mut z: Vec<f64> = pts.iter().map(|p| p[2]).collect();
+    z.sort_by(f64::total_cmp);
+    let low = z[(z.len() as f64 * 0.05) as usize];
+    pts.retain(|p| p[2] <= low + 0.5);
+    let mut value = low;
+    for _ in 0..8 {
+        if pts.len() < 3 {
+            break;
+        }
+        let (c, _) = plane(pts);
+        value = clamp(c[0], pts);
+        let before = pts.len();
+        pts.retain(|p| p[2] - (c[0] + c[1] * p[0] + c[2] * p[1]) <= ABOVE_FLOOR_M);
+        if pts.len() == before {
+            break;
+        }
+    }
+    value
+}
+
+/// Grids a cloud into a floor DEM.
+pub fn grid(cloud: &PointCloud, p: &DemParams) -> Grid {
+    let cell = p.cell_m;
+    let Some(b) = cloud.bounds() else {
+        return Grid::new(0, 0, 0.0, 0.0, cell, NODATA);
+    };
+    let x0 = (b.min[0] / cell).floor() * cell;
+    let y0 = (b.max[1] / cell).ceil() * cell;
+    let width = (((b.max[0] - x0) / cell).floor() as usize + 1).max(1);
+    let height = (((y0 - b.min[1]) / cell).floor() as usize + 1).max(1);
+    let mut keyed: Vec<(u64, u32)> = cloud
+        .xyz
+        .par_iter()
+        .enumerate()
+        .map(|(i, q)| {
+            let c = (((q[0] - x0) / cell).floor() as u64).min(width as u64 - 1);
+            let r = (((y0 - q[1]) / cell).floor() as u64).min(height as u64 - 1);
+            (r * width as u64 + c, i as u32)
+        })
+        .collect();
+    keyed.par_sort_unstable();
+    // cell runs
+    let mut starts = Vec::new();
+    for i in 0..keyed.len() {
+        if i == 0 || keyed[i].0 != keyed[i - 1].0 {
+            starts.push(i);
+        }
+    }
+    starts.push(keyed.len());
+    let values: Vec<(u64, f32)> = starts
+        .par_windows(2)
+        .map(|w| {
+            let key = keyed[w[0]].0;
+            let (r, c) = (key / width as u64, key % width as u64);
+            let cx = x0 + (c as f64 + 0.5) * cell;
+            let cy = y0 - (r as f64 + 0.5) * cell;
+            let mut pts: Vec<[f64; 3]> = keyed[w[0]..w[1]]
+                .iter()
+                .map(|&(_, i)| {
+                    let q = cloud.xyz[i as usize];
+                    [q[0] - cx, q[1] - cy, q[2]]
+                })
+                .collect();
+            (key, cell_floor(&mut pts) as f32)
+        })
+        .collect();
+    let mut g = Grid::new(width, height, x0, y0, cell, NODATA);
+    for (k, v) in values {
+        g.data[k as usize] = v;
+    }
+    fill_gaps(&mut g, p.fill_m);
+    g
+}
+
+/// Fills nodata cells within `fill_m` of data by inverse-distance weighting.
+pub fn fill_gaps(g: &mut Grid, fill_m: f64) {
+    let r = (fill_m / g.cell_m).floor() as i64;
+    if r < 1 {
+        return;
+    }
+    let (w, h) = (g.width as i64, g.height as i64);
+    let src = g.data.clone();
+    let nodata = g.nodata;
+    let filled: Vec<(usize, f32)> = (0..g.data.len())
+        .into_par_iter()
+        .filter(|&i| src[i] == nodata)
+        .filter_map(|i| {
+            let (row, col) = (i as i64 / w, i as i64 % w);
+            let (mut s, mut ws) = (0.0f64, 0.0f64);
+            for dr in -r..=r {
+                for dc in -r..=r {
+                    let (rr, cc) = (row + dr, col + dc);
+                    let d2 = (dr * dr + dc * dc) as f64;
+                    if rr < 0 || cc < 0 || rr >= h || cc >= w || d2 > (r * r) as f64 {
+                        continue;
+                    }
+                    let v = src[(rr * w + cc) as usize];
+                    if v != nodata {
+                        s += v as f64 / d2;
+                        ws += 1.0 / d2;
+                    }
+                }
+            }
+            (ws > 0.0).then(|| (i, (s / ws) as f32))
+        })
+        .collect();
+    for (i, v) in filled {
+        g.data[i] = v;
+    }
+}
+
+/// Hillshade (0–255) of a DEM: sun from the north-west at 45°, nodata black.
+pub fn hillshade(g: &Grid) -> Vec<u8> {
+    let (w, h) = (g.width, g.height);
+    let (az, alt) = (315f64.to_radians(), 45f64.to_radians());
+    let at = |c: i64, r: i64, c0: usize, r0: usize| -> f64 {
+        let (cc, rr) = (c.clamp(0, w as i64 - 1) as usize, r.clamp(0, h as i64 - 1) as usize);
+        let v = g.data[rr * w + cc];
+        if g.is_nodata(v) { g.data[r0 * w + c0] as f64 } else { v as f64 }
+    };
+    (0..w * h)
+        .into_par_iter()
+        .map(|i| {
+            let (r, c) = (i / w, i % w);
+            if g.is_nodata(g.data[i]) {
+                return 0;
+            }
+            let (ci, ri) = (c as i64, r as i64);
+            let dzdx = (at(ci + 1, ri, c, r) - at(ci - 1, ri, c, r)) / (2.0 * g.cell_m);
+            let dzdy = (at(ci, ri - 1, c, r) - at(ci, ri + 1, c, r)) / (2.0 * g.cell_m);
+            let slope = dzdx.hypot(dzdy).atan();
+            let aspect = dzdy.atan2(-dzdx);
+            let v =
+                alt.sin() * slope.cos() + alt.cos() * slope.sin() * (az - std::f64::consts::FRAC_PI_2 - aspect).cos();
+            (v.max(0.0) * 254.0 + 1.0) as u8
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_cell_under_an_overhang_takes_the_floor() {
+        // floor at 0, back wall 0..2.5 and roof at 2.5 in one cell
+        let mut pts: Vec<[f64; 3]> = Vec::new();
+        for i in 0..20 {
+            let f = i as f64 / 20.0 - 0.5;
+            pts.push([f * 0.4, 0.1, 0.02 * f]);
+            pts.push([0.2, f * 0.4, 1.25 + 2.5 * f]);
+            pts.push([f * 0.4, -0.1, 2.5]);
+        }
+        let f = cell_floor(&mut pts);
+        assert!(f.abs() < 0.1, "{f}");
+        // a plain 60° slope: the plane through the centre
+        let mut slope: Vec<[f64; 3]> = (0..49)
+            .map(|i| {
+                let (x, y) = ((i % 7) as f64 / 6.0 - 0.5, (i / 7) as f64 / 6.0 - 0.5);
+                [x * 0.5, y * 0.5, 10.0 + x * 0.5 * 3f64.sqrt()]
+            })
+            .collect();
+        assert!((cell_floor(&mut slope) - 10.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn grid_is_aligned_and_filled_only_near_data() {
+        let mut xyz = Vec::new();
+        for i in 0..200 {
+            for j in 0..200 {
+                let (x, y) = (1000.03 + i as f64 * 0.05, 2000.07 + j as f64 * 0.05);
+                if !(4.0..5.0).contains(&(x - 1000.0)) {
+                    xyz.push([x, y, 0.5 * x - 480.0]);
+                }
+            }
+        }
+        let g = grid(&PointCloud::from_xyz(xyz), &DemParams { cell_m: 0.5, fill_m: 1.0 });
+        assert_eq!(g.x0 % 0.5, 0.0);
+        assert_eq!(g.y0 % 0.5, 0.0);
+        let v = g.get(5, 5);
+        let (cx, _cy) = (g.x0 + 5.5 * 0.5, g.y0 - 5.5 * 0.5);
+        assert!((v as f64 - (0.5 * cx - 480.0)).abs() < 1e-3, "{v}");
+        // the 1 m strip without points is filled (within 1 m of data)
+        assert!(g.data.iter().all(|&v| v != NODATA) || g.width < 20);
+    }
+}
