@@ -16,7 +16,7 @@ use crate::io::raster::{Grid, write_ascii_grid, write_geotiff};
 use crate::io::raster::{read_dom, same_crs};
 use crate::io::trajectory::{read_trajectory, write_trajectory_csv};
 use crate::io::{self, IoError, atomic, barometer::read_barometer};
-use crate::plot::{err, write_png};
+use crate::plot::{err, legend_upper_left, write_png};
 use crate::smooth::{self, WevgParams};
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
@@ -234,13 +234,6 @@ fn plot_correction(
                 .label(label)
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(width)));
         }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .position(SeriesLabelPosition::UpperLeft)
-            .draw()
-            .map_err(err)?;
-        Ok(())
+        legend_upper_left(&mut chart)
     })
 }

@@ -2,6 +2,7 @@
 //! system font is needed) and a PNG written through the atomic writer.
 
 use crate::io::{IoError, Result, atomic};
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use std::path::Path;
 use std::sync::Once;
@@ -41,4 +42,18 @@ pub fn write_png(
 /// Converts a plotters error to text.
 pub fn err<E: std::fmt::Debug>(e: E) -> String {
     format!("{e:?}")
+}
+
+/// A chart with metric axes, as every map-like figure here draws.
+pub type MetricChart<'a, 'b> = ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// The series legend in the upper left, on a light box.
+pub fn legend_upper_left<'a, 'b: 'a>(chart: &mut MetricChart<'a, 'b>) -> std::result::Result<(), String> {
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .position(SeriesLabelPosition::UpperLeft)
+        .draw()
+        .map_err(err)
 }

@@ -53,8 +53,9 @@ impl Gray {
     }
 }
 
-/// Bradley–Roth: `true` where a pixel is brighter than `(1 + t)` × its window mean.
-pub fn bradley_roth(img: &Gray, window_px: usize, t: f64) -> Vec<bool> {
+/// Mean of every pixel's `(2·half + 1)²` window, clipped at the edges, from an
+/// integral image (summed-area table).
+fn window_means(img: &Gray, half: usize) -> Vec<f64> {
     let (w, h) = (img.width, img.height);
     let mut integral = vec![0f64; (w + 1) * (h + 1)];
     for r in 0..h {
@@ -64,42 +65,28 @@ pub fn bradley_roth(img: &Gray, window_px: usize, t: f64) -> Vec<bool> {
             integral[(r + 1) * (w + 1) + c + 1] = integral[r * (w + 1) + c + 1] + row;
         }
     }
-    let half = (window_px / 2).max(1);
-    let mut out = vec![false; w * h];
+    let mut means = vec![0f64; w * h];
     for r in 0..h {
         let (r0, r1) = (r.saturating_sub(half), (r + half + 1).min(h));
         for c in 0..w {
             let (c0, c1) = (c.saturating_sub(half), (c + half + 1).min(w));
-            let count = ((r1 - r0) * (c1 - c0)) as f64;
             let sum = integral[r1 * (w + 1) + c1] - integral[r0 * (w + 1) + c1] - integral[r1 * (w + 1) + c0]
                 + integral[r0 * (w + 1) + c0];
-            out[r * w + c] = img.data[r * w + c] as f64 * count > sum * (1.0 + t);
+            means[r * w + c] = sum / ((r1 - r0) * (c1 - c0)) as f64;
         }
     }
-    out
+    means
 }
 
-/// Mean over a `(2r+1)²` box (integral image).
+/// Bradley–Roth: `true` where a pixel is brighter than `(1 + t)` × its window mean.
+pub fn bradley_roth(img: &Gray, window_px: usize, t: f64) -> Vec<bool> {
+    let means = window_means(img, (window_px / 2).max(1));
+    img.data.iter().zip(&means).map(|(&v, &m)| v as f64 > m * (1.0 + t)).collect()
+}
+
+/// Mean over a `(2r+1)²` box.
 pub fn box_blur(img: &Gray, r: usize) -> Gray {
-    let (w, h) = (img.width, img.height);
-    let mut integral = vec![0f64; (w + 1) * (h + 1)];
-    for y in 0..h {
-        let mut row = 0f64;
-        for x in 0..w {
-            row += img.data[y * w + x] as f64;
-            integral[(y + 1) * (w + 1) + x + 1] = integral[y * (w + 1) + x + 1] + row;
-        }
-    }
-    let mut data = vec![0f32; w * h];
-    for y in 0..h {
-        let (y0, y1) = (y.saturating_sub(r), (y + r + 1).min(h));
-        for x in 0..w {
-            let (x0, x1) = (x.saturating_sub(r), (x + r + 1).min(w));
-            let sum = integral[y1 * (w + 1) + x1] - integral[y0 * (w + 1) + x1] - integral[y1 * (w + 1) + x0]
-                + integral[y0 * (w + 1) + x0];
-            data[y * w + x] = (sum / ((y1 - y0) * (x1 - x0)) as f64) as f32;
-        }
-    }
+    let data = window_means(img, r).into_iter().map(|m| m as f32).collect();
     Gray { data, ..img.clone() }
 }
 

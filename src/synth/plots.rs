@@ -6,7 +6,7 @@ use super::Generated;
 use super::dom::DomImage;
 use super::gully::Epoch;
 use crate::io::Result;
-use crate::plot::{err, write_png};
+use crate::plot::{err, legend_upper_left, write_png};
 use plotters::prelude::*;
 use std::path::Path;
 
@@ -78,14 +78,7 @@ pub fn plot_dom(path: &Path, generated: &Generated, dom: &DomImage) -> Result<()
                 .label(format!("{id}: true trajectory"))
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], t.stroke_width(1)));
         }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .position(SeriesLabelPosition::UpperLeft)
-            .draw()
-            .map_err(err)?;
-        Ok(())
+        legend_upper_left(&mut chart)
     })
 }
 
