@@ -71,18 +71,24 @@ pub fn wevg_points<const D: usize>(pts: &[[f64; D]], p: &WevgParams) -> Vec<[f64
     }
     let order = morton_order(pts);
     let sorted: Vec<[f64; D]> = order.iter().map(|&i| pts[i]).collect();
-    let tree: ImmutableKdTree<f64, D> = ImmutableKdTree::new_from_slice(&sorted).expect("points");
+    // the search runs in f32 relative to the first point (a kilometre-wide survey keeps
+    // 0.1 mm there), which halves the tree; the centroids are computed in f64
+    let o = sorted[0];
+    let rel: Vec<[f32; D]> = sorted.iter().map(|q| std::array::from_fn(|a| (q[a] - o[a]) as f32)).collect();
+    let tree: ImmutableKdTree<f32, D> = ImmutableKdTree::new_from_slice(&rel).expect("points");
     let k = NonZero::new(want).unwrap();
-    // pass 1: neighbours (in sorted indices) and density
-    let (neigh, rho): (Vec<Vec<u32>>, Vec<f64>) = sorted
-        .par_iter()
-        .map(|q| {
-            let nn = tree.query(q).nearest_n::<SquaredEuclidean<f64>>(k).execute();
-            let rbar = nn.iter().skip(1).take(p.density_k).map(|r| r.distance.sqrt()).sum::<f64>() / p.density_k as f64;
-            let rho = 3.0 / (4.0 * std::f64::consts::PI * rbar.max(1e-6).powi(3));
-            (nn.iter().take(voxel).map(|r| r.item).collect(), rho)
-        })
-        .unzip();
+    // pass 1: neighbours (in sorted indices, one flat block) and density
+    let mut neigh = vec![0u32; n * voxel];
+    let mut rho = vec![0f64; n];
+    neigh.par_chunks_mut(voxel).zip(rho.par_iter_mut()).zip(rel.par_iter()).for_each(|((nb, r), q)| {
+        let nn = tree.query(q).nearest_n::<SquaredEuclidean<f32>>(k).execute();
+        let rbar =
+            nn.iter().skip(1).take(p.density_k).map(|r| (r.distance as f64).sqrt()).sum::<f64>() / p.density_k as f64;
+        *r = 3.0 / (4.0 * std::f64::consts::PI * rbar.max(1e-6).powi(3));
+        for (slot, hit) in nb.iter_mut().zip(&nn) {
+            *slot = hit.item;
+        }
+    });
     // pass 2: density-weighted centroid of each elastic voxel, relative to the point
     let smoothed: Vec<[f64; D]> = (0..n)
         .into_par_iter()
@@ -90,7 +96,7 @@ pub fn wevg_points<const D: usize>(pts: &[[f64; D]], p: &WevgParams) -> Vec<[f64
             let base = sorted[i];
             let mut acc = [0.0; D];
             let mut w = 0.0;
-            for &j in &neigh[i] {
+            for &j in &neigh[i * voxel..(i + 1) * voxel] {
                 let j = j as usize;
                 let r = rho[j];
                 for a in 0..D {
@@ -173,7 +179,8 @@ mod tests {
                 c[1] += rho[j] * pts[j][1];
                 w += rho[j];
             }
-            assert!((fast[i][0] - c[0] / w).abs() < 1e-9 && (fast[i][1] - c[1] / w).abs() < 1e-9, "point {i}");
+            // the search runs in f32, so densities agree to ~1e-7 relative
+            assert!((fast[i][0] - c[0] / w).abs() < 1e-6 && (fast[i][1] - c[1] / w).abs() < 1e-6, "point {i}: {:?} vs {:?}", fast[i], [c[0] / w, c[1] / w]);
         }
     }
 
