@@ -51,7 +51,7 @@ pub fn read_barometer(path: &Path) -> Result<Barometer> {
     let mut rdr = csv_reader(path)?;
     let headers = rdr.headers().map_err(|e| csv_err(path, e))?.clone();
     let need = |n: &str| {
-        header_index(path, &headers, n).ok_or_else(|| {
+        header_index(&headers, n).ok_or_else(|| {
             IoError::format(
                 path,
                 "barometer CSV",
@@ -63,7 +63,7 @@ pub fn read_barometer(path: &Path) -> Result<Barometer> {
         })
     };
     let (it, ip) = (need("time")?, need("pressure_pa")?);
-    let itemp = header_index(path, &headers, "temperature_c");
+    let itemp = header_index(&headers, "temperature_c");
     let mut b = Barometer { temperature_c: itemp.map(|_| Vec::new()), ..Default::default() };
     for rec in rdr.records() {
         let rec = rec.map_err(|e| csv_err(path, e))?;

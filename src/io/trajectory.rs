@@ -120,8 +120,7 @@ fn read_tum(path: &Path) -> Result<Trajectory> {
 }
 
 /// Column positions of a CSV header, by name (case-insensitive, trimmed).
-pub(crate) fn header_index(path: &Path, headers: &csv::StringRecord, name: &str) -> Option<usize> {
-    let _ = path;
+pub(crate) fn header_index(headers: &csv::StringRecord, name: &str) -> Option<usize> {
     headers.iter().position(|h| h.trim().eq_ignore_ascii_case(name))
 }
 
@@ -152,7 +151,7 @@ fn read_csv_trajectory(path: &Path) -> Result<Trajectory> {
     let mut rdr = csv_reader(path)?;
     let headers = rdr.headers().map_err(|e| csv_err(path, e))?.clone();
     let need = |n: &str| {
-        header_index(path, &headers, n).ok_or_else(|| {
+        header_index(&headers, n).ok_or_else(|| {
             IoError::format(
                 path,
                 "trajectory CSV",
@@ -164,7 +163,7 @@ fn read_csv_trajectory(path: &Path) -> Result<Trajectory> {
         })
     };
     let (ix, iy, iz) = (need("x")?, need("y")?, need("z")?);
-    let it = header_index(path, &headers, "time");
+    let it = header_index(&headers, "time");
     let mut xyz = Vec::new();
     let mut times = Vec::new();
     for rec in rdr.records() {

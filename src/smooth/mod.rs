@@ -180,7 +180,12 @@ mod tests {
                 w += rho[j];
             }
             // the search runs in f32, so densities agree to ~1e-7 relative
-            assert!((fast[i][0] - c[0] / w).abs() < 1e-6 && (fast[i][1] - c[1] / w).abs() < 1e-6, "point {i}: {:?} vs {:?}", fast[i], [c[0] / w, c[1] / w]);
+            assert!(
+                (fast[i][0] - c[0] / w).abs() < 1e-6 && (fast[i][1] - c[1] / w).abs() < 1e-6,
+                "point {i}: {:?} vs {:?}",
+                fast[i],
+                [c[0] / w, c[1] / w]
+            );
         }
     }
 
