@@ -3,11 +3,9 @@
 
 use crate::catalogue::{Catalogue, Epoch};
 use crate::cloud::Bounds;
+use crate::correct::MIN_KEYFRAMES;
 use crate::io::{self, barometer, las, pcd, raster, trajectory};
 use std::fmt;
-
-/// Fewest keyframes a trajectory can be corrected from.
-pub const MIN_KEYFRAMES: usize = 5;
 
 #[derive(Debug, Clone)]
 pub struct MapFacts {

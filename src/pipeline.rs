@@ -16,7 +16,7 @@ use crate::io::raster::{Grid, write_ascii_grid, write_geotiff};
 use crate::io::raster::{read_dom, same_crs};
 use crate::io::trajectory::{read_trajectory, write_trajectory_csv};
 use crate::io::{self, IoError, atomic, barometer::read_barometer};
-use crate::plot::{err, legend_upper_left, write_png};
+use crate::plot::{err, legend_upper_left, map_chart, write_png};
 use crate::smooth::{self, WevgParams};
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
@@ -197,14 +197,7 @@ fn plot_correction(
     let (x0, x1, y0, y1) = (b[0] - pad, b[2] + pad, b[1] - pad, b[3] + pad);
     let aspect = (y1 - y0) / (x1 - x0);
     write_png(path, (1200, (1200.0 * aspect).clamp(500.0, 1600.0) as u32 + 60), |root| {
-        let mut chart = ChartBuilder::on(root)
-            .caption(format!("Epoch {id}: DBADC correction over the orthophoto"), ("sans-serif", 22))
-            .margin(10)
-            .x_label_area_size(40)
-            .y_label_area_size(80)
-            .build_cartesian_2d(x0..x1, y0..y1)
-            .map_err(err)?;
-        chart.configure_mesh().x_desc("easting (m)").y_desc("northing (m)").disable_mesh().draw().map_err(err)?;
+        let mut chart = map_chart(root, &format!("Epoch {id}: DBADC correction over the orthophoto"), x0..x1, y0..y1)?;
         let g = dom.geotransform;
         let step = ((x1 - x0) / 600.0 / g[1]).ceil().max(1.0) as usize;
         let mut cells = Vec::new();

@@ -57,3 +57,21 @@ pub fn legend_upper_left<'a, 'b: 'a>(chart: &mut MetricChart<'a, 'b>) -> std::re
         .draw()
         .map_err(err)
 }
+
+/// A map chart over `x` × `y` (easting, northing in metres) with a caption.
+pub fn map_chart<'a, 'b>(
+    root: &'a DrawingArea<BitMapBackend<'b>, plotters::coord::Shift>,
+    caption: &str,
+    x: std::ops::Range<f64>,
+    y: std::ops::Range<f64>,
+) -> std::result::Result<MetricChart<'a, 'b>, String> {
+    let mut chart = ChartBuilder::on(root)
+        .caption(caption, ("sans-serif", 22))
+        .margin(10)
+        .x_label_area_size(40)
+        .y_label_area_size(80)
+        .build_cartesian_2d(x, y)
+        .map_err(err)?;
+    chart.configure_mesh().x_desc("easting (m)").y_desc("northing (m)").disable_mesh().draw().map_err(err)?;
+    Ok(chart)
+}

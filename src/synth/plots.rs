@@ -6,7 +6,7 @@ use super::Generated;
 use super::dom::DomImage;
 use super::gully::Epoch;
 use crate::io::Result;
-use crate::plot::{err, legend_upper_left, write_png};
+use crate::plot::{err, legend_upper_left, map_chart, write_png};
 use plotters::prelude::*;
 use std::path::Path;
 
@@ -29,14 +29,7 @@ pub fn plot_dom(path: &Path, generated: &Generated, dom: &DomImage) -> Result<()
     }
     let size = (1400u32, (1400.0 * (y1 - y0) / (x1 - x0)).clamp(500.0, 1400.0) as u32 + 80);
     write_png(path, size, |root| {
-        let mut chart = ChartBuilder::on(root)
-            .caption("Synthetic DOM, true centreline and SLAM trajectories", ("sans-serif", 24))
-            .margin(10)
-            .x_label_area_size(40)
-            .y_label_area_size(80)
-            .build_cartesian_2d(x0..x1, y0..y1)
-            .map_err(err)?;
-        chart.configure_mesh().x_desc("easting (m)").y_desc("northing (m)").disable_mesh().draw().map_err(err)?;
+        let mut chart = map_chart(root, "Synthetic DOM, true centreline and SLAM trajectories", x0..x1, y0..y1)?;
         // the image, one rectangle per block of pixels
         let step = ((dom.width.max(dom.height)) / 700).max(1);
         let mut cells = Vec::new();
