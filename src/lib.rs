@@ -8,6 +8,7 @@
 //! [`check`] (validating inputs before any work), and one module per stage.
 
 pub mod catalogue;
+pub mod chainage;
 pub mod check;
 pub mod cloud;
 pub mod colour;
@@ -17,6 +18,7 @@ pub mod io;
 pub mod params;
 pub mod pipeline;
 pub mod plot;
+pub mod sections;
 pub mod smooth;
 pub mod synth;
 

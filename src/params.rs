@@ -53,6 +53,12 @@ pub struct Params {
     pub section_units_a: usize,
     /// Cross sections: named stations (chainage, m) to cut and plot besides the regular ones.
     pub stations_m: Vec<f64>,
+    /// Cross sections: spacing of the densified profile (Eq. 17, m); 0.1 m resolves the
+    /// scanner's 3 cm noise-free surface well beyond what a flow model uses.
+    pub section_step_m: f64,
+    /// Cross sections: the flow area is measured below this height above the bed (m):
+    /// a debris-flow depth of a few metres, below the lowest wall tops.
+    pub section_area_depth_m: f64,
     /// DEM: cell size (m). The paper used 0.1 m; 0.5 m keeps the demo fast and is finer than
     /// the point spacing of a 16-line scanner at 10–20 m range.
     pub dem_cell_m: f64,
@@ -76,6 +82,8 @@ impl Default for Params {
             section_spacing_m: 10.0,
             section_units_a: 2,
             stations_m: Vec::new(),
+            section_step_m: 0.1,
+            section_area_depth_m: 5.0,
             dem_cell_m: 0.5,
             dem_fill_m: 1.0,
         }
@@ -104,6 +112,8 @@ impl Params {
             ("unit_spacing_m", self.unit_spacing_m),
             ("bradley_window_m", self.bradley_window_m),
             ("section_spacing_m", self.section_spacing_m),
+            ("section_step_m", self.section_step_m),
+            ("section_area_depth_m", self.section_area_depth_m),
             ("dem_cell_m", self.dem_cell_m),
             ("colour_max_distance_m", self.colour_max_distance_m),
         ];

@@ -65,6 +65,16 @@ pub fn map_chart<'a, 'b>(
     x: std::ops::Range<f64>,
     y: std::ops::Range<f64>,
 ) -> std::result::Result<MetricChart<'a, 'b>, String> {
+    metric_chart(root, caption, (x, "easting (m)"), (y, "northing (m)"))
+}
+
+/// A chart with metric axes `(range, description)` and a caption.
+pub fn metric_chart<'a, 'b>(
+    root: &'a DrawingArea<BitMapBackend<'b>, plotters::coord::Shift>,
+    caption: &str,
+    (x, x_desc): (std::ops::Range<f64>, &str),
+    (y, y_desc): (std::ops::Range<f64>, &str),
+) -> std::result::Result<MetricChart<'a, 'b>, String> {
     let mut chart = ChartBuilder::on(root)
         .caption(caption, ("sans-serif", 22))
         .margin(10)
@@ -72,6 +82,6 @@ pub fn map_chart<'a, 'b>(
         .y_label_area_size(80)
         .build_cartesian_2d(x, y)
         .map_err(err)?;
-    chart.configure_mesh().x_desc("easting (m)").y_desc("northing (m)").disable_mesh().draw().map_err(err)?;
+    chart.configure_mesh().x_desc(x_desc).y_desc(y_desc).disable_mesh().draw().map_err(err)?;
     Ok(chart)
 }

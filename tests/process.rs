@@ -138,4 +138,153 @@ fn smoothing_colouring_and_dem_against_truth() {
     for f in ["dem.asc", "dem.prj", "hillshade.png", "correction.png"] {
         assert!(ep.join(f).exists(), "{f}");
     }
+    sections_against_truth(&ep, gully, &g.truth.typical_stations_m);
+    grass_reads_the_dem(&ep);
+}
+
+/// GRASS (Debian `grass-core`, as r.avaflow runs in it) builds a location from
+/// `dem.tif`, imports it with `r.in.gdal`, and `r.univar` agrees with `epoch.json`.
+fn grass_reads_the_dem(ep: &std::path::Path) {
+    let dir = tempfile::tempdir().unwrap();
+    let loc = dir.path().join("site");
+    let dem = ep.join("dem.tif");
+    let grass = |args: &[&std::ffi::OsStr]| {
+        let o = std::process::Command::new("grass").args(args).output().unwrap_or_else(|e| {
+            panic!("GRASS is needed for this test (apt-get install grass-core): {e}");
+        });
+        assert!(o.status.success(), "grass {args:?}: {}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8(o.stdout).unwrap()
+    };
+    grass(&["-e".as_ref(), "-c".as_ref(), dem.as_os_str(), loc.as_os_str()]);
+    let exec = |script: &str| {
+        grass(&[loc.join("PERMANENT").as_os_str(), "--exec".as_ref(), "sh".as_ref(), "-c".as_ref(), script.as_ref()])
+    };
+    let univar =
+        exec(&format!("r.in.gdal input={} output=dem && g.region raster=dem && r.univar -g map=dem", dem.display()));
+    let region = exec("g.region -g && g.proj -j");
+    let key = |out: &str, key: &str| -> f64 {
+        out.lines()
+            .find_map(|l| l.strip_prefix(&format!("{key}=")))
+            .unwrap_or_else(|| panic!("no {key}= in GRASS's output:\n{out}"))
+            .parse()
+            .unwrap()
+    };
+    let value = |k: &str| key(&univar, k);
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(ep.join("epoch.json")).unwrap()).unwrap();
+    let d = &summary["dem"];
+    let f = |k: &str| d[k].as_f64().unwrap();
+    eprintln!(
+        "GRASS r.univar: n {} min {} max {} mean {} stddev {}; tool: {} {} {} {} {}",
+        value("n"),
+        value("min"),
+        value("max"),
+        value("mean"),
+        value("stddev"),
+        f("data_cells"),
+        f("min_m"),
+        f("max_m"),
+        f("mean_m"),
+        f("stddev_m")
+    );
+    assert_eq!(value("n"), f("data_cells"));
+    assert_eq!(value("null_cells"), f("nodata_cells"));
+    for (g, t) in [("min", "min_m"), ("max", "max_m"), ("mean", "mean_m"), ("stddev", "stddev_m")] {
+        assert!((value(g) - f(t)).abs() < 1e-4, "{g}: GRASS {} vs tool {}", value(g), f(t));
+    }
+    assert_eq!(key(&region, "nsres"), f("cell_m"));
+    assert_eq!(key(&region, "ewres"), f("cell_m"));
+    assert_eq!((key(&region, "w"), key(&region, "n")), (f("x0"), f("y0")));
+    assert_eq!(key(&region, "cols"), f("width"));
+    assert!(region.contains("+proj=utm") && region.contains("+zone=48"), "GRASS's location is not UTM 48N:\n{region}");
+}
+
+/// A station row of `section_stations.csv`.
+#[derive(Debug, serde::Deserialize)]
+struct StationRow {
+    station_m: f64,
+    x: f64,
+    y: f64,
+    axis_x: f64,
+    axis_y: f64,
+    named: bool,
+    bed_width_m: Option<f64>,
+    area_level_m: Option<f64>,
+    area_m2: Option<f64>,
+    bed_z_m: Option<f64>,
+}
+
+/// Cross sections: at stations clear of deposits, boulders, notches and pools, the
+/// reconstructed area and bed width against the true surface cut by the same plane.
+fn sections_against_truth(ep: &std::path::Path, gully: &ascdams::synth::gully::Gully, typical: &[f64]) {
+    let rows: Vec<StationRow> =
+        csv::Reader::from_path(ep.join("section_stations.csv")).unwrap().deserialize().map(|r| r.unwrap()).collect();
+    assert!(rows.len() > 100, "a station every 10 m of a 1-km path: {}", rows.len());
+    for s in typical {
+        let r = rows.iter().find(|r| (r.station_m - s).abs() < 0.06).expect("a typical station is cut");
+        assert!(r.named);
+        assert!(ep.join(format!("section_{:.1}.png", r.station_m)).exists());
+    }
+    let points = std::fs::read_to_string(ep.join("sections.csv")).unwrap();
+    assert!(points.starts_with("station_m,kind,x,y,offset_m,z_m\n"));
+    assert!(points.contains(",raw,") && points.contains(",reconstructed,"));
+
+    let (mut checked, mut worst_area, mut worst_width) = (0, 0.0f64, 0.0f64);
+    for r in &rows {
+        let on = |o: f64, along: f64| [r.x + o * r.axis_x + along * r.axis_y, r.y + o * r.axis_y - along * r.axis_x];
+        let (s, _) = gully.locate(r.x, r.y);
+        let clear = s > 15.0
+            && s < gully.length() - 15.0
+            && !gully.undercuts.iter().any(|u| s > u.s0 - 10.0 && s < u.s1 + 10.0)
+            && !gully.pools.iter().any(|&(a, b)| s > a - 5.0 && s < b + 5.0)
+            && (-160..=160).all(|k| {
+                [-1.5, 0.0, 1.5].iter().all(|&along| {
+                    let [x, y] = on(k as f64 * 0.25, along);
+                    let (s, _) = gully.locate(x, y);
+                    gully.boulder_z(x, y) == 0.0 && gully.deposit_thickness(x, y, s, true, Epoch::From) == 0.0
+                })
+            });
+        if !clear {
+            continue;
+        }
+        // the true surface along the plane, and its bed (the floor inside the wall feet)
+        let step = 0.02;
+        let line: Vec<(f64, f64, bool)> = (-3000..=3000)
+            .filter_map(|k| {
+                let o = k as f64 * step;
+                let [x, y] = on(o, 0.0);
+                let (s, n) = gully.locate(x, y);
+                let z = gully.floor_z(x, y, Epoch::From)?;
+                Some((o, z, n.abs() < gully.half_width_at(s, n.signum())))
+            })
+            .collect();
+        let mut bed: Vec<f64> = line.iter().filter(|l| l.2).map(|l| l.1).collect();
+        bed.sort_by(f64::total_cmp);
+        let bed_z = bed[bed.len() / 2];
+        let level = bed_z + 5.0;
+        let true_area: f64 = line.iter().map(|l| (level - l.1).max(0.0) * step).sum();
+        let feet: Vec<f64> = line.iter().filter(|l| l.2).map(|l| l.0).collect();
+        let true_width = feet.last().unwrap() - feet[0] + step;
+        let (area, width) = (r.area_m2.unwrap(), r.bed_width_m.unwrap());
+        // the tool's level is its own bed + 5 m: compare like with like
+        assert!((r.area_level_m.unwrap() - r.bed_z_m.unwrap() - 5.0).abs() < 1e-9);
+        let area_err = (area - true_area) / true_area;
+        let width_err = width - true_width;
+        eprintln!(
+            "station {:6.1}: area {area:7.2} m² vs {true_area:7.2} ({:+.2} %), bed width {width:6.2} vs {true_width:6.2} m ({width_err:+.2}), bed z {:+.3} m",
+            r.station_m,
+            100.0 * area_err,
+            r.bed_z_m.unwrap() - bed_z
+        );
+        worst_area = worst_area.max(area_err.abs());
+        worst_width = worst_width.max(width_err.abs());
+        checked += 1;
+    }
+    eprintln!(
+        "{checked} clear sections: worst area error {:.2} %, worst bed width error {worst_width:.2} m",
+        100.0 * worst_area
+    );
+    assert!(checked >= 10, "only {checked} clear sections to check");
+    assert!(worst_area < 0.03, "section area off by {:.2} %", 100.0 * worst_area);
+    assert!(worst_width < 0.3, "bed width off by {worst_width:.2} m");
 }

@@ -28,6 +28,44 @@ pub struct DemParams {
     pub fill_m: f64,
 }
 
+/// A DEM's statistics over its data cells (as `r.univar` and `gdalinfo -stats` give them).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct DemStats {
+    pub cell_m: f64,
+    pub width: usize,
+    pub height: usize,
+    /// West and north edges (m).
+    pub x0: f64,
+    pub y0: f64,
+    pub data_cells: usize,
+    pub nodata_cells: usize,
+    pub min_m: Option<f64>,
+    pub max_m: Option<f64>,
+    pub mean_m: Option<f64>,
+    /// Population standard deviation (as `r.univar`'s).
+    pub stddev_m: Option<f64>,
+}
+
+/// Statistics of a grid's data cells, computed on the f32 values written.
+pub fn stats(g: &Grid) -> DemStats {
+    let vals: Vec<f64> = g.data.iter().filter(|v| !g.is_nodata(**v)).map(|v| *v as f64).collect();
+    let n = vals.len();
+    let mean = (n > 0).then(|| vals.iter().sum::<f64>() / n as f64);
+    DemStats {
+        cell_m: g.cell_m,
+        width: g.width,
+        height: g.height,
+        x0: g.x0,
+        y0: g.y0,
+        data_cells: n,
+        nodata_cells: g.data.len() - n,
+        min_m: vals.iter().copied().reduce(f64::min),
+        max_m: vals.iter().copied().reduce(f64::max),
+        mean_m: mean,
+        stddev_m: mean.map(|m| (vals.iter().map(|v| (v - m).powi(2)).sum::<f64>() / n as f64).sqrt()),
+    }
+}
+
 /// Height above a cell's floor plane beyond which a point is not floor (m).
 const ABOVE_FLOOR_M: f64 = 0.3;
 

@@ -201,43 +201,7 @@ pub struct Truth {
     pub typical_stations_m: Vec<f64>,
 }
 
-/// Horizontal chainage along a path (its vertices), with projection of points onto it.
-#[derive(Debug, Clone)]
-pub struct Chainage {
-    xy: Vec<[f64; 2]>,
-    cum: Vec<f64>,
-}
-
-impl Chainage {
-    pub fn new(path: &[[f64; 3]]) -> Chainage {
-        let xy: Vec<[f64; 2]> = path.iter().map(|p| [p[0], p[1]]).collect();
-        let mut cum = vec![0.0; xy.len()];
-        for i in 1..xy.len() {
-            cum[i] = cum[i - 1] + (xy[i][0] - xy[i - 1][0]).hypot(xy[i][1] - xy[i - 1][1]);
-        }
-        Chainage { xy, cum }
-    }
-
-    pub fn length(&self) -> f64 {
-        *self.cum.last().unwrap_or(&0.0)
-    }
-
-    /// Chainage of the point of the path nearest to (x, y).
-    pub fn station_of(&self, x: f64, y: f64) -> f64 {
-        let mut best = (f64::MAX, 0.0);
-        for i in 0..self.xy.len().saturating_sub(1) {
-            let (a, b) = (self.xy[i], self.xy[i + 1]);
-            let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
-            let l2 = dx * dx + dy * dy;
-            let t = if l2 > 0.0 { (((x - a[0]) * dx + (y - a[1]) * dy) / l2).clamp(0.0, 1.0) } else { 0.0 };
-            let d = (x - a[0] - t * dx).powi(2) + (y - a[1] - t * dy).powi(2);
-            if d < best.0 {
-                best = (d, self.cum[i] + t * l2.sqrt());
-            }
-        }
-        best.1
-    }
-}
+pub use crate::chainage::Chainage;
 
 /// Integrates `f(x, y)` over a box with the midpoint rule on cells of `h` metres.
 pub fn integrate_box(b: [f64; 4], h: f64, f: impl Fn(f64, f64) -> f64 + Sync) -> f64 {
@@ -518,6 +482,10 @@ pub fn generate(out: &Path, opts: &SynthOptions, progress: &dyn Fn(&str)) -> Res
     let mut typical: Vec<f64> = cmp.deposits.iter().map(|d| d.station_m).collect();
     typical.push((cmp.bank_retreat_station_m[0] + cmp.bank_retreat_station_m[1]) / 2.0);
     typical.sort_by(f64::total_cmp);
+    // the typical stations are cut and plotted by `process`
+    let list: Vec<String> = typical.iter().map(|s| format!("{s:.1}")).collect();
+    let at = cat.find("\n[[epoch]]").unwrap_or(cat.len());
+    cat.insert_str(at, &format!("\n[defaults]\nstations_m = [{}]\n", list.join(", ")));
     let truth = Truth {
         options: opts.clone(),
         crs: opts.crs.clone(),

@@ -3,22 +3,28 @@
 //!
 //! Stages: DBADC deviation correction (`correction.json`, `trajectory.csv`,
 //! `map_corrected.laz`, `correction.png`), WEVG smoothing and colouring
-//! (`map_smoothed.laz`) and the floor DEM (`dem.tif`, `dem.asc`, `hillshade.png`).
+//! (`map_smoothed.laz`), cross sections (`sections.{parquet,csv}`,
+//! `section_stations.{parquet,csv}`, `section_<station>.png` at named stations)
+//! and the floor DEM (`dem.tif`, `dem.asc`, `hillshade.png`).
 //! Every product is written atomically and only after every stage has succeeded,
 //! so a failed epoch leaves nothing new.
 
+pub mod figures;
+pub mod tables;
+
 use crate::catalogue::{Catalogue, Epoch};
+use crate::chainage::Chainage;
 use crate::colour::{self, ColourParams, ColourStats};
 use crate::correct::{self, CorrectError, Correction, channel::Gray};
 use crate::dem::{self, DemParams};
 use crate::io::las::{LasWriteOptions, write_las};
 use crate::io::raster::{Grid, write_ascii_grid, write_geotiff};
 use crate::io::raster::{read_dom, same_crs};
+use crate::io::table::{write_csv, write_parquet};
 use crate::io::trajectory::{read_trajectory, write_trajectory_csv};
 use crate::io::{self, IoError, atomic, barometer::read_barometer};
-use crate::plot::{err, legend_upper_left, map_chart, write_png};
+use crate::sections::{self, Section, SectionParams};
 use crate::smooth::{self, WevgParams};
-use plotters::prelude::*;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -42,9 +48,40 @@ pub struct EpochOutput {
     pub points: usize,
     pub colour: ColourStats,
     pub dem: Grid,
+    pub sections: Vec<Section>,
     pub seconds: f64,
     /// Seconds per stage, in order.
     pub stage_seconds: Vec<(&'static str, f64)>,
+}
+
+/// `epoch.json`: what processing found, for scripts and the report (no timings, so
+/// the same inputs give the same file).
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct EpochSummary {
+    pub id: String,
+    pub date: String,
+    pub points: usize,
+    /// Horizontal length of the corrected, smoothed trajectory (m): the chainage range.
+    pub path_length_m: f64,
+    pub colour: ColourStats,
+    pub dem: dem::DemStats,
+    pub sections: usize,
+    pub named_sections: Vec<f64>,
+    /// Named stations beyond the trajectory, not cut.
+    pub stations_not_cut: Vec<f64>,
+}
+
+/// Section plots of stations no longer named (an earlier run's) would be taken for
+/// this run's: they go.
+fn remove_stale_section_plots(dir: &Path, plotted: &[std::ffi::OsString]) {
+    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    for entry in entries.flatten() {
+        let name = entry.file_name();
+        let s = name.to_string_lossy();
+        if s.starts_with("section_") && s.ends_with(".png") && !plotted.contains(&name) {
+            let _ = std::fs::remove_file(entry.path());
+        }
+    }
 }
 
 /// The folder of an epoch's products.
@@ -120,6 +157,20 @@ pub fn process_epoch(
         },
     );
     tick("colouring");
+    let path = Chainage::new(&corr.smooth_corrected);
+    let sp = SectionParams::from(&e.params);
+    let half_chord = (sp.units_a as f64 * e.params.unit_spacing_m * corr.sim.f_h).max(0.5);
+    let (stations, beyond) = sections::stations(&path, &sp, half_chord);
+    if !beyond.is_empty() {
+        progress(&format!(
+            "epoch {}: named stations {beyond:?} lie beyond the trajectory's {:.1} m and are not cut",
+            e.id,
+            path.length()
+        ));
+    }
+    progress(&format!("epoch {}: {} cross sections", e.id, stations.len()));
+    let sections = sections::cut_epoch(&corrected_map.xyz, &corr.smooth_corrected, &stations, &sp);
+    tick("sections");
     progress(&format!("epoch {}: DEM at {} m", e.id, e.params.dem_cell_m));
     // from the corrected points: the cell's own floor fit averages their noise, and
     // WEVG's elastic voxels, which straddle a low notch's floor and roof, would lift
@@ -140,13 +191,39 @@ pub fn process_epoch(
         &LasWriteOptions { point_format: None, crs_wkt: Some(cat.site.crs_wkt.clone()) },
     )
     .map_err(io_err)?;
-    plot_correction(&dir.join("correction.png"), &gray, &corr, &traj, &corrected_traj, &e.id).map_err(io_err)?;
+    figures::plot_correction(&dir.join("correction.png"), &gray, &corr, &traj, &corrected_traj, &e.id)
+        .map_err(io_err)?;
     let las_opts = LasWriteOptions { point_format: None, crs_wkt: Some(cat.site.crs_wkt.clone()) };
     write_las(&dir.join("map_smoothed.laz"), &smoothed, &las_opts).map_err(io_err)?;
     write_geotiff(&dir.join("dem.tif"), &dem_grid, &cat.site.crs_wkt).map_err(io_err)?;
     write_ascii_grid(&dir.join("dem.asc"), &dem_grid, &cat.site.crs_wkt).map_err(io_err)?;
-    write_hillshade(&dir.join("hillshade.png"), &dem_grid).map_err(io_err)?;
+    figures::write_hillshade(&dir.join("hillshade.png"), &dem_grid).map_err(io_err)?;
+    for (name, mut df) in
+        [("sections", tables::section_points(&sections)), ("section_stations", tables::section_stations(&sections))]
+    {
+        write_parquet(&dir.join(format!("{name}.parquet")), &mut df).map_err(io_err)?;
+        write_csv(&dir.join(format!("{name}.csv")), &mut df).map_err(io_err)?;
+    }
+    let mut plotted = Vec::new();
+    for sec in sections.iter().filter(|s| s.station.named) {
+        let name = format!("section_{:.1}.png", sec.station.station_m);
+        figures::plot_section(&dir.join(&name), sec, &e.id).map_err(io_err)?;
+        plotted.push(std::ffi::OsString::from(name));
+    }
+    remove_stale_section_plots(&dir, &plotted);
     write("correction.json", &json).map_err(io_err)?;
+    let summary = EpochSummary {
+        id: e.id.clone(),
+        date: e.date.to_string(),
+        points: corrected_map.len(),
+        path_length_m: path.length(),
+        colour: colour_stats,
+        dem: dem::stats(&dem_grid),
+        sections: sections.len(),
+        named_sections: sections.iter().filter(|s| s.station.named).map(|s| s.station.station_m).collect(),
+        stations_not_cut: beyond,
+    };
+    write("epoch.json", &serde_json::to_string_pretty(&summary).expect("summary serialises")).map_err(io_err)?;
     Ok(EpochOutput {
         id: e.id.clone(),
         dir,
@@ -154,79 +231,8 @@ pub fn process_epoch(
         correction: corr,
         colour: colour_stats,
         dem: dem_grid,
+        sections,
         seconds: started.elapsed().as_secs_f64(),
         stage_seconds,
-    })
-}
-
-/// `hillshade.png`: the DEM's hillshade, one pixel a cell, for people to look at.
-fn write_hillshade(path: &Path, g: &Grid) -> io::Result<()> {
-    let shade = dem::hillshade(g);
-    let img = image::GrayImage::from_raw(g.width as u32, g.height as u32, shade).expect("one value a cell");
-    atomic::write_atomic(path, |tmp| {
-        img.save_with_format(tmp, image::ImageFormat::Png).map_err(|err| IoError::content(path, format!("PNG: {err}")))
-    })
-}
-
-/// `correction.png`: the DOM, its channel centreline, the raw trajectory after the
-/// yaw and translation only, and the corrected trajectory.
-fn plot_correction(
-    path: &Path,
-    dom: &Gray,
-    corr: &Correction,
-    raw: &crate::io::trajectory::Trajectory,
-    corrected: &crate::io::trajectory::Trajectory,
-    id: &str,
-) -> io::Result<()> {
-    let rot = corr.sim.yaw;
-    let o = corr.origin;
-    let raw_xy: Vec<(f64, f64)> = raw
-        .xyz
-        .iter()
-        .map(|q| {
-            let (dx, dy) = (q[0] - o[0], q[1] - o[1]);
-            (corr.start[0] + rot.cos() * dx - rot.sin() * dy, corr.start[1] + rot.sin() * dx + rot.cos() * dy)
-        })
-        .collect();
-    let cor_xy: Vec<(f64, f64)> = corrected.xyz.iter().map(|p| (p[0], p[1])).collect();
-    let mut b = [f64::MAX, f64::MAX, f64::MIN, f64::MIN];
-    for &(x, y) in raw_xy.iter().chain(&cor_xy) {
-        b = [b[0].min(x), b[1].min(y), b[2].max(x), b[3].max(y)];
-    }
-    let pad = 0.05 * (b[2] - b[0]).max(b[3] - b[1]) + 30.0;
-    let (x0, x1, y0, y1) = (b[0] - pad, b[2] + pad, b[1] - pad, b[3] + pad);
-    let aspect = (y1 - y0) / (x1 - x0);
-    write_png(path, (1200, (1200.0 * aspect).clamp(500.0, 1600.0) as u32 + 60), |root| {
-        let mut chart = map_chart(root, &format!("Epoch {id}: DBADC correction over the orthophoto"), x0..x1, y0..y1)?;
-        let g = dom.geotransform;
-        let step = ((x1 - x0) / 600.0 / g[1]).ceil().max(1.0) as usize;
-        let mut cells = Vec::new();
-        for r in (0..dom.height).step_by(step) {
-            for c in (0..dom.width).step_by(step) {
-                let [x, y] = dom.world_of(c, r);
-                if x < x0 || x > x1 || y < y0 || y > y1 {
-                    continue;
-                }
-                let v = dom.data[r * dom.width + c].clamp(0.0, 255.0) as u8;
-                let h = step as f64 * g[1] / 2.0;
-                cells.push(Rectangle::new([(x - h, y + h), (x + h, y - h)], RGBColor(v, v, v).filled()));
-            }
-        }
-        chart.draw_series(cells).map_err(err)?;
-        let cl: Vec<(f64, f64)> = corr.centreline.iter().map(|p| (p[0], p[1])).collect();
-        type Series<'a> = (&'a str, Vec<(f64, f64)>, RGBColor, u32);
-        let series: [Series; 3] = [
-            ("DOM channel centreline", cl, BLUE, 2),
-            ("raw SLAM trajectory, yaw and translation only", raw_xy, RED, 2),
-            ("corrected trajectory", cor_xy, RGBColor(255, 170, 0), 2),
-        ];
-        for (label, pts, colour, width) in series {
-            chart
-                .draw_series(LineSeries::new(pts, colour.stroke_width(width)))
-                .map_err(err)?
-                .label(label)
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(width)));
-        }
-        legend_upper_left(&mut chart)
     })
 }
