@@ -23,6 +23,11 @@ impl Chainage {
         *self.cum.last().unwrap_or(&0.0)
     }
 
+    /// Chainage of each vertex.
+    pub fn stations(&self) -> &[f64] {
+        &self.cum
+    }
+
     /// The path's vertices.
     pub fn vertices(&self) -> &[[f64; 3]] {
         &self.xyz
@@ -80,6 +85,46 @@ impl Chainage {
     }
 }
 
+/// Fast chainage of many points: the nearest vertex by a k-d tree, then the segments
+/// on either side of it. Also gives the signed offset (positive left of travel).
+pub struct Locator<'a> {
+    path: &'a Chainage,
+    tree: kiddo::ImmutableKdTree<f64, 2>,
+}
+
+impl<'a> Locator<'a> {
+    pub fn new(path: &'a Chainage) -> Locator<'a> {
+        let xy: Vec<[f64; 2]> = path.xyz.iter().map(|p| [p[0], p[1]]).collect();
+        Locator { path, tree: kiddo::ImmutableKdTree::new_from_slice(&xy).expect("a path has vertices") }
+    }
+
+    /// `(chainage, signed offset)` of (x, y).
+    pub fn locate(&self, x: f64, y: f64) -> (f64, f64) {
+        let p = self.path;
+        let n = p.xyz.len();
+        let v = self.tree.query(&[x, y]).nearest_one::<kiddo::SquaredEuclidean<f64>>().execute().item as usize;
+        let mut best = (f64::MAX, 0.0, 0.0);
+        for i in [v.saturating_sub(1), v] {
+            if i + 1 >= n {
+                continue;
+            }
+            let (a, b) = (p.xyz[i], p.xyz[i + 1]);
+            let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+            let l2 = dx * dx + dy * dy;
+            let t = if l2 > 0.0 { (((x - a[0]) * dx + (y - a[1]) * dy) / l2).clamp(0.0, 1.0) } else { 0.0 };
+            let d2 = (x - a[0] - t * dx).powi(2) + (y - a[1] - t * dy).powi(2);
+            if d2 < best.0 {
+                let side = if dx * (y - a[1]) - dy * (x - a[0]) >= 0.0 { 1.0 } else { -1.0 };
+                best = (d2, p.cum[i] + t * l2.sqrt(), side * d2.sqrt());
+            }
+        }
+        if n == 1 {
+            return (0.0, (x - p.xyz[0][0]).hypot(y - p.xyz[0][1]));
+        }
+        (best.1, best.2)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -94,5 +139,8 @@ mod tests {
         assert_eq!(c.locate(5.0, 7.0).1, 2.0);
         assert_eq!(c.at(-1.0), [0.0, 0.0, 0.0]);
         assert_eq!(c.direction(9.0, 0.5), [0.0, 1.0]);
+        let l = Locator::new(&c);
+        assert_eq!(l.locate(5.0, 7.0), (8.0, -2.0));
+        assert_eq!(l.locate(1.0, 7.0), (8.0, 2.0));
     }
 }

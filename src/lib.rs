@@ -9,11 +9,13 @@
 
 pub mod catalogue;
 pub mod chainage;
+pub mod change;
 pub mod check;
 pub mod cloud;
 pub mod colour;
 pub mod correct;
 pub mod dem;
+pub mod geom;
 pub mod io;
 pub mod params;
 pub mod pipeline;

@@ -54,6 +54,27 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Compare two processed epochs: alignment, matched sections, DoD, deposits, 3-D change.
+    ///
+    /// Aligns the later epoch onto the reference on stable ground, cuts both by the
+    /// reference's section planes over their common chainage, differences them and
+    /// their DEMs with levels of detection, finds and matches deposit bodies, and
+    /// measures wall change (M3C2). Writes under OUT/comparisons/<from>__<to>/
+    /// summary.json, sections.csv, deposits.csv, profiles.csv (and Parquet),
+    /// dod.tif, dod_lod.tif, m3c2.laz and map_change.laz.
+    Compare {
+        /// The survey catalogue (TOML).
+        catalogue: PathBuf,
+        /// The reference (earlier) epoch.
+        #[arg(long)]
+        from: String,
+        /// The later epoch.
+        #[arg(long)]
+        to: String,
+        /// Output folder holding the processed epochs (default: reports/<site name as a slug>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
 }
 
 #[derive(Args)]
@@ -179,6 +200,35 @@ fn run(cli: Cli) -> Result<ExitCode> {
                     r.dem.cell_m
                 );
             }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Compare { catalogue, from, to, out } => {
+            let cat = Catalogue::load(&catalogue)?;
+            for id in [&from, &to] {
+                if cat.epoch(id).is_none() {
+                    let known: Vec<_> = cat.epochs.iter().map(|e| e.id.as_str()).collect();
+                    anyhow::bail!("{}: no epoch '{id}' (epochs: {})", catalogue.display(), known.join(", "));
+                }
+            }
+            let out = out.unwrap_or_else(|| cat.default_out_dir());
+            let r = ascdams::pipeline::compare::compare_epochs(&cat, &from, &to, &out, &progress)?;
+            let s = &r.summary;
+            println!(
+                "{from} -> {to}: stations {:.1}–{:.1} m; erosion {:.1} ± {:.1} m³, deposition {:.1} ± {:.1} m³, net {:+.1} ± {:.1} m³ (LoD {:.3} m); {} deposits; alignment residual {:.3} m; in {:.1} s -> {}",
+                s.station_range_m[0],
+                s.station_range_m[1],
+                s.erosion_m3,
+                s.erosion_uncertainty_m3,
+                s.deposition_m3,
+                s.deposition_uncertainty_m3,
+                s.net_m3,
+                s.net_uncertainty_m3,
+                s.lod_m,
+                s.deposits.len(),
+                s.alignment.median_residual_after_m,
+                r.seconds,
+                r.dir.display()
+            );
             Ok(ExitCode::SUCCESS)
         }
         Command::Synth(args) => {

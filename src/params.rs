@@ -64,6 +64,24 @@ pub struct Params {
     pub dem_cell_m: f64,
     /// DEM: largest distance (m) across which empty cells are filled from their neighbours.
     pub dem_fill_m: f64,
+    /// Change: material thinner than this above the bed and wall baseline is not a
+    /// deposit (m): well above a DEM cell's noise, below a boulder's height.
+    pub deposit_min_thickness_m: f64,
+    /// Change: smallest deposit body reported (m³): many boulders' worth, above what a
+    /// misfit of the wall baseline adds up to along a reach.
+    pub deposit_min_volume_m3: f64,
+    /// Change: deposits of two epochs whose centroids lie within this (m) are one deposit
+    /// (as are those whose footprints touch).
+    pub deposit_match_m: f64,
+    /// Change, M3C2: spacing of the core points (m).
+    pub m3c2_core_spacing_m: f64,
+    /// Change, M3C2: radius of the normal estimation (m): a few times the point spacing,
+    /// less than a notch's height.
+    pub m3c2_normal_radius_m: f64,
+    /// Change, M3C2: radius of the projection cylinder (m).
+    pub m3c2_cylinder_radius_m: f64,
+    /// Change, M3C2: half length of the projection cylinder (m): the largest change measured.
+    pub m3c2_max_distance_m: f64,
 }
 
 impl Default for Params {
@@ -86,6 +104,13 @@ impl Default for Params {
             section_area_depth_m: 5.0,
             dem_cell_m: 0.5,
             dem_fill_m: 1.0,
+            deposit_min_thickness_m: 0.3,
+            deposit_min_volume_m3: 50.0,
+            deposit_match_m: 15.0,
+            m3c2_core_spacing_m: 1.0,
+            m3c2_normal_radius_m: 1.0,
+            m3c2_cylinder_radius_m: 0.5,
+            m3c2_max_distance_m: 3.0,
         }
     }
 }
@@ -116,11 +141,23 @@ impl Params {
             ("section_area_depth_m", self.section_area_depth_m),
             ("dem_cell_m", self.dem_cell_m),
             ("colour_max_distance_m", self.colour_max_distance_m),
+            ("deposit_min_thickness_m", self.deposit_min_thickness_m),
+            ("deposit_match_m", self.deposit_match_m),
+            ("m3c2_core_spacing_m", self.m3c2_core_spacing_m),
+            ("m3c2_normal_radius_m", self.m3c2_normal_radius_m),
+            ("m3c2_cylinder_radius_m", self.m3c2_cylinder_radius_m),
+            ("m3c2_max_distance_m", self.m3c2_max_distance_m),
         ];
         for (k, v) in positive {
             if !(v.is_finite() && v > 0.0) {
                 return Err((k.into(), format!("must be a positive number of metres, found {v}")));
             }
+        }
+        if !(self.deposit_min_volume_m3.is_finite() && self.deposit_min_volume_m3 >= 0.0) {
+            return Err((
+                "deposit_min_volume_m3".into(),
+                format!("must be 0 or more, found {}", self.deposit_min_volume_m3),
+            ));
         }
         if !(self.dem_fill_m.is_finite() && self.dem_fill_m >= 0.0) {
             return Err(("dem_fill_m".into(), format!("must be 0 or more, found {}", self.dem_fill_m)));

@@ -92,53 +92,99 @@ fn plane(pts: &[[f64; 3]]) -> ([f64; 3], f64) {
     (c, rms)
 }
 
-/// RMS residual (m) up to which a cell holds one surface.
-const ONE_SURFACE_RMS_M: f64 = 0.2;
+/// RMS orthogonal residual (m) of a PCA plane up to which a cell holds one surface:
+/// the scanner's noise and scan-to-scan jitter, even on a wall near vertical (where a
+/// vertical residual would be many times larger).
+const ONE_SURFACE_RMS_M: f64 = 0.12;
+/// Fewest points for a cell's σ (fewer give a floor, but no σ for differencing).
+pub const MIN_POINTS_FOR_SIGMA: usize = 5;
 
-/// The floor elevation of one cell from its points (x, y relative to the centre).
+/// One cell's floor: its elevation, its σ (the vertical spread of the points it
+/// was fitted to: the cell's noise and roughness; NaN with too few points) and
+/// whether the cell held several layers (an overhang: a DEM cannot tell change there).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Floor {
+    z: f64,
+    sigma: f64,
+    layered: bool,
+}
+
+/// The floor of one cell from its points (x, y relative to the centre).
 ///
-/// One surface (a plane fits within 0.2 m RMS): the plane at the centre. Several
-/// (an overhang: floor, back wall, roof): the lowest layer, the points within
+/// One surface (a PCA plane, not near vertical, fits within 0.12 m RMS orthogonally): the plane at the
+/// centre, σ its vertical spread (orthogonal RMS over the normal's z, so a steep
+/// cell, where a small horizontal error is a large vertical one, gets a large σ).
+/// Several (an overhang: floor, back wall, roof): the lowest layer, the points within
 /// 0.5 m of the 5th percentile, then planes refitted after dropping points more
 /// than 0.3 m above them.
-fn cell_floor(pts: &mut Vec<[f64; 3]>) -> f64 {
+fn cell_floor(pts: &mut Vec<[f64; 3]>) -> Floor {
     if pts.len() < 3 {
-        return pts.iter().map(|p| p[2]).fold(f64::INFINITY, f64::min);
+        let z = pts.iter().map(|p| p[2]).fold(f64::INFINITY, f64::min);
+        return Floor { z, sigma: f64::NAN, layered: false };
+    }
+    let lo = pts.iter().map(|p| p[2]).fold(f64::INFINITY, f64::min);
+    let hi = pts.iter().map(|p| p[2]).fold(f64::NEG_INFINITY, f64::max);
+    let enough = pts.len() >= MIN_POINTS_FOR_SIGMA;
+    let pl = crate::geom::pca_plane(pts.iter().copied()).expect("3 points or more");
+    let [nx, ny, nz] = pl.normal;
+    // (a near-vertical "plane" is a face, or an overhang seen edge-on: layers)
+    if pl.rms <= ONE_SURFACE_RMS_M && nz > 0.1 {
+        let z = pl.centre[2] + (nx * pl.centre[0] + ny * pl.centre[1]) / nz;
+        let sigma = (pl.rms / nz).clamp(pl.rms, (hi - lo).max(pl.rms));
+        return Floor { z: z.clamp(lo, hi), sigma: if enough { sigma } else { f64::NAN }, layered: false };
     }
     let clamp = |v: f64, pts: &[[f64; 3]]| {
         let lo = pts.iter().map(|p| p[2]).fold(f64::INFINITY, f64::min);
         let hi = pts.iter().map(|p| p[2]).fold(f64::NEG_INFINITY, f64::max);
         v.clamp(lo, hi)
     };
-    let (c, rms) = plane(pts);
-    if rms <= ONE_SURFACE_RMS_M {
-        return clamp(c[0], pts);
-    }
     let mut z: Vec<f64> = pts.iter().map(|p| p[2]).collect();
     z.sort_by(f64::total_cmp);
     let low = z[(z.len() as f64 * 0.05) as usize];
     pts.retain(|p| p[2] <= low + 0.5);
-    let mut value = low;
+    let (mut value, mut sigma) = (low, f64::NAN);
     for _ in 0..8 {
         if pts.len() < 3 {
             break;
         }
-        let (c, _) = plane(pts);
-        value = clamp(c[0], pts);
+        let (c, rms) = plane(pts);
+        (value, sigma) = (clamp(c[0], pts), rms);
         let before = pts.len();
         pts.retain(|p| p[2] - (c[0] + c[1] * p[0] + c[2] * p[1]) <= ABOVE_FLOOR_M);
         if pts.len() == before {
             break;
         }
     }
-    value
+    Floor { z: value, sigma: if enough { sigma } else { f64::NAN }, layered: true }
+}
+
+/// A floor DEM with what differencing needs besides elevations, cell for cell.
+#[derive(Debug, Clone)]
+pub struct Dem {
+    pub z: Grid,
+    /// RMS residual of each cell's floor fit (m); NaN where filled or empty.
+    pub sigma_m: Vec<f32>,
+    /// Cells that held several layers (under an overhang).
+    pub layered: Vec<bool>,
+    /// Points each cell was fitted to (0 where filled or empty).
+    pub count: Vec<u32>,
 }
 
 /// Grids a cloud into a floor DEM.
 pub fn grid(cloud: &PointCloud, p: &DemParams) -> Grid {
+    build(cloud, p).z
+}
+
+/// Grids a cloud into a floor DEM with each cell's σ and layering.
+pub fn build(cloud: &PointCloud, p: &DemParams) -> Dem {
     let cell = p.cell_m;
     let Some(b) = cloud.bounds() else {
-        return Grid::new(0, 0, 0.0, 0.0, cell, NODATA);
+        return Dem {
+            z: Grid::new(0, 0, 0.0, 0.0, cell, NODATA),
+            sigma_m: Vec::new(),
+            layered: Vec::new(),
+            count: Vec::new(),
+        };
     };
     let x0 = (b.min[0] / cell).floor() * cell;
     let y0 = (b.max[1] / cell).ceil() * cell;
@@ -163,7 +209,7 @@ pub fn grid(cloud: &PointCloud, p: &DemParams) -> Grid {
         }
     }
     starts.push(keyed.len());
-    let values: Vec<(u64, f32)> = starts
+    let values: Vec<(u64, Floor, u32)> = starts
         .par_windows(2)
         .map(|w| {
             let key = keyed[w[0]].0;
@@ -177,15 +223,20 @@ pub fn grid(cloud: &PointCloud, p: &DemParams) -> Grid {
                     [q[0] - cx, q[1] - cy, q[2]]
                 })
                 .collect();
-            (key, cell_floor(&mut pts) as f32)
+            let n = pts.len() as u32;
+            (key, cell_floor(&mut pts), n)
         })
         .collect();
     let mut g = Grid::new(width, height, x0, y0, cell, NODATA);
-    for (k, v) in values {
-        g.data[k as usize] = v;
+    let mut sigma_m = vec![f32::NAN; width * height];
+    let mut layered = vec![false; width * height];
+    let mut count = vec![0u32; width * height];
+    for (k, f, n) in values {
+        let k = k as usize;
+        (g.data[k], sigma_m[k], layered[k], count[k]) = (f.z as f32, f.sigma as f32, f.layered, n);
     }
     fill_gaps(&mut g, p.fill_m);
-    g
+    Dem { z: g, sigma_m, layered, count }
 }
 
 /// Fills nodata cells within `fill_m` of data by inverse-distance weighting.
@@ -262,13 +313,15 @@ mod tests {
         // floor at 0, back wall 0..2.5 and roof at 2.5 in one cell
         let mut pts: Vec<[f64; 3]> = Vec::new();
         for i in 0..20 {
-            let f = i as f64 / 20.0 - 0.5;
-            pts.push([f * 0.4, 0.1, 0.02 * f]);
-            pts.push([0.2, f * 0.4, 1.25 + 2.5 * f]);
-            pts.push([f * 0.4, -0.1, 2.5]);
+            for j in 0..5 {
+                let (f, g) = (i as f64 / 20.0 - 0.5, j as f64 / 5.0 - 0.5);
+                pts.push([f * 0.4, g * 0.4, 0.02 * f]);
+                pts.push([0.2, f * 0.4, 1.25 + 2.5 * g]);
+                pts.push([f * 0.4, g * 0.2 - 0.15, 2.5]);
+            }
         }
         let f = cell_floor(&mut pts);
-        assert!(f.abs() < 0.1, "{f}");
+        assert!(f.z.abs() < 0.1 && f.layered && f.sigma < 0.1, "{f:?}");
         // a plain 60° slope: the plane through the centre
         let mut slope: Vec<[f64; 3]> = (0..49)
             .map(|i| {
@@ -276,7 +329,8 @@ mod tests {
                 [x * 0.5, y * 0.5, 10.0 + x * 0.5 * 3f64.sqrt()]
             })
             .collect();
-        assert!((cell_floor(&mut slope) - 10.0).abs() < 1e-9);
+        let f = cell_floor(&mut slope);
+        assert!((f.z - 10.0).abs() < 1e-9 && !f.layered && f.sigma < 1e-6, "{f:?}");
     }
 
     #[test]

@@ -130,3 +130,24 @@ pub fn plot_section(path: &Path, sec: &Section, id: &str) -> io::Result<()> {
         legend_upper_left(&mut chart)
     })
 }
+
+/// A diverging colour (blue negative, white zero, red positive) for `v / limit` in [−1, 1].
+pub fn diverging(f: f64) -> [u8; 3] {
+    let f = f.clamp(-1.0, 1.0);
+    let (lo, hi) = ([33.0, 102.0, 172.0], [178.0, 24.0, 43.0]);
+    let end = if f < 0.0 { lo } else { hi };
+    let a = f.abs();
+    std::array::from_fn(|k| (255.0 + a * (end[k] - 255.0)) as u8)
+}
+
+/// A grid drawn one pixel a cell in a diverging scale of ± `limit`, nodata light grey.
+pub fn write_diverging_raster(path: &Path, g: &Grid, limit: f64) -> io::Result<()> {
+    let mut img = image::RgbImage::new(g.width as u32, g.height as u32);
+    for (i, v) in g.data.iter().enumerate() {
+        let px = if g.is_nodata(*v) { [235, 235, 235] } else { diverging(*v as f64 / limit) };
+        img.put_pixel((i % g.width) as u32, (i / g.width) as u32, image::Rgb(px));
+    }
+    atomic::write_atomic(path, |tmp| {
+        img.save_with_format(tmp, image::ImageFormat::Png).map_err(|err| IoError::content(path, format!("PNG: {err}")))
+    })
+}

@@ -9,6 +9,7 @@
 //! Every product is written atomically and only after every stage has succeeded,
 //! so a failed epoch leaves nothing new.
 
+pub mod compare;
 pub mod figures;
 pub mod tables;
 
@@ -35,6 +36,10 @@ pub enum PipelineError {
     Io { epoch: String, source: IoError },
     #[error("epoch {epoch}: {}: {source}", file.display())]
     Correct { epoch: String, file: PathBuf, source: CorrectError },
+    #[error("epoch {epoch} is not processed ({} is missing): run `ascdams process CATALOGUE --epoch {epoch}` first", file.display())]
+    NotProcessed { epoch: String, file: PathBuf },
+    #[error("{0}")]
+    Change(#[from] crate::change::ChangeError),
     #[error("epoch {epoch}: {}: the orthophoto's CRS is not the site's ({crs}): reproject it with `gdalwarp -t_srs {crs}`", file.display())]
     DomCrs { epoch: String, file: PathBuf, crs: String },
 }
@@ -198,6 +203,7 @@ pub fn process_epoch(
     write_geotiff(&dir.join("dem.tif"), &dem_grid, &cat.site.crs_wkt).map_err(io_err)?;
     write_ascii_grid(&dir.join("dem.asc"), &dem_grid, &cat.site.crs_wkt).map_err(io_err)?;
     figures::write_hillshade(&dir.join("hillshade.png"), &dem_grid).map_err(io_err)?;
+    write_csv(&dir.join("trajectory_smoothed.csv"), &mut tables::path_table(&path)).map_err(io_err)?;
     for (name, mut df) in
         [("sections", tables::section_points(&sections)), ("section_stations", tables::section_stations(&sections))]
     {

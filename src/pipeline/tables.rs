@@ -73,3 +73,41 @@ pub fn section_stations(sections: &[Section]) -> DataFrame {
     )
     .expect("columns of one length")
 }
+
+/// `trajectory_smoothed.csv`: the corrected, smoothed, densified trajectory with its
+/// chainage (`station_m, x, y, z`): the basis of stations, read back by `compare`.
+pub fn path_table(path: &crate::chainage::Chainage) -> DataFrame {
+    let v = path.vertices();
+    DataFrame::new(
+        v.len(),
+        vec![
+            Column::new("station_m".into(), path.stations().to_vec()),
+            Column::new("x".into(), v.iter().map(|p| p[0]).collect::<Vec<f64>>()),
+            Column::new("y".into(), v.iter().map(|p| p[1]).collect::<Vec<f64>>()),
+            Column::new("z".into(), v.iter().map(|p| p[2]).collect::<Vec<f64>>()),
+        ],
+    )
+    .expect("columns of one length")
+}
+
+/// Reads `trajectory_smoothed.csv` back: its vertices.
+pub fn read_path(path: &std::path::Path) -> crate::io::Result<Vec<[f64; 3]>> {
+    use crate::io::IoError;
+    #[derive(serde::Deserialize)]
+    struct Row {
+        x: f64,
+        y: f64,
+        z: f64,
+    }
+    let mut r = csv::Reader::from_path(path).map_err(|e| IoError::content(path, e.to_string()))?;
+    let mut out = Vec::new();
+    for (i, row) in r.deserialize::<Row>().enumerate() {
+        let row =
+            row.map_err(|e| IoError::Line { path: path.to_path_buf(), line: i as u64 + 2, detail: e.to_string() })?;
+        out.push([row.x, row.y, row.z]);
+    }
+    if out.len() < 2 {
+        return Err(IoError::content(path, "the smoothed trajectory has fewer than 2 points"));
+    }
+    Ok(out)
+}

@@ -1,0 +1,186 @@
+//! The DEM of difference (to − from) on the two DEMs' common aligned grid, with a
+//! per-cell level of detection `t·√(σ1² + σ2²)` as GCD thresholds it (Wheaton et al.
+//! 2010), each σ² being the cell's vertical spread about its floor fit plus the
+//! horizontal registration error times the slope's tangent, squared (on a steep
+//! cell a small horizontal error is a large vertical one). Cells that held
+//! several layers or a vertical face in either epoch (an overhang) are left out: a
+//! floor DEM cannot tell change there, the 3-D change can. So are gap-filled cells;
+//! a cell of too few points for its own σ takes its epoch's median σ.
+//!
+//! Volumes: erosion and deposition over the cells beyond their level of detection,
+//! each with its uncertainty: the random part `a·√Σ(σ1² + σ2²)` over the counted
+//! cells, plus a systematic part, the residual offset left after alignment (the RMS
+//! of 50-m-reach means of the difference on unchanged cells) times the counted area.
+
+use crate::chainage::Locator;
+use crate::dem::Dem;
+use crate::io::raster::Grid;
+use serde::Serialize;
+
+/// Student's t for a 95 % level of detection.
+pub const T_95: f64 = 1.96;
+/// Reach length over which the residual offset is averaged (m).
+const REACH_M: f64 = 50.0;
+
+/// The volume budget from the DoD.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Budget {
+    pub erosion_m3: f64,
+    pub erosion_uncertainty_m3: f64,
+    pub deposition_m3: f64,
+    pub deposition_uncertainty_m3: f64,
+    pub net_m3: f64,
+    pub net_uncertainty_m3: f64,
+    /// Median level of detection over the compared cells (m).
+    pub lod_m: f64,
+    pub compared_cells: usize,
+    pub erosion_cells: usize,
+    pub deposition_cells: usize,
+    /// Cells left out as under an overhang in either epoch.
+    pub layered_cells: usize,
+    /// Cells left out as gap-filled in either epoch.
+    pub sparse_cells: usize,
+    /// The systematic residual offset (m).
+    pub residual_offset_m: f64,
+}
+
+/// The DoD and what it adds up to.
+#[derive(Debug, Clone)]
+pub struct Dod {
+    /// to − from, nodata where not compared.
+    pub grid: Grid,
+    /// The per-cell level of detection, NaN where not compared.
+    pub lod_m: Vec<f32>,
+    pub budget: Budget,
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// The squared tangent of a cell's slope, from central differences of its neighbours
+/// (one-sided where a neighbour is nodata; 0 when both are).
+fn slope_tan2(g: &Grid, i: usize) -> f64 {
+    let (r, c) = ((i / g.width) as i64, (i % g.width) as i64);
+    let at = |r: i64, c: i64| -> Option<f64> {
+        if r < 0 || c < 0 || r >= g.height as i64 || c >= g.width as i64 {
+            return None;
+        }
+        let v = g.data[r as usize * g.width + c as usize];
+        (!g.is_nodata(v)).then_some(v as f64)
+    };
+    let z = g.data[i] as f64;
+    let d = |a: Option<f64>, b: Option<f64>| match (a, b) {
+        (Some(a), Some(b)) => (b - a) / (2.0 * g.cell_m),
+        (Some(a), None) => (z - a) / g.cell_m,
+        (None, Some(b)) => (b - z) / g.cell_m,
+        (None, None) => 0.0,
+    };
+    let (gx, gy) = (d(at(r, c - 1), at(r, c + 1)), d(at(r + 1, c), at(r - 1, c)));
+    gx * gx + gy * gy
+}
+
+/// Differences two DEMs of the same cell size on the part of their aligned grids
+/// they share; cells outside the chainage range `[s0, s1]` of `path` are not compared.
+pub fn difference(from: &Dem, to: &Dem, path: &Locator, range: [f64; 2], registration_h_m: f64) -> Dod {
+    let (a, b) = (&from.z, &to.z);
+    let cell = a.cell_m;
+    assert!((b.cell_m - cell).abs() < 1e-9, "DEMs of one cell size");
+    let x0 = a.x0.max(b.x0);
+    let y0 = a.y0.min(b.y0);
+    let x1 = (a.x0 + a.width as f64 * cell).min(b.x0 + b.width as f64 * cell);
+    let y1 = (a.y0 - a.height as f64 * cell).max(b.y0 - b.height as f64 * cell);
+    let width = ((x1 - x0) / cell).round().max(0.0) as usize;
+    let height = ((y0 - y1) / cell).round().max(0.0) as usize;
+    let mut grid = Grid::new(width, height, x0, y0, cell, crate::dem::NODATA);
+    let mut lod = vec![f32::NAN; width * height];
+    let index = |g: &Grid, x: f64, y: f64| {
+        let c = ((x - g.x0) / cell).floor() as usize;
+        let r = ((g.y0 - y) / cell).floor() as usize;
+        (c < g.width && r < g.height).then_some(r * g.width + c)
+    };
+    let median_sigma = |d: &Dem| median(d.sigma_m.iter().filter(|v| v.is_finite()).map(|v| *v as f64).collect());
+    let (ms_a, ms_b) = (median_sigma(from), median_sigma(to));
+    let (mut layered, mut compared, mut sparse) = (0usize, 0usize, 0usize);
+    let mut reach_sum: std::collections::BTreeMap<i64, (f64, usize)> = Default::default();
+    let mut cells: Vec<(usize, f64, f64, f64)> = Vec::new(); // (index, dz, lod, σ² sum)
+    for r in 0..height {
+        for c in 0..width {
+            let (x, y) = (x0 + (c as f64 + 0.5) * cell, y0 - (r as f64 + 0.5) * cell);
+            let (Some(ia), Some(ib)) = (index(a, x, y), index(b, x, y)) else { continue };
+            let (za, zb) = (a.data[ia], b.data[ib]);
+            if a.is_nodata(za) || b.is_nodata(zb) {
+                continue;
+            }
+            let (s, _) = path.locate(x, y);
+            if s < range[0] || s > range[1] {
+                continue;
+            }
+            if from.layered[ia] || to.layered[ib] {
+                layered += 1;
+                continue;
+            }
+            // gap-filled cells are not measurements: not compared; a cell of too few
+            // points for its own σ takes the epoch's median σ
+            if from.count[ia] == 0 || to.count[ib] == 0 {
+                sparse += 1;
+                continue;
+            }
+            let sig = |v: f32, m: f64| if v.is_finite() { v as f64 } else { m };
+            // a horizontal registration error moves a slope's surface vertically by its tangent
+            let tan2 = slope_tan2(a, ia);
+            let s2 = sig(from.sigma_m[ia], ms_a).powi(2)
+                + sig(to.sigma_m[ib], ms_b).powi(2)
+                + 2.0 * registration_h_m.powi(2) * tan2;
+            let t = T_95 * s2.sqrt();
+            let dz = zb as f64 - za as f64;
+            let k = r * width + c;
+            grid.data[k] = dz as f32;
+            lod[k] = t as f32;
+            compared += 1;
+            if dz.abs() <= t {
+                let e = reach_sum.entry((s / REACH_M).floor() as i64).or_default();
+                e.0 += dz;
+                e.1 += 1;
+            }
+            cells.push((k, dz, t, s2));
+        }
+    }
+    let means: Vec<f64> = reach_sum.values().filter(|v| v.1 >= 50).map(|v| v.0 / v.1 as f64).collect();
+    let offset =
+        if means.is_empty() { 0.0 } else { (means.iter().map(|m| m * m).sum::<f64>() / means.len() as f64).sqrt() };
+    let area = cell * cell;
+    let (mut ero, mut dep, mut ne, mut nd, mut s2e, mut s2d) = (0.0, 0.0, 0, 0, 0.0, 0.0);
+    for &(_, dz, t, s2) in &cells {
+        if dz > t {
+            dep += dz * area;
+            nd += 1;
+            s2d += s2;
+        } else if dz < -t {
+            ero += -dz * area;
+            ne += 1;
+            s2e += s2;
+        }
+    }
+    let (ue, ud) = (area * s2e.sqrt() + offset * area * ne as f64, area * s2d.sqrt() + offset * area * nd as f64);
+    let budget = Budget {
+        erosion_m3: ero,
+        erosion_uncertainty_m3: ue,
+        deposition_m3: dep,
+        deposition_uncertainty_m3: ud,
+        net_m3: dep - ero,
+        net_uncertainty_m3: area * (s2e + s2d).sqrt() + offset * area * (ne + nd) as f64,
+        lod_m: median(cells.iter().map(|c| c.2).collect()),
+        compared_cells: compared,
+        erosion_cells: ne,
+        deposition_cells: nd,
+        layered_cells: layered,
+        sparse_cells: sparse,
+        residual_offset_m: offset,
+    };
+    Dod { grid, lod_m: lod, budget }
+}

@@ -1,0 +1,183 @@
+//! 3-D change on walls: M3C2 (Lague, Brodu & Leroux 2013) on core points, where
+//! overhangs defeat a DEM (a bank cut back under its roof).
+//!
+//! Core points are the reference epoch's points thinned to one per `core_spacing_m`
+//! cube. At each core point the normal is the PCA normal of the reference points
+//! within `normal_radius_m`, turned to face the open channel (towards the nearest
+//! point of the reference trajectory), so a negative distance is retreat (erosion)
+//! and a positive one growth. Each epoch's points in the cylinder of radius
+//! `cylinder_radius_m` and half length `max_distance_m` along the normal give a
+//! mean position along it; the distance is their difference (to − from) and the
+//! level of detection `1.96 (√(σ1²/n1 + σ2²/n2) + reg)`, `reg` the registration
+//! error of the alignment.
+
+use crate::change::align::pca_normal;
+use kiddo::{ImmutableKdTree, SquaredEuclidean};
+use rayon::prelude::*;
+use serde::Serialize;
+
+/// M3C2 parameters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct M3c2Params {
+    pub core_spacing_m: f64,
+    pub normal_radius_m: f64,
+    pub cylinder_radius_m: f64,
+    pub max_distance_m: f64,
+    /// Registration error (m).
+    pub registration_m: f64,
+}
+
+/// The result at one core point.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct CoreChange {
+    pub xyz: [f64; 3],
+    pub normal: [f64; 3],
+    /// to − from along the normal (m), NaN where either cylinder is empty.
+    pub distance_m: f64,
+    pub lod_m: f64,
+    pub n_from: u32,
+    pub n_to: u32,
+}
+
+impl CoreChange {
+    pub fn significant(&self) -> bool {
+        self.distance_m.abs() > self.lod_m
+    }
+}
+
+/// One point per `spacing` cube: the first in input order (deterministic).
+pub fn core_points(pts: &[[f64; 3]], spacing: f64) -> Vec<[f64; 3]> {
+    let mut keyed: Vec<((i64, i64, i64), usize)> = pts
+        .par_iter()
+        .enumerate()
+        .map(|(i, p)| {
+            (((p[0] / spacing).floor() as i64, (p[1] / spacing).floor() as i64, (p[2] / spacing).floor() as i64), i)
+        })
+        .collect();
+    keyed.par_sort_unstable();
+    keyed.dedup_by_key(|k| k.0);
+    keyed.into_iter().map(|(_, i)| pts[i]).collect()
+}
+
+/// A point set relative to an origin in f32 for the searches (0.1 mm over a km).
+struct Cloud {
+    origin: [f64; 3],
+    rel: Vec<[f32; 3]>,
+    tree: ImmutableKdTree<f32, 3>,
+}
+
+impl Cloud {
+    fn new(pts: &[[f64; 3]], origin: [f64; 3]) -> Cloud {
+        let rel: Vec<[f32; 3]> = pts.iter().map(|p| std::array::from_fn(|a| (p[a] - origin[a]) as f32)).collect();
+        let tree = ImmutableKdTree::new_from_slice(&rel).expect("points");
+        Cloud { origin, rel, tree }
+    }
+
+    fn local(&self, p: [f64; 3]) -> [f32; 3] {
+        std::array::from_fn(|a| (p[a] - self.origin[a]) as f32)
+    }
+
+    /// Points within `r` of `q` (relative coordinates, f64).
+    fn ball(&self, q: [f64; 3], r: f64) -> Vec<[f64; 3]> {
+        let lq = self.local(q);
+        self.tree
+            .query(&lq)
+            .within::<SquaredEuclidean<f32>>((r * r) as f32)
+            .unsorted()
+            .execute()
+            .iter()
+            .map(|hit| {
+                let p = self.rel[hit.item as usize];
+                [p[0] as f64 - lq[0] as f64, p[1] as f64 - lq[1] as f64, p[2] as f64 - lq[2] as f64]
+            })
+            .collect()
+    }
+}
+
+/// Mean, σ and count of the points' positions along `n` inside the cylinder
+/// (points relative to the core point).
+fn cylinder(pts: &[[f64; 3]], n: [f64; 3], radius: f64, half: f64) -> (f64, f64, u32) {
+    let (mut s, mut s2, mut k) = (0.0, 0.0, 0u32);
+    for p in pts {
+        let a = p[0] * n[0] + p[1] * n[1] + p[2] * n[2];
+        let r2 = p[0] * p[0] + p[1] * p[1] + p[2] * p[2] - a * a;
+        if a.abs() <= half && r2 <= radius * radius {
+            s += a;
+            s2 += a * a;
+            k += 1;
+        }
+    }
+    if k == 0 {
+        return (f64::NAN, f64::NAN, 0);
+    }
+    let m = s / k as f64;
+    (m, (s2 / k as f64 - m * m).max(0.0).sqrt(), k)
+}
+
+/// M3C2 at `cores` between `from` and `to` (aligned); `facing` gives, for a core
+/// point, a point on the open side (the trajectory) its normal is turned towards.
+pub fn m3c2(
+    from: &[[f64; 3]],
+    to: &[[f64; 3]],
+    cores: &[[f64; 3]],
+    facing: &(dyn Fn([f64; 3]) -> [f64; 3] + Sync),
+    p: &M3c2Params,
+) -> Vec<CoreChange> {
+    let origin = cores.first().copied().unwrap_or([0.0; 3]);
+    let (a, b) = (Cloud::new(from, origin), Cloud::new(to, origin));
+    let reach = p.cylinder_radius_m.hypot(p.max_distance_m);
+    cores
+        .par_iter()
+        .map(|&c| {
+            let near = a.ball(c, p.normal_radius_m);
+            let mut n = pca_normal(near.iter().copied());
+            let f = facing(c);
+            let towards = [f[0] - c[0], f[1] - c[1], f[2] - c[2]];
+            if n[0] * towards[0] + n[1] * towards[1] + n[2] * towards[2] < 0.0 {
+                n = n.map(|v| -v);
+            }
+            let (m1, s1, n1) = cylinder(&a.ball(c, reach), n, p.cylinder_radius_m, p.max_distance_m);
+            let (m2, s2, n2) = cylinder(&b.ball(c, reach), n, p.cylinder_radius_m, p.max_distance_m);
+            let lod = if n1 > 0 && n2 > 0 {
+                1.96 * ((s1 * s1 / n1 as f64 + s2 * s2 / n2 as f64).sqrt() + p.registration_m)
+            } else {
+                f64::NAN
+            };
+            CoreChange { xyz: c, normal: n, distance_m: m2 - m1, lod_m: lod, n_from: n1, n_to: n2 }
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_wall_cut_back_reads_as_retreat() {
+        // a vertical wall at x = 0 facing −x (the channel), cut back 0.8 m for z in 2..4
+        let wall = |cut: bool| -> Vec<[f64; 3]> {
+            let mut v = Vec::new();
+            for i in 0..120 {
+                for j in 0..120 {
+                    let (y, z) = (i as f64 * 0.05, j as f64 * 0.05);
+                    let x = if cut && (2.0..4.0).contains(&z) && (2.0..4.0).contains(&y) { 0.8 } else { 0.0 };
+                    v.push([x + 0.005 * ((i * 7 + j * 3) % 5) as f64, y, z]);
+                }
+            }
+            v
+        };
+        let (a, b) = (wall(false), wall(true));
+        let cores = vec![[0.0, 3.0, 3.0], [0.0, 1.0, 1.0]];
+        let p = M3c2Params {
+            core_spacing_m: 0.5,
+            normal_radius_m: 0.5,
+            cylinder_radius_m: 0.3,
+            max_distance_m: 2.0,
+            registration_m: 0.0,
+        };
+        let r = m3c2(&a, &b, &cores, &|_| [-10.0, 3.0, 3.0], &p);
+        assert!(r[0].normal[0] < -0.99, "faces the channel: {:?}", r[0]);
+        assert!((r[0].distance_m + 0.8).abs() < 0.02 && r[0].significant(), "{:?}", r[0]);
+        assert!(r[1].distance_m.abs() < 0.01 && !r[1].significant(), "{:?}", r[1]);
+    }
+}

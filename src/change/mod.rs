@@ -1,0 +1,242 @@
+//! Multi-temporal change (paper section 4.3, which judged change by eye and fitted
+//! deposit prisms by hand; here automatic, with stated uncertainty):
+//!
+//! 1. [`align`]: the later epoch registered onto the reference on stable ground.
+//! 2. Common chainage: the reference's; the later trajectory is mapped onto it and
+//!    only the overlap is compared.
+//! 3. [`sections`]: both epochs cut by the same planes, erosion and deposition areas
+//!    beyond a level of detection, volumes between sections (prismoidal).
+//! 4. [`dod`]: the DEM of difference with GCD's per-cell threshold and the budget.
+//! 5. [`deposits`]: deposit bodies in each epoch, matched: volume, centroid, migration.
+//! 6. [`m3c2`]: 3-D change on core points, for walls where overhangs defeat a DEM.
+//!
+//! Everything works on points and grids in memory; the pipeline reads and writes.
+
+pub mod align;
+pub mod deposits;
+pub mod dod;
+pub mod m3c2;
+pub mod sections;
+
+use crate::chainage::{Chainage, Locator};
+use crate::cloud::PointCloud;
+use crate::dem::{self, Dem, DemParams};
+use crate::params::Params;
+use crate::sections::{Section, SectionParams};
+use align::Alignment;
+use deposits::{Body, DepositParams};
+use m3c2::{CoreChange, M3c2Params};
+use rayon::prelude::*;
+use sections::SectionChange;
+use serde::Serialize;
+
+/// Pairs farther apart than this are not the same surface in the alignment (m).
+const ALIGN_REACH_M: f64 = 1.0;
+/// Length of the reaches that get their own translation after the rigid fit (m).
+const ALIGN_REACH_LEN_M: f64 = 50.0;
+
+/// One processed epoch, in memory.
+pub struct EpochData<'a> {
+    pub id: &'a str,
+    /// The corrected map (site CRS).
+    pub xyz: &'a [[f64; 3]],
+    /// The corrected, smoothed, densified trajectory.
+    pub path: &'a [[f64; 3]],
+    pub params: &'a Params,
+}
+
+/// Why two epochs cannot be compared.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ChangeError {
+    #[error(
+        "epochs {from} and {to} share no chainage: {to}'s trajectory maps onto {from}'s at {s0:.1}–{s1:.1} m (of {length:.1} m); are they surveys of the same gully?"
+    )]
+    NoCommonChainage { from: String, to: String, s0: f64, s1: f64, length: f64 },
+}
+
+/// Volumes between matched sections (prismoidal over the regular stations).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct SectionVolumes {
+    pub erosion_m3: f64,
+    pub deposition_m3: f64,
+    pub net_m3: f64,
+    pub spacing_m: f64,
+    pub sections: usize,
+}
+
+/// Summary of the 3-D change.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct WallChange {
+    pub core_points: usize,
+    pub measured: usize,
+    pub significant_retreat: usize,
+    pub significant_growth: usize,
+    /// Most negative significant distance (m).
+    pub largest_retreat_m: Option<f64>,
+    pub largest_retreat_station_m: Option<f64>,
+}
+
+/// Everything a comparison found.
+pub struct Change {
+    pub from: String,
+    pub to: String,
+    pub alignment: Alignment,
+    pub station_range_m: [f64; 2],
+    pub from_sections: Vec<Section>,
+    pub to_sections: Vec<Section>,
+    pub sections: Vec<SectionChange>,
+    pub section_volumes: SectionVolumes,
+    pub dod: dod::Dod,
+    pub from_dem: Dem,
+    pub to_dem: Dem,
+    pub bodies_from: Vec<Body>,
+    /// Thickness above the baseline on each epoch's DEM grid (nodata below the threshold).
+    pub thickness_from: crate::io::raster::Grid,
+    pub thickness_to: crate::io::raster::Grid,
+    pub bodies_to: Vec<Body>,
+    pub deposits: Vec<deposits::Deposit>,
+    pub cores: Vec<CoreChange>,
+    pub core_stations_m: Vec<f64>,
+    pub core_spacing_m: f64,
+    pub wall: WallChange,
+    /// The later epoch's points, aligned.
+    pub to_aligned: Vec<[f64; 3]>,
+}
+
+impl From<&Params> for DepositParams {
+    fn from(p: &Params) -> Self {
+        DepositParams {
+            min_thickness_m: p.deposit_min_thickness_m,
+            min_volume_m3: p.deposit_min_volume_m3,
+            match_m: p.deposit_match_m,
+        }
+    }
+}
+
+/// Compares `to` with the reference `from`.
+pub fn compare(from: &EpochData, to: &EpochData, progress: &dyn Fn(&str)) -> Result<Change, ChangeError> {
+    let p = from.params;
+    progress(&format!("aligning {} onto {} on stable ground", to.id, from.id));
+    let path = Chainage::new(from.path);
+    let loc = Locator::new(&path);
+    let station = |p: [f64; 3]| loc.locate(p[0], p[1]).0;
+    let alignment = if std::ptr::eq(from.xyz, to.xyz) {
+        Alignment::identity()
+    } else {
+        align::align(from.xyz, to.xyz, ALIGN_REACH_M, &station, ALIGN_REACH_LEN_M)
+    };
+    let moved = |q: [f64; 3]| {
+        let r = alignment.apply(q);
+        alignment.apply_at(q, station(r))
+    };
+    let to_aligned: Vec<[f64; 3]> = to.xyz.par_iter().map(|q| moved(*q)).collect();
+    let to_path: Vec<[f64; 3]> = to.path.iter().map(|q| moved(*q)).collect();
+    let (a, b) = (to_path[0], *to_path.last().unwrap());
+    let (sa, sb) = (loc.locate(a[0], a[1]).0, loc.locate(b[0], b[1]).0);
+    let range = [sa.min(sb).max(0.0), sa.max(sb).min(path.length())];
+    if range[1] - range[0] < p.section_spacing_m {
+        return Err(ChangeError::NoCommonChainage {
+            from: from.id.into(),
+            to: to.id.into(),
+            s0: range[0],
+            s1: range[1],
+            length: path.length(),
+        });
+    }
+
+    progress("cutting matched cross sections");
+    let sp = SectionParams::from(p);
+    let half_chord = (sp.units_a as f64 * p.unit_spacing_m).max(0.5);
+    let (stations, _) = crate::sections::stations(&path, &sp, half_chord);
+    let stations: Vec<_> =
+        stations.into_iter().filter(|s| s.station_m >= range[0] && s.station_m <= range[1]).collect();
+    let from_sections = crate::sections::cut_epoch(from.xyz, from.path, &stations, &sp);
+    let to_sections = crate::sections::cut_epoch(&to_aligned, from.path, &stations, &sp);
+    let changes: Vec<SectionChange> =
+        from_sections.par_iter().zip(&to_sections).map(|(f, t)| sections::difference(f, t)).collect();
+    let regular: Vec<&SectionChange> = changes
+        .iter()
+        .filter(|c| ((c.station_m / sp.spacing_m).round() * sp.spacing_m - c.station_m).abs() < 1e-6)
+        .collect();
+    let ero: Vec<f64> = regular.iter().map(|c| c.erosion_area_m2).collect();
+    let dep: Vec<f64> = regular.iter().map(|c| c.deposition_area_m2).collect();
+    let (ve, vd) = (sections::volume_between(&ero, sp.spacing_m), sections::volume_between(&dep, sp.spacing_m));
+    let section_volumes = SectionVolumes {
+        erosion_m3: ve,
+        deposition_m3: vd,
+        net_m3: vd - ve,
+        spacing_m: sp.spacing_m,
+        sections: regular.len(),
+    };
+
+    progress("DEMs of both epochs and their difference");
+    let dp = DemParams { cell_m: p.dem_cell_m, fill_m: p.dem_fill_m };
+    let from_dem = dem::build(&PointCloud::from_xyz(from.xyz.to_vec()), &dp);
+    let to_dem = dem::build(&PointCloud::from_xyz(to_aligned.clone()), &dp);
+    let dod = dod::difference(&from_dem, &to_dem, &loc, range, alignment.rms_residual_after_m);
+
+    progress("deposit bodies");
+    let dpar = DepositParams::from(p);
+    let in_range = |b: &Body| b.station_m >= range[0] && b.station_m <= range[1];
+    let (mut bodies_from, thickness_from) = deposits::bodies(&from_dem.z, &loc, path.length(), &dpar);
+    let (mut bodies_to, thickness_to) = deposits::bodies(&to_dem.z, &loc, path.length(), &dpar);
+    bodies_from.retain(in_range);
+    bodies_to.retain(in_range);
+    let deposits = deposits::match_bodies(&bodies_from, &bodies_to, &from_dem.z, &to_dem.z, &dpar);
+
+    progress("3-D change (M3C2) on core points");
+    let mp = M3c2Params {
+        core_spacing_m: p.m3c2_core_spacing_m,
+        normal_radius_m: p.m3c2_normal_radius_m,
+        cylinder_radius_m: p.m3c2_cylinder_radius_m,
+        max_distance_m: p.m3c2_max_distance_m,
+        registration_m: alignment.rms_residual_after_m.max(0.0),
+    };
+    let mut cores = m3c2::core_points(from.xyz, mp.core_spacing_m);
+    cores.retain(|c| {
+        let s = loc.locate(c[0], c[1]).0;
+        s >= range[0] && s <= range[1]
+    });
+    let facing = |c: [f64; 3]| path.at(loc.locate(c[0], c[1]).0);
+    let core_changes = m3c2::m3c2(from.xyz, &to_aligned, &cores, &facing, &mp);
+    let core_stations_m: Vec<f64> = core_changes.iter().map(|c| loc.locate(c.xyz[0], c.xyz[1]).0).collect();
+    let wall = wall_change(&core_changes, &core_stations_m);
+
+    Ok(Change {
+        from: from.id.into(),
+        to: to.id.into(),
+        alignment,
+        station_range_m: range,
+        from_sections,
+        to_sections,
+        sections: changes,
+        section_volumes,
+        dod,
+        from_dem,
+        to_dem,
+        bodies_from,
+        bodies_to,
+        thickness_from,
+        thickness_to,
+        deposits,
+        cores: core_changes,
+        core_stations_m,
+        core_spacing_m: mp.core_spacing_m,
+        wall,
+        to_aligned,
+    })
+}
+
+fn wall_change(cores: &[CoreChange], stations: &[f64]) -> WallChange {
+    let measured = cores.iter().filter(|c| c.distance_m.is_finite()).count();
+    let sig: Vec<(usize, &CoreChange)> = cores.iter().enumerate().filter(|(_, c)| c.significant()).collect();
+    let worst = sig.iter().filter(|(_, c)| c.distance_m < 0.0).min_by(|a, b| a.1.distance_m.total_cmp(&b.1.distance_m));
+    WallChange {
+        core_points: cores.len(),
+        measured,
+        significant_retreat: sig.iter().filter(|(_, c)| c.distance_m < 0.0).count(),
+        significant_growth: sig.iter().filter(|(_, c)| c.distance_m > 0.0).count(),
+        largest_retreat_m: worst.map(|w| w.1.distance_m),
+        largest_retreat_station_m: worst.map(|w| stations[w.0]),
+    }
+}

@@ -1,0 +1,51 @@
+//! Small geometry shared by the stages: the PCA plane of a set of points.
+
+use nalgebra::{Matrix3, Vector3};
+
+/// A plane fitted by PCA (total least squares): through `centre`, unit `normal`
+/// (z ≥ 0 by convention), and the RMS orthogonal distance of the points to it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Plane {
+    pub centre: [f64; 3],
+    pub normal: [f64; 3],
+    pub rms: f64,
+}
+
+/// The PCA plane of the points; `None` for fewer than 3.
+pub fn pca_plane(pts: impl Iterator<Item = [f64; 3]> + Clone) -> Option<Plane> {
+    let (mut m, mut n) = ([0.0; 3], 0.0);
+    for p in pts.clone() {
+        for a in 0..3 {
+            m[a] += p[a];
+        }
+        n += 1.0;
+    }
+    if n < 3.0 {
+        return None;
+    }
+    let m = m.map(|v| v / n);
+    let mut c = Matrix3::zeros();
+    for p in pts {
+        let d = Vector3::new(p[0] - m[0], p[1] - m[1], p[2] - m[2]);
+        c += d * d.transpose();
+    }
+    let e = c.symmetric_eigen();
+    let i = (0..3).min_by(|&a, &b| e.eigenvalues[a].total_cmp(&e.eigenvalues[b])).unwrap();
+    let v = e.eigenvectors.column(i);
+    let s = if v[2] < 0.0 { -1.0 } else { 1.0 };
+    Some(Plane { centre: m, normal: [s * v[0], s * v[1], s * v[2]], rms: (e.eigenvalues[i].max(0.0) / n).sqrt() })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_tilted_plane_is_recovered() {
+        let pts: Vec<[f64; 3]> =
+            (0..100).map(|i| [(i % 10) as f64, (i / 10) as f64, 2.0 + 0.5 * (i % 10) as f64]).collect();
+        let p = pca_plane(pts.iter().copied()).unwrap();
+        let want = [-0.5 / 1.25f64.sqrt(), 0.0, 1.0 / 1.25f64.sqrt()];
+        assert!((0..3).all(|a| (p.normal[a] - want[a]).abs() < 1e-9) && p.rms < 1e-9, "{p:?}");
+    }
+}

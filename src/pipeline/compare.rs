@@ -1,0 +1,281 @@
+//! `compare`: reads two processed epochs, runs the change stages and writes the
+//! comparison's products under `OUT/comparisons/<from>__<to>/` (contract section 3):
+//! `summary.json`, `sections.{csv,parquet}`, `deposits.{csv,parquet}`, `dod.tif`,
+//! `profiles.{csv,parquet}` (both epochs' reconstructed profiles at each station),
+//! `dod_lod.tif` (the per-cell level of detection), `map_to_aligned.laz` (the later
+//! epoch's corrected map aligned onto the reference),
+//! `m3c2.laz` (core points with their 3-D change) and `map_change.laz` (the
+//! reference epoch's smoothed map with the M3C2 distance of its nearest core point,
+//! for CloudCompare). Every product is written after every stage has succeeded.
+
+use super::{PipelineError, epoch_dir, tables};
+use crate::catalogue::Catalogue;
+use crate::change::{self, Change, EpochData, SectionVolumes, WallChange, align::Alignment, dod::Budget};
+use crate::cloud::PointCloud;
+use crate::io::las::{LasWriteOptions, read_las, write_las};
+use crate::io::raster::{Grid, write_geotiff};
+use crate::io::table::{write_csv, write_parquet};
+use crate::io::{IoError, atomic};
+use kiddo::{ImmutableKdTree, SquaredEuclidean};
+use polars::prelude::{Column, DataFrame};
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// `summary.json` (contract keys first).
+#[derive(Debug, Clone, Serialize)]
+pub struct Summary {
+    pub from: String,
+    pub to: String,
+    pub erosion_m3: f64,
+    pub deposition_m3: f64,
+    pub net_m3: f64,
+    pub lod_m: f64,
+    pub station_range_m: [f64; 2],
+    pub deposits: Vec<change::deposits::Deposit>,
+    pub erosion_uncertainty_m3: f64,
+    pub deposition_uncertainty_m3: f64,
+    pub net_uncertainty_m3: f64,
+    /// The DoD's budget in full (the volumes above come from it).
+    pub dod: Budget,
+    /// Volumes between the matched sections, as a cross-check.
+    pub volumes_from_sections: SectionVolumes,
+    pub alignment: Alignment,
+    pub wall_change: WallChange,
+    pub sections: usize,
+}
+
+impl Summary {
+    pub fn of(c: &Change) -> Summary {
+        let b = c.dod.budget;
+        Summary {
+            from: c.from.clone(),
+            to: c.to.clone(),
+            erosion_m3: b.erosion_m3,
+            deposition_m3: b.deposition_m3,
+            net_m3: b.net_m3,
+            lod_m: b.lod_m,
+            station_range_m: c.station_range_m,
+            deposits: c.deposits.clone(),
+            erosion_uncertainty_m3: b.erosion_uncertainty_m3,
+            deposition_uncertainty_m3: b.deposition_uncertainty_m3,
+            net_uncertainty_m3: b.net_uncertainty_m3,
+            dod: b,
+            volumes_from_sections: c.section_volumes,
+            alignment: c.alignment.clone(),
+            wall_change: c.wall,
+            sections: c.sections.len(),
+        }
+    }
+}
+
+/// What a comparison produced.
+pub struct CompareOutput {
+    pub dir: PathBuf,
+    pub summary: Summary,
+    pub seconds: f64,
+}
+
+/// The folder of a comparison's products.
+pub fn comparison_dir(out: &Path, from: &str, to: &str) -> PathBuf {
+    out.join("comparisons").join(format!("{from}__{to}"))
+}
+
+struct Loaded {
+    xyz: Vec<[f64; 3]>,
+    path: Vec<[f64; 3]>,
+}
+
+fn load(out: &Path, id: &str) -> Result<Loaded, PipelineError> {
+    let dir = epoch_dir(out, id);
+    let need = |name: &str| {
+        let f = dir.join(name);
+        if f.exists() { Ok(f) } else { Err(PipelineError::NotProcessed { epoch: id.into(), file: f }) }
+    };
+    let io_err = |source| PipelineError::Io { epoch: id.into(), source };
+    let map = read_las(&need("map_corrected.laz")?).map_err(io_err)?;
+    let path = tables::read_path(&need("trajectory_smoothed.csv")?).map_err(io_err)?;
+    Ok(Loaded { xyz: map.cloud.xyz, path })
+}
+
+/// Compares two processed epochs and writes the products.
+pub fn compare_epochs(
+    cat: &Catalogue,
+    from_id: &str,
+    to_id: &str,
+    out: &Path,
+    progress: &dyn Fn(&str),
+) -> Result<CompareOutput, PipelineError> {
+    let started = Instant::now();
+    let from_epoch = cat.epoch(from_id).expect("the caller checked the ids");
+    let to_epoch = cat.epoch(to_id).expect("the caller checked the ids");
+    progress(&format!("reading epochs {from_id} and {to_id}"));
+    let a = load(out, from_id)?;
+    let b = if from_id == to_id { None } else { Some(load(out, to_id)?) };
+    let b_ref = b.as_ref().unwrap_or(&a);
+    let from = EpochData { id: from_id, xyz: &a.xyz, path: &a.path, params: &from_epoch.params };
+    let to = EpochData { id: to_id, xyz: &b_ref.xyz, path: &b_ref.path, params: &to_epoch.params };
+    let c = change::compare(&from, &to, progress)?;
+
+    progress("writing the comparison's products");
+    let dir = comparison_dir(out, from_id, to_id);
+    let io_err = |source| PipelineError::Io { epoch: from_id.into(), source };
+    let summary = Summary::of(&c);
+    let mut tables: Vec<(&str, DataFrame)> =
+        vec![("sections", section_table(&c)), ("deposits", deposit_table(&c)), ("profiles", profile_table(&c))];
+    for (name, df) in tables.iter_mut() {
+        write_parquet(&dir.join(format!("{name}.parquet")), df).map_err(io_err)?;
+        write_csv(&dir.join(format!("{name}.csv")), df).map_err(io_err)?;
+    }
+    write_geotiff(&dir.join("dod.tif"), &c.dod.grid, &cat.site.crs_wkt).map_err(io_err)?;
+    super::figures::write_diverging_raster(&dir.join("dod_cells.png"), &c.dod.grid, 1.0).map_err(io_err)?;
+    if std::env::var_os("ASCDAMS_DEBUG").is_some() {
+        for (name, g) in [("thickness_from", &c.thickness_from), ("thickness_to", &c.thickness_to)] {
+            super::figures::write_diverging_raster(&dir.join(format!("{name}.png")), g, 3.0).map_err(io_err)?;
+        }
+    }
+    let mut lod = Grid {
+        data: c.dod.lod_m.iter().map(|v| if v.is_finite() { *v } else { c.dod.grid.nodata }).collect(),
+        ..c.dod.grid.clone()
+    };
+    lod.nodata = c.dod.grid.nodata;
+    write_geotiff(&dir.join("dod_lod.tif"), &lod, &cat.site.crs_wkt).map_err(io_err)?;
+    let las = LasWriteOptions { point_format: None, crs_wkt: Some(cat.site.crs_wkt.clone()) };
+    write_las(&dir.join("m3c2.laz"), &core_cloud(&c), &las).map_err(io_err)?;
+    write_las(&dir.join("map_to_aligned.laz"), &PointCloud::from_xyz(c.to_aligned.clone()), &las).map_err(io_err)?;
+    let smoothed_path = epoch_dir(out, from_id).join("map_smoothed.laz");
+    if smoothed_path.exists() {
+        let smoothed = read_las(&smoothed_path).map_err(io_err)?.cloud;
+        write_las(&dir.join("map_change.laz"), &with_core_change(smoothed, &c), &las).map_err(io_err)?;
+    }
+    let json = serde_json::to_string_pretty(&summary).expect("summary serialises");
+    let f = dir.join("summary.json");
+    atomic::write_atomic(&f, |tmp| std::fs::write(tmp, &json).map_err(|e| IoError::os(tmp, e))).map_err(io_err)?;
+    Ok(CompareOutput { dir, summary, seconds: started.elapsed().as_secs_f64() })
+}
+
+/// `sections.csv`: one row a matched section.
+fn section_table(c: &Change) -> DataFrame {
+    let s = &c.sections;
+    let col = |name: &str, f: &dyn Fn(&change::sections::SectionChange) -> f64| {
+        Column::new(name.into(), s.iter().map(f).collect::<Vec<f64>>())
+    };
+    DataFrame::new(
+        s.len(),
+        vec![
+            col("station_m", &|r| r.station_m),
+            col("x", &|r| r.x),
+            col("y", &|r| r.y),
+            col("erosion_area_m2", &|r| r.erosion_area_m2),
+            col("deposition_area_m2", &|r| r.deposition_area_m2),
+            col("net_area_m2", &|r| r.net_area_m2),
+            col("lod_m", &|r| r.lod_m),
+            col("sigma_from_m", &|r| r.sigma_from_m),
+            col("sigma_to_m", &|r| r.sigma_to_m),
+            col("window_from_m", &|r| r.window_m[0]),
+            col("window_to_m", &|r| r.window_m[1]),
+        ],
+    )
+    .expect("columns of one length")
+}
+
+/// `deposits.csv`: one row a deposit, centroids split into columns (empty where absent).
+fn deposit_table(c: &Change) -> DataFrame {
+    let d = &c.deposits;
+    let col = |name: &str, f: &dyn Fn(&change::deposits::Deposit) -> Option<f64>| {
+        Column::new(name.into(), d.iter().map(f).collect::<Vec<Option<f64>>>())
+    };
+    DataFrame::new(
+        d.len(),
+        vec![
+            col("station_m", &|r| Some(r.station_m)),
+            col("volume_from_m3", &|r| Some(r.volume_from_m3)),
+            col("volume_to_m3", &|r| Some(r.volume_to_m3)),
+            col("volume_change_m3", &|r| Some(r.volume_change_m3)),
+            col("from_x", &|r| r.centroid_from.map(|p| p[0])),
+            col("from_y", &|r| r.centroid_from.map(|p| p[1])),
+            col("from_z", &|r| r.centroid_from.map(|p| p[2])),
+            col("to_x", &|r| r.centroid_to.map(|p| p[0])),
+            col("to_y", &|r| r.centroid_to.map(|p| p[1])),
+            col("to_z", &|r| r.centroid_to.map(|p| p[2])),
+            col("migration_m", &|r| r.migration_m),
+            col("area_from_m2", &|r| Some(r.area_from_m2)),
+            col("area_to_m2", &|r| Some(r.area_to_m2)),
+        ],
+    )
+    .expect("columns of one length")
+}
+
+/// `profiles.csv`: both epochs' reconstructed profiles, `station_m, epoch, offset_m, z_m`.
+fn profile_table(c: &Change) -> DataFrame {
+    let (mut st, mut ep, mut off, mut z) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    for (id, secs) in [(&c.from, &c.from_sections), (&c.to, &c.to_sections)] {
+        for s in secs.iter() {
+            for p in &s.profile {
+                st.push(s.station.station_m);
+                ep.push(id.as_str());
+                off.push(p[0]);
+                z.push(p[1]);
+            }
+        }
+    }
+    DataFrame::new(
+        st.len(),
+        vec![
+            Column::new("station_m".into(), st),
+            Column::new("epoch".into(), ep),
+            Column::new("offset_m".into(), off),
+            Column::new("z_m".into(), z),
+        ],
+    )
+    .expect("columns of one length")
+}
+
+/// The core points with their change as attributes.
+fn core_cloud(c: &Change) -> PointCloud {
+    let mut cloud = PointCloud::from_xyz(c.cores.iter().map(|k| k.xyz).collect());
+    let mut put = |name: &str, f: &dyn Fn(&change::m3c2::CoreChange) -> f64| {
+        cloud.scalars.insert(name.into(), c.cores.iter().map(f).collect());
+    };
+    put("m3c2_distance_m", &|k| k.distance_m);
+    put("m3c2_lod_m", &|k| k.lod_m);
+    put("m3c2_significant", &|k| if k.significant() { 1.0 } else { 0.0 });
+    put("normal_x", &|k| k.normal[0]);
+    put("normal_y", &|k| k.normal[1]);
+    put("normal_z", &|k| k.normal[2]);
+    put("n_from", &|k| k.n_from as f64);
+    put("n_to", &|k| k.n_to as f64);
+    cloud.scalars.insert("station_m".into(), c.core_stations_m.clone());
+    cloud
+}
+
+/// The reference's smoothed map with its nearest core point's M3C2 distance (NaN
+/// beyond a core spacing).
+fn with_core_change(mut cloud: PointCloud, c: &Change) -> PointCloud {
+    use rayon::prelude::*;
+    let n = cloud.len();
+    if c.cores.is_empty() {
+        cloud.scalars.insert("m3c2_distance_m".into(), vec![f64::NAN; n]);
+        return cloud;
+    }
+    let o = c.cores[0].xyz;
+    let rel: Vec<[f32; 3]> = c.cores.iter().map(|k| std::array::from_fn(|a| (k.xyz[a] - o[a]) as f32)).collect();
+    let tree: ImmutableKdTree<f32, 3> = ImmutableKdTree::new_from_slice(&rel).expect("points");
+    let reach = (1.5 * c.core_spacing_m) as f32;
+    let (dist, sig): (Vec<f64>, Vec<f64>) = cloud
+        .xyz
+        .par_iter()
+        .map(|p| {
+            let q: [f32; 3] = std::array::from_fn(|a| (p[a] - o[a]) as f32);
+            let nn = tree.query(&q).nearest_one::<SquaredEuclidean<f32>>().execute();
+            if nn.distance > reach * reach {
+                return (f64::NAN, 0.0);
+            }
+            let k = &c.cores[nn.item as usize];
+            (k.distance_m, if k.significant() { 1.0 } else { 0.0 })
+        })
+        .unzip();
+    cloud.scalars.insert("m3c2_distance_m".into(), dist);
+    cloud.scalars.insert("m3c2_significant".into(), sig);
+    cloud
+}
