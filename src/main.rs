@@ -121,6 +121,9 @@ struct SynthArgs {
     /// Weather drift of the barometer (Pa per hour).
     #[arg(long, default_value_t = 3.0, allow_hyphen_values = true)]
     weather_drift_pa_per_h: f64,
+    /// Both epochs survey the first epoch's gully (a repeat survey: no true change).
+    #[arg(long)]
+    no_change: bool,
     /// Also write plots/dom.png and plots/sections.png.
     #[arg(long)]
     plots: bool,
@@ -142,6 +145,7 @@ fn synth_options(a: &SynthArgs) -> SynthOptions {
     o.end_point = a.end_point.unwrap_or(if a.no_barometer { EndPointMode::Xyz } else { EndPointMode::Xy });
     o.dom_pixel_m = a.dom_pixel_m;
     o.weather_drift_pa_per_h = a.weather_drift_pa_per_h;
+    o.no_change = a.no_change;
     o
 }
 

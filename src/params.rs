@@ -73,6 +73,10 @@ pub struct Params {
     /// Change: deposits of two epochs whose centroids lie within this (m) are one deposit
     /// (as are those whose footprints touch).
     pub deposit_match_m: f64,
+    /// Change: the DoD's volume budget counts cells up to this height above the bed (m):
+    /// the channel floor and lower banks, where debris flows act; the upper walls are
+    /// scanned sparsely at grazing angles and their change is the 3-D change's.
+    pub dod_max_height_m: f64,
     /// Change, M3C2: spacing of the core points (m).
     pub m3c2_core_spacing_m: f64,
     /// Change, M3C2: radius of the normal estimation (m): a few times the point spacing,
@@ -107,6 +111,7 @@ impl Default for Params {
             deposit_min_thickness_m: 0.3,
             deposit_min_volume_m3: 50.0,
             deposit_match_m: 15.0,
+            dod_max_height_m: 12.0,
             m3c2_core_spacing_m: 1.0,
             m3c2_normal_radius_m: 1.0,
             m3c2_cylinder_radius_m: 0.5,
@@ -143,6 +148,7 @@ impl Params {
             ("colour_max_distance_m", self.colour_max_distance_m),
             ("deposit_min_thickness_m", self.deposit_min_thickness_m),
             ("deposit_match_m", self.deposit_match_m),
+            ("dod_max_height_m", self.dod_max_height_m),
             ("m3c2_core_spacing_m", self.m3c2_core_spacing_m),
             ("m3c2_normal_radius_m", self.m3c2_normal_radius_m),
             ("m3c2_cylinder_radius_m", self.m3c2_cylinder_radius_m),

@@ -58,11 +58,12 @@ fn compare_against_truth() {
     );
     assert!(f("erosion_m3") > 0.0 && f("deposition_m3") > 0.0);
     assert!((f("net_m3") - (f("deposition_m3") - f("erosion_m3"))).abs() < 1e-6);
-    // today's accuracy (issue 6 aims at 15 % and 10 %): these catch a sign or a factor of two
     for (k, truth) in [("erosion_m3", t.erosion_m3), ("deposition_m3", t.deposition_m3)] {
-        assert!((f(k) - truth).abs() < 0.3 * truth, "{k}: {} vs {truth}", f(k));
+        assert!((f(k) - truth).abs() < 0.15 * truth, "{k}: {} vs {truth}", f(k));
+        let u = f(&k.replace("_m3", "_uncertainty_m3"));
+        assert!((f(k) - truth).abs() <= u, "{k}: {} ± {u} vs {truth}", f(k));
     }
-    assert!((f("net_m3") - t.net_m3).abs() < 0.4 * t.net_m3.abs(), "net {} vs {}", f("net_m3"), t.net_m3);
+    assert!((f("net_m3") - t.net_m3).abs() < (0.1 * t.net_m3.abs()).max(30.0), "net {} vs {}", f("net_m3"), t.net_m3);
 
     // deposits: every true one over 100 m³ is found near its centroid, in the epochs it exists in
     let found = s["deposits"].as_array().unwrap();
@@ -90,8 +91,12 @@ fn compare_against_truth() {
         );
         assert_eq!(hit["centroid_from"].is_null(), d.centroid_from.is_none(), "{}: presence in from", d.name);
         assert_eq!(hit["centroid_to"].is_null(), d.centroid_to.is_none(), "{}: presence in to", d.name);
+        // today's accuracy (issue 6 aims at 15 % and 1 m of migration)
         for (mine, truth) in [(vf, d.volume_from_m3), (vt, d.volume_to_m3)] {
-            assert!((mine - truth).abs() <= 0.3 * truth.max(1.0), "{}: {mine} vs {truth}", d.name);
+            assert!((mine - truth).abs() <= 0.2 * truth.max(1.0), "{}: {mine} vs {truth}", d.name);
+        }
+        if let (Some(m), Some(tm)) = (hit["migration_m"].as_f64(), d.migration_m) {
+            assert!((m - tm).abs() < 2.0, "{}: migration {m} vs {tm}", d.name);
         }
     }
 
@@ -148,5 +153,56 @@ fn compare_against_truth() {
     for d in s["deposits"].as_array().unwrap() {
         assert_eq!(d["volume_from_m3"], d["volume_to_m3"], "{d}");
         assert_eq!(d["migration_m"].as_f64(), Some(0.0), "{d}");
+    }
+}
+
+#[test]
+fn a_repeat_survey_of_an_unchanged_gully_shows_no_change() {
+    // both epochs walk the February gully, with their own drift, walk and noise
+    let dir = tempfile::tempdir().unwrap();
+    let opts = SynthOptions { no_change: true, ..SynthOptions::default() };
+    let g = generate(&dir.path().join("in"), &opts, &|_| {}).unwrap();
+    let out = dir.path().join("out");
+    let cat = g.catalogue.as_os_str();
+    run(&["process".as_ref(), "--quiet".as_ref(), cat, "--out".as_ref(), out.as_os_str()]);
+    run(&[
+        "compare".as_ref(),
+        "--quiet".as_ref(),
+        cat,
+        "--from".as_ref(),
+        "2023-02".as_ref(),
+        "--to".as_ref(),
+        "2023-11".as_ref(),
+        "--out".as_ref(),
+        out.as_os_str(),
+    ]);
+    let s: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("comparisons/2023-02__2023-11/summary.json")).unwrap())
+            .unwrap();
+    let f = |k: &str| s[k].as_f64().unwrap();
+    eprintln!(
+        "no change: erosion {:.1} ± {:.1}, deposition {:.1} ± {:.1}, net {:+.1} ± {:.1} m³",
+        f("erosion_m3"),
+        f("erosion_uncertainty_m3"),
+        f("deposition_m3"),
+        f("deposition_uncertainty_m3"),
+        f("net_m3"),
+        f("net_uncertainty_m3")
+    );
+    assert!(f("net_m3").abs() <= f("net_uncertainty_m3"));
+    // what noise passes the level of detection is small beside the real budget
+    assert!(f("erosion_m3") < 100.0 && f("deposition_m3") < 100.0);
+    let truth = &g.truth.comparisons["2023-02__2023-11"];
+    for d in &truth.deposits {
+        let hit = s["deposits"].as_array().unwrap().iter().find(|r| {
+            let c = &r["centroid_from"];
+            let t = d.centroid_from.unwrap();
+            !c.is_null() && (c[0].as_f64().unwrap() - t[0]).hypot(c[1].as_f64().unwrap() - t[1]) < 10.0
+        });
+        let Some(hit) = hit else { panic!("deposit {} not found", d.name) };
+        let (vf, vt) = (hit["volume_from_m3"].as_f64().unwrap(), hit["volume_to_m3"].as_f64().unwrap());
+        eprintln!("deposit {}: {vf:.1} -> {vt:.1} m³, migration {}", d.name, hit["migration_m"]);
+        assert!((vt - vf).abs() < 0.05 * vf, "{}: {vf} -> {vt}", d.name);
+        assert!(hit["migration_m"].as_f64().unwrap() < 0.5, "{}", d.name);
     }
 }

@@ -2,9 +2,11 @@
 //! epoch's DEM, then matched across epochs.
 //!
 //! Every DEM cell is placed by chainage `s` and signed offset `n` along the
-//! reference path. In each metre of chainage the **bed** is a low percentile of the
-//! lowest cells (so a deposit covering most of the bed does not lift it; smoothed
-//! by a running median), and each **wall** is the line `|n| = toe + b·h` fitted to
+//! reference path. In each metre of chainage the **bed** is a line across,
+//! `z = a + c·n`, fitted to the lowest cells and refitted after peeling off those
+//! more than 0.25 m above it (so deposits, boulders and wall feet do not lift it,
+//! and a bed cut obliquely at a bend keeps its cross fall; smoothed by running
+//! medians), and each **wall** is the line `|n| = toe + b·h` fitted to
 //! the wall 7–14 m above the bed (above the talus that leans on it: per half metre of
 //! height the outermost cell, so a deposit standing in front is not taken for the
 //! wall) over ±3 m of chainage, taken down to the bed. The baseline is the bed between the toes and
@@ -32,8 +34,9 @@ const WALL_WINDOW_M: usize = 3;
 /// baseline (m).
 const GROW_THICKNESS_M: f64 = 0.1;
 /// Cells within this height of the lowest in a metre of chainage are bed candidates.
-const BED_BAND_M: f64 = 1.5;
-const BED_PERCENTILE: f64 = 0.15;
+const BED_BAND_M: f64 = 2.5;
+/// Bed candidates more than this above the bed line are peeled off and the line refitted.
+const BED_PEEL_M: f64 = 0.25;
 /// Running-median half-widths along the channel (m): the bed keeps a 5-m ramp.
 const BED_SMOOTH_M: usize = 3;
 /// Deposits are sought below the fitted wall band: there the baseline is the wall
@@ -139,24 +142,38 @@ fn line_fit(pts: &[(f64, f64)]) -> Option<(f64, f64, f64)> {
 /// side, the wall toe offset and its spread `dn/dh`.
 #[derive(Debug, Clone)]
 pub struct Baseline {
+    /// The bed under the path (n = 0), and its cross slope (dz/dn): a section plane
+    /// across a bend cuts the bed's own fall obliquely.
     pub bed: Vec<f64>,
+    pub tilt: Vec<f64>,
     /// Index 0: left (n > 0), 1: right.
     pub toe: [Vec<f64>; 2],
     pub slope: [Vec<f64>; 2],
 }
 
 impl Baseline {
+    /// The bed's elevation at chainage `s` under the path.
+    pub fn bed_at(&self, s: f64) -> f64 {
+        self.bed[(s.max(0.0) as usize).min(self.bed.len() - 1)]
+    }
+
+    /// The bed's elevation at chainage `s`, offset `n`.
+    pub fn bed_at_n(&self, s: f64, n: f64) -> f64 {
+        let i = (s.max(0.0) as usize).min(self.bed.len() - 1);
+        self.bed[i] + self.tilt[i] * n
+    }
+
     /// The baseline elevation at chainage `s`, offset `n`, and the cosine of its
     /// slope there (1 on the bed, small on a steep wall).
     pub fn at(&self, s: f64, n: f64) -> (f64, f64) {
         let i = (s.max(0.0) as usize).min(self.bed.len() - 1);
         let side = if n >= 0.0 { 0 } else { 1 };
         let (toe, b) = (self.toe[side][i], self.slope[side][i]);
-        let bed = self.bed[i];
         if n.abs() <= toe || b.is_nan() || b <= 0.0 {
-            (bed, 1.0)
+            (self.bed[i] + self.tilt[i] * n, 1.0)
         } else {
-            (bed + (n.abs() - toe) / b, b / (1.0 + b * b).sqrt())
+            let foot = self.bed[i] + self.tilt[i] * toe * n.signum();
+            (foot + (n.abs() - toe) / b, b / (1.0 + b * b).sqrt())
         }
     }
 }
@@ -185,18 +202,30 @@ pub fn baseline(cells: &[(usize, f64, f64, f64)], length_m: f64) -> Baseline {
             by_bin[(s as usize).min(bins - 1)].push((n, z));
         }
     }
+    // the bed: a line z = a + c·n through the lowest cells, refitted after peeling the
+    // cells more than BED_PEEL_M above it (deposits, boulders, the walls' feet)
     let mut bed = vec![f64::NAN; bins];
+    let mut tilt = vec![f64::NAN; bins];
     for (i, b) in by_bin.iter().enumerate() {
         if b.len() < 10 {
             continue;
         }
         let zmin = b.iter().map(|c| c.1).fold(f64::INFINITY, f64::min);
-        let mut low: Vec<f64> = b.iter().map(|c| c.1).filter(|z| *z <= zmin + BED_BAND_M).collect();
-        low.sort_by(f64::total_cmp);
-        bed[i] = low[((low.len() as f64 * BED_PERCENTILE) as usize).min(low.len() - 1)];
+        let mut low: Vec<(f64, f64)> = b.iter().copied().filter(|c| c.1 <= zmin + BED_BAND_M).collect();
+        for _ in 0..8 {
+            let Some((a, c, _)) = line_fit(&low) else { break };
+            (bed[i], tilt[i]) = (a, c);
+            let before = low.len();
+            low.retain(|p| p.1 - (a + c * p.0) <= BED_PEEL_M);
+            if low.len() == before {
+                break;
+            }
+        }
     }
     let mut bed = running_median(&bed, BED_SMOOTH_M);
+    let mut tilt = running_median(&tilt, BED_SMOOTH_M);
     fill_nearest(&mut bed);
+    fill_nearest(&mut tilt);
     let mut toe = [vec![f64::NAN; bins], vec![f64::NAN; bins]];
     let mut slope = [vec![f64::NAN; bins], vec![f64::NAN; bins]];
     // per bin and side, the wall cells in the band as (height above the bed, |n|)
@@ -210,7 +239,7 @@ pub fn baseline(cells: &[(usize, f64, f64, f64)], length_m: f64) -> Baseline {
             let mut far = [vec![None::<(f64, f64)>; slices], vec![None; slices]];
             if bed[i].is_finite() {
                 for &(n, z) in b {
-                    let h = z - bed[i];
+                    let h = z - (bed[i] + tilt[i] * n);
                     if (WALL_BAND_M.0..WALL_BAND_M.1).contains(&h) {
                         let k = (((h - WALL_BAND_M.0) / 0.5) as usize).min(slices - 1);
                         let side = if n >= 0.0 { 0 } else { 1 };
@@ -243,12 +272,13 @@ pub fn baseline(cells: &[(usize, f64, f64, f64)], length_m: f64) -> Baseline {
         fill_nearest(&mut toe[side]);
         fill_nearest(&mut slope[side]);
     }
-    Baseline { bed, toe, slope }
+    Baseline { bed, tilt, toe, slope }
 }
 
 /// Deposit bodies of one epoch's DEM (cells placed along the reference `path`).
-/// Also returns the thickness above the baseline, cell for cell (nodata where none).
-pub fn bodies(dem: &Grid, path: &Locator, length_m: f64, p: &DepositParams) -> (Vec<Body>, Grid) {
+/// Also returns the thickness above the baseline, cell for cell (nodata where none),
+/// and the baseline.
+pub fn bodies(dem: &Grid, path: &Locator, length_m: f64, p: &DepositParams) -> (Vec<Body>, Grid, Baseline) {
     let cells = placed_cells(dem, path);
     let base = baseline(&cells, length_m);
     // vertical thickness above the baseline, and seeds: cells thicker than the threshold
@@ -262,7 +292,7 @@ pub fn bodies(dem: &Grid, path: &Locator, length_m: f64, p: &DepositParams) -> (
         }
         let (b, cos) = base.at(s, n);
         let t = z - b;
-        let bed = base.bed[(s as usize).min(base.bed.len() - 1)];
+        let bed = base.bed_at_n(s, n);
         if t * cos > GROW_THICKNESS_M && b - bed <= MAX_HEIGHT_M {
             thick[i] = t;
             seed[i] = t * cos > p.min_thickness_m;
@@ -326,7 +356,7 @@ pub fn bodies(dem: &Grid, path: &Locator, length_m: f64, p: &DepositParams) -> (
             grid.data[k] = thick[k] as f32;
         }
     }
-    (out, grid)
+    (out, grid, base)
 }
 
 /// Matches bodies across epochs (both found on DEMs of one aligned grid, `from_grid`

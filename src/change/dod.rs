@@ -8,9 +8,13 @@
 //! a cell of too few points for its own σ takes its epoch's median σ.
 //!
 //! Volumes: erosion and deposition over the cells beyond their level of detection,
-//! each with its uncertainty: the random part `a·√Σ(σ1² + σ2²)` over the counted
-//! cells, plus a systematic part, the residual offset left after alignment (the RMS
-//! of 50-m-reach means of the difference on unchanged cells) times the counted area.
+//! each with a 95 % uncertainty: `1.96 √Σ_blocks (a·Σ_block √(σ1² + σ2²))²`, the
+//! cells' σ summed linearly within 5-m blocks (neighbouring cells share registration
+//! and pose errors) and in quadrature between blocks, plus the residual offset left
+//! after alignment (the RMS of 50-m-reach means of the difference on unchanged
+//! cells) times the counted area, plus the false volume noise alone passes through
+//! the threshold (`a·σe·φ(L/σe)` a compared cell, σe the difference's robust noise,
+//! for each of erosion and deposition). The net's is the two combined in quadrature.
 
 use crate::chainage::Locator;
 use crate::dem::Dem;
@@ -19,6 +23,9 @@ use serde::Serialize;
 
 /// Student's t for a 95 % level of detection.
 pub const T_95: f64 = 1.96;
+/// Size of the blocks within which cell errors are taken as correlated (m): about a
+/// scan's footprint on the channel.
+const BLOCK_M: f64 = 5.0;
 /// Reach length over which the residual offset is averaged (m).
 const REACH_M: f64 = 50.0;
 
@@ -40,6 +47,10 @@ pub struct Budget {
     pub layered_cells: usize,
     /// Cells left out as gap-filled in either epoch.
     pub sparse_cells: usize,
+    /// Robust noise of the difference over the compared cells (m), and the false volume
+    /// it is expected to pass through the threshold into each of erosion and deposition.
+    pub noise_m: f64,
+    pub expected_false_m3: f64,
     /// The systematic residual offset (m).
     pub residual_offset_m: f64,
 }
@@ -86,7 +97,18 @@ fn slope_tan2(g: &Grid, i: usize) -> f64 {
 
 /// Differences two DEMs of the same cell size on the part of their aligned grids
 /// they share; cells outside the chainage range `[s0, s1]` of `path` are not compared.
-pub fn difference(from: &Dem, to: &Dem, path: &Locator, range: [f64; 2], registration_h_m: f64) -> Dod {
+///
+/// `in_channel(s, z)` tells whether a cell at chainage `s` and elevation `z` belongs
+/// to the channel whose budget is drawn (upper walls and rims, scanned sparsely and
+/// at grazing angles, are left out).
+pub fn difference(
+    from: &Dem,
+    to: &Dem,
+    path: &Locator,
+    range: [f64; 2],
+    registration_h_m: f64,
+    in_channel: &dyn Fn(f64, f64) -> bool,
+) -> Dod {
     let (a, b) = (&from.z, &to.z);
     let cell = a.cell_m;
     assert!((b.cell_m - cell).abs() < 1e-9, "DEMs of one cell size");
@@ -117,7 +139,7 @@ pub fn difference(from: &Dem, to: &Dem, path: &Locator, range: [f64; 2], registr
                 continue;
             }
             let (s, _) = path.locate(x, y);
-            if s < range[0] || s > range[1] {
+            if s < range[0] || s > range[1] || !in_channel(s, za as f64) {
                 continue;
             }
             if from.layered[ia] || to.layered[ib] {
@@ -154,26 +176,47 @@ pub fn difference(from: &Dem, to: &Dem, path: &Locator, range: [f64; 2], registr
     let offset =
         if means.is_empty() { 0.0 } else { (means.iter().map(|m| m * m).sum::<f64>() / means.len() as f64).sqrt() };
     let area = cell * cell;
-    let (mut ero, mut dep, mut ne, mut nd, mut s2e, mut s2d) = (0.0, 0.0, 0, 0, 0.0, 0.0);
-    for &(_, dz, t, s2) in &cells {
-        if dz > t {
+    // σ summed linearly within blocks of BLOCK_M (neighbouring cells share registration
+    // and scan-pose errors, which do not average out over a deposit) and in quadrature
+    // between blocks; reported at 95 %
+    let block = ((BLOCK_M / cell).round() as usize).max(1);
+    let (mut ero, mut dep, mut ne, mut nd) = (0.0, 0.0, 0usize, 0usize);
+    let mut blocks: std::collections::BTreeMap<(usize, usize), [f64; 2]> = Default::default();
+    for &(k, dz, t, s2) in &cells {
+        let side = if dz > t {
             dep += dz * area;
             nd += 1;
-            s2d += s2;
+            1
         } else if dz < -t {
             ero += -dz * area;
             ne += 1;
-            s2e += s2;
-        }
+            0
+        } else {
+            continue;
+        };
+        blocks.entry(((k / width) / block, (k % width) / block)).or_default()[side] += s2.sqrt() * area;
     }
-    let (ue, ud) = (area * s2e.sqrt() + offset * area * ne as f64, area * s2d.sqrt() + offset * area * nd as f64);
+    let quad = |side: usize| blocks.values().map(|b| b[side] * b[side]).sum::<f64>().sqrt();
+    let (qe, qd) = (quad(0), quad(1));
+    // noise alone passes a threshold L in its tails: with the difference's own noise
+    // σe (1.4826 × MAD over the compared cells, most of which did not change), each
+    // compared cell adds E[X·1(X > L)] = σe φ(L/σe) of false volume to erosion and
+    // to deposition
+    let med = median(cells.iter().map(|c| c.1).collect());
+    let sigma_e = 1.4826 * median(cells.iter().map(|c| (c.1 - med).abs()).collect());
+    let phi = |x: f64| (-0.5 * x * x).exp() / (2.0 * std::f64::consts::PI).sqrt();
+    let false_volume: f64 =
+        if sigma_e > 0.0 { cells.iter().map(|c| area * sigma_e * phi(c.2 / sigma_e)).sum() } else { 0.0 };
+    let (ue, ud) =
+        (T_95 * qe + offset * area * ne as f64 + false_volume, T_95 * qd + offset * area * nd as f64 + false_volume);
+    let un = (ue * ue + ud * ud).sqrt();
     let budget = Budget {
         erosion_m3: ero,
         erosion_uncertainty_m3: ue,
         deposition_m3: dep,
         deposition_uncertainty_m3: ud,
         net_m3: dep - ero,
-        net_uncertainty_m3: area * (s2e + s2d).sqrt() + offset * area * (ne + nd) as f64,
+        net_uncertainty_m3: un,
         lod_m: median(cells.iter().map(|c| c.2).collect()),
         compared_cells: compared,
         erosion_cells: ne,
@@ -181,6 +224,8 @@ pub fn difference(from: &Dem, to: &Dem, path: &Locator, range: [f64; 2], registr
         layered_cells: layered,
         sparse_cells: sparse,
         residual_offset_m: offset,
+        noise_m: sigma_e,
+        expected_false_m3: false_volume,
     };
     Dod { grid, lod_m: lod, budget }
 }

@@ -169,20 +169,22 @@ pub fn compare(from: &EpochData, to: &EpochData, progress: &dyn Fn(&str)) -> Res
         sections: regular.len(),
     };
 
-    progress("DEMs of both epochs and their difference");
+    progress("DEMs of both epochs, deposit bodies, and the DEMs' difference");
     let dp = DemParams { cell_m: p.dem_cell_m, fill_m: p.dem_fill_m };
     let from_dem = dem::build(&PointCloud::from_xyz(from.xyz.to_vec()), &dp);
     let to_dem = dem::build(&PointCloud::from_xyz(to_aligned.clone()), &dp);
-    let dod = dod::difference(&from_dem, &to_dem, &loc, range, alignment.rms_residual_after_m);
 
-    progress("deposit bodies");
     let dpar = DepositParams::from(p);
     let in_range = |b: &Body| b.station_m >= range[0] && b.station_m <= range[1];
-    let (mut bodies_from, thickness_from) = deposits::bodies(&from_dem.z, &loc, path.length(), &dpar);
-    let (mut bodies_to, thickness_to) = deposits::bodies(&to_dem.z, &loc, path.length(), &dpar);
+    let (mut bodies_from, thickness_from, base) = deposits::bodies(&from_dem.z, &loc, path.length(), &dpar);
+    let (mut bodies_to, thickness_to, _) = deposits::bodies(&to_dem.z, &loc, path.length(), &dpar);
     bodies_from.retain(in_range);
     bodies_to.retain(in_range);
     let deposits = deposits::match_bodies(&bodies_from, &bodies_to, &from_dem.z, &to_dem.z, &dpar);
+
+    let max_h = p.dod_max_height_m;
+    let in_channel = |s: f64, z: f64| z - base.bed_at(s) <= max_h;
+    let dod = dod::difference(&from_dem, &to_dem, &loc, range, alignment.rms_residual_after_m, &in_channel);
 
     progress("3-D change (M3C2) on core points");
     let mp = M3c2Params {

@@ -74,6 +74,10 @@ pub struct SynthOptions {
     pub dom_pixel_m: f64,
     pub barometer_noise_pa: f64,
     pub weather_drift_pa_per_h: f64,
+    /// Both epochs survey the first epoch's gully (a repeat survey with its own walk,
+    /// drift and noise): every true change is zero.
+    #[serde(default)]
+    pub no_change: bool,
 }
 
 /// One epoch's survey and drift.
@@ -113,6 +117,7 @@ impl Default for SynthOptions {
             dom_pixel_m: 1.0,
             barometer_noise_pa: 5.0,
             weather_drift_pa_per_h: 3.0,
+            no_change: false,
         }
     }
 }
@@ -395,7 +400,7 @@ pub fn generate(out: &Path, opts: &SynthOptions, progress: &dyn Fn(&str)) -> Res
         let seed = opts.seed.wrapping_mul(31).wrapping_add(i as u64 + 1);
         survey::walk(&g, epoch, &e.survey, &e.drift, seed, opts.barometer_noise_pa, opts.weather_drift_pa_per_h)
     };
-    let surveys = [walk(0, Epoch::From), walk(1, Epoch::To)];
+    let surveys = [walk(0, Epoch::From), walk(1, if opts.no_change { Epoch::From } else { Epoch::To })];
 
     progress("rendering the orthophoto");
     let dom = dom::render(&g, opts.dom_pixel_m, 150.0, opts.seed);
@@ -478,7 +483,20 @@ pub fn generate(out: &Path, opts: &SynthOptions, progress: &dyn Fn(&str)) -> Res
     let ids = (opts.epochs[0].id.as_str(), opts.epochs[1].id.as_str());
     cat.push_str(&format!("\n[[comparison]]\nfrom = \"{}\"\nto   = \"{}\"\n", ids.0, ids.1));
     progress("computing the true change");
-    let cmp = comparison_truth(&g, &surveys[0], &surveys[1], ids);
+    let mut cmp = comparison_truth(&g, &surveys[0], &surveys[1], ids);
+    if opts.no_change {
+        cmp.erosion_m3 = 0.0;
+        cmp.deposition_m3 = 0.0;
+        cmp.net_m3 = 0.0;
+        cmp.bank_retreat_m = 0.0;
+        cmp.aggradation_m = 0.0;
+        for d in cmp.deposits.iter_mut().chain(cmp.deposits_outside_range.iter_mut()) {
+            d.volume_to_m3 = d.volume_from_m3;
+            d.centroid_to = d.centroid_from;
+            d.migration_m = d.centroid_from.map(|_| 0.0);
+        }
+        cmp.deposits.retain(|d| d.centroid_from.is_some());
+    }
     let mut typical: Vec<f64> = cmp.deposits.iter().map(|d| d.station_m).collect();
     typical.push((cmp.bank_retreat_station_m[0] + cmp.bank_retreat_station_m[1]) / 2.0);
     typical.sort_by(f64::total_cmp);

@@ -1,0 +1,73 @@
+//! Splits a comparison's DoD volumes by what the synthetic truth says happened in
+//! each counted cell: `cargo run --release --example dod_truth -- SYNTH_DIR CMP_DIR`.
+use ascdams::io::raster::read_grid;
+use ascdams::synth::gully::{Epoch, Gully};
+use ascdams::synth::read_truth;
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let truth = read_truth(std::path::Path::new(&args[1]).join("truth.json").as_path()).unwrap();
+    let mut spec = truth.options.gully.clone();
+    spec.seed = truth.options.seed;
+    let g = Gully::new(spec);
+    let dir = std::path::Path::new(&args[2]);
+    let (dod, _) = read_grid(&dir.join("dod.tif")).unwrap();
+    let (lod, _) = read_grid(&dir.join("dod_lod.tif")).unwrap();
+    let a = dod.cell_m * dod.cell_m;
+    // (counted erosion, counted deposition) split by true change: none, true erosion, true deposition
+    let mut tab = [[0.0f64; 2]; 3];
+    let (mut true_ero, mut true_dep) = (0.0, 0.0);
+    let mut fp: std::collections::BTreeMap<String, f64> = Default::default();
+    for r in 0..dod.height {
+        for c in 0..dod.width {
+            let v = dod.get(c, r);
+            if dod.is_nodata(v) {
+                continue;
+            }
+            let (x, y) = (dod.x0 + (c as f64 + 0.5) * dod.cell_m, dod.y0 - (r as f64 + 0.5) * dod.cell_m);
+            let (Some(f), Some(t)) = (g.floor_z(x, y, Epoch::From), g.floor_z(x, y, Epoch::To)) else { continue };
+            let td = t - f;
+            if td > 0.0 {
+                true_dep += td * a
+            } else {
+                true_ero -= td * a
+            }
+            let class = if td.abs() < 0.05 {
+                0
+            } else if td < 0.0 {
+                1
+            } else {
+                2
+            };
+            let l = lod.get(c, r) as f64;
+            let d = v as f64;
+            if class == 0 && d.abs() > l {
+                let (st, n) = g.locate(x, y);
+                let h = f - g.bed_z(st);
+                let key = if h < 0.3 {
+                    "bed"
+                } else if h < 3.0 {
+                    "wall 0-3 m"
+                } else if h < 10.0 {
+                    "wall 3-10 m"
+                } else {
+                    "wall >10 m"
+                };
+                let notch =
+                    g.notch_at(st, n.signum(), Epoch::To).0 > 0.0 || g.notch_at(st, n.signum(), Epoch::From).0 > 0.0;
+                let key = format!("{key}{}", if notch { " (notch reach)" } else { "" });
+                *fp.entry(key).or_insert(0.0) += d.abs() * a;
+            }
+            if d > l {
+                tab[class][1] += d * a;
+            } else if d < -l {
+                tab[class][0] -= d * a;
+            }
+        }
+    }
+    println!("true change over compared cells: erosion {true_ero:.1} m³, deposition {true_dep:.1} m³");
+    println!("false positives by place: {fp:?}");
+    for (name, row) in ["no true change", "true erosion", "true deposition"].iter().zip(tab) {
+        println!("{name:16}: counted erosion {:8.1} m³, counted deposition {:8.1} m³", row[0], row[1]);
+    }
+}
