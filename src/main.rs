@@ -41,9 +41,11 @@ enum Command {
     Synth(SynthArgs),
     /// Run each epoch (all by default) through the processing stages.
     ///
-    /// DBADC deviation correction, WEVG smoothing, colouring and the floor DEM,
-    /// writing under OUT/epochs/<id>/ correction.json, trajectory.csv,
-    /// map_corrected.laz, map_smoothed.laz, dem.tif, dem.asc and PNG pictures.
+    /// DBADC deviation correction, WEVG smoothing, colouring, cross sections and the
+    /// floor DEM, writing under OUT/epochs/<id>/ correction.json, epoch.json,
+    /// trajectory.csv, trajectory_smoothed.csv, map_corrected.laz, map_smoothed.laz,
+    /// sections.csv, section_stations.csv (and Parquet), dem.tif, dem.asc and PNG
+    /// pictures (correction, hillshade, the named sections).
     Process {
         /// The survey catalogue (TOML).
         catalogue: PathBuf,
