@@ -60,17 +60,25 @@ impl Chainage {
         if l > 0.0 { [dx / l, dy / l] } else { [1.0, 0.0] }
     }
 
+    /// (x, y) against segment `i`: squared distance, chainage of the foot, and the
+    /// side (+1 left of travel, −1 right).
+    fn on_segment(&self, i: usize, x: f64, y: f64) -> (f64, f64, f64) {
+        let (a, b) = (self.xyz[i], self.xyz[i + 1]);
+        let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+        let l2 = dx * dx + dy * dy;
+        let t = if l2 > 0.0 { (((x - a[0]) * dx + (y - a[1]) * dy) / l2).clamp(0.0, 1.0) } else { 0.0 };
+        let d2 = (x - a[0] - t * dx).powi(2) + (y - a[1] - t * dy).powi(2);
+        let side = if dx * (y - a[1]) - dy * (x - a[0]) >= 0.0 { 1.0 } else { -1.0 };
+        (d2, self.cum[i] + t * l2.sqrt(), side)
+    }
+
     /// Chainage of the point of the path nearest to (x, y), and its horizontal distance.
     pub fn locate(&self, x: f64, y: f64) -> (f64, f64) {
         let mut best = (f64::MAX, 0.0);
         for i in 0..self.xyz.len().saturating_sub(1) {
-            let (a, b) = (self.xyz[i], self.xyz[i + 1]);
-            let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
-            let l2 = dx * dx + dy * dy;
-            let t = if l2 > 0.0 { (((x - a[0]) * dx + (y - a[1]) * dy) / l2).clamp(0.0, 1.0) } else { 0.0 };
-            let d = (x - a[0] - t * dx).powi(2) + (y - a[1] - t * dy).powi(2);
+            let (d, s, _) = self.on_segment(i, x, y);
             if d < best.0 {
-                best = (d, self.cum[i] + t * l2.sqrt());
+                best = (d, s);
             }
         }
         if self.xyz.len() == 1 {
@@ -108,14 +116,9 @@ impl<'a> Locator<'a> {
             if i + 1 >= n {
                 continue;
             }
-            let (a, b) = (p.xyz[i], p.xyz[i + 1]);
-            let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
-            let l2 = dx * dx + dy * dy;
-            let t = if l2 > 0.0 { (((x - a[0]) * dx + (y - a[1]) * dy) / l2).clamp(0.0, 1.0) } else { 0.0 };
-            let d2 = (x - a[0] - t * dx).powi(2) + (y - a[1] - t * dy).powi(2);
+            let (d2, s, side) = p.on_segment(i, x, y);
             if d2 < best.0 {
-                let side = if dx * (y - a[1]) - dy * (x - a[0]) >= 0.0 { 1.0 } else { -1.0 };
-                best = (d2, p.cum[i] + t * l2.sqrt(), side * d2.sqrt());
+                best = (d2, s, side * d2.sqrt());
             }
         }
         if n == 1 {

@@ -1,4 +1,5 @@
-//! Small geometry shared by the stages: the PCA plane of a set of points.
+//! Small geometry and statistics shared by the stages: the PCA plane of a set of
+//! points, the median.
 
 use nalgebra::{Matrix3, Vector3};
 
@@ -34,6 +35,15 @@ pub fn pca_plane(pts: impl Iterator<Item = [f64; 3]> + Clone) -> Option<Plane> {
     let v = e.eigenvectors.column(i);
     let s = if v[2] < 0.0 { -1.0 } else { 1.0 };
     Some(Plane { centre: m, normal: [s * v[0], s * v[1], s * v[2]], rms: (e.eigenvalues[i].max(0.0) / n).sqrt() })
+}
+
+/// The median (upper of the two middle values) of `v`; NaN when empty.
+pub fn median(mut v: Vec<f64>) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
 }
 
 #[cfg(test)]

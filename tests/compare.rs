@@ -14,26 +14,36 @@ fn run(args: &[&std::ffi::OsStr]) {
     assert!(o.status.success(), "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
 }
 
+/// `process` every epoch of `cat` into `out`.
+fn process(cat: &std::path::Path, out: &std::path::Path) {
+    run(&["process".as_ref(), "--quiet".as_ref(), cat.as_os_str(), "--out".as_ref(), out.as_os_str()]);
+}
+
+/// `compare --from --to` into `out`, and the comparison's `summary.json`.
+fn compare(cat: &std::path::Path, out: &std::path::Path, from: &str, to: &str) -> Value {
+    run(&[
+        "compare".as_ref(),
+        "--quiet".as_ref(),
+        cat.as_os_str(),
+        "--from".as_ref(),
+        from.as_ref(),
+        "--to".as_ref(),
+        to.as_ref(),
+        "--out".as_ref(),
+        out.as_os_str(),
+    ]);
+    let summary = out.join(format!("comparisons/{from}__{to}/summary.json"));
+    serde_json::from_str(&std::fs::read_to_string(summary).unwrap()).unwrap()
+}
+
 #[test]
 fn compare_against_truth() {
     let dir = tempfile::tempdir().unwrap();
     let g = generate(&dir.path().join("in"), &SynthOptions::default(), &|_| {}).unwrap();
     let out = dir.path().join("out");
-    let cat = g.catalogue.as_os_str();
-    run(&["process".as_ref(), "--quiet".as_ref(), cat, "--out".as_ref(), out.as_os_str()]);
-    run(&[
-        "compare".as_ref(),
-        "--quiet".as_ref(),
-        cat,
-        "--from".as_ref(),
-        "2023-02".as_ref(),
-        "--to".as_ref(),
-        "2023-11".as_ref(),
-        "--out".as_ref(),
-        out.as_os_str(),
-    ]);
+    process(&g.catalogue, &out);
+    let s = compare(&g.catalogue, &out, "2023-02", "2023-11");
     let cmp = out.join("comparisons/2023-02__2023-11");
-    let s: Value = serde_json::from_str(&std::fs::read_to_string(cmp.join("summary.json")).unwrap()).unwrap();
     let t = &g.truth.comparisons["2023-02__2023-11"];
     let f = |k: &str| s[k].as_f64().unwrap_or_else(|| panic!("summary.json has no number {k}"));
 
@@ -133,20 +143,7 @@ fn compare_against_truth() {
     }
 
     // an epoch compared with itself: nothing changed
-    run(&[
-        "compare".as_ref(),
-        "--quiet".as_ref(),
-        cat,
-        "--from".as_ref(),
-        "2023-02".as_ref(),
-        "--to".as_ref(),
-        "2023-02".as_ref(),
-        "--out".as_ref(),
-        out.as_os_str(),
-    ]);
-    let s: Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("comparisons/2023-02__2023-02/summary.json")).unwrap())
-            .unwrap();
+    let s = compare(&g.catalogue, &out, "2023-02", "2023-02");
     assert_eq!(s["erosion_m3"].as_f64(), Some(0.0));
     assert_eq!(s["deposition_m3"].as_f64(), Some(0.0));
     assert!(s["net_m3"].as_f64().unwrap().abs() <= s["net_uncertainty_m3"].as_f64().unwrap());
@@ -163,22 +160,8 @@ fn a_repeat_survey_of_an_unchanged_gully_shows_no_change() {
     let opts = SynthOptions { no_change: true, ..SynthOptions::default() };
     let g = generate(&dir.path().join("in"), &opts, &|_| {}).unwrap();
     let out = dir.path().join("out");
-    let cat = g.catalogue.as_os_str();
-    run(&["process".as_ref(), "--quiet".as_ref(), cat, "--out".as_ref(), out.as_os_str()]);
-    run(&[
-        "compare".as_ref(),
-        "--quiet".as_ref(),
-        cat,
-        "--from".as_ref(),
-        "2023-02".as_ref(),
-        "--to".as_ref(),
-        "2023-11".as_ref(),
-        "--out".as_ref(),
-        out.as_os_str(),
-    ]);
-    let s: Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("comparisons/2023-02__2023-11/summary.json")).unwrap())
-            .unwrap();
+    process(&g.catalogue, &out);
+    let s = compare(&g.catalogue, &out, "2023-02", "2023-11");
     let f = |k: &str| s[k].as_f64().unwrap();
     eprintln!(
         "no change: erosion {:.1} ± {:.1}, deposition {:.1} ± {:.1}, net {:+.1} ± {:.1} m³",

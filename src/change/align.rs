@@ -12,6 +12,7 @@
 //! rigid fit's stable band: the correction errors of two walks vary along them, by
 //! less than that band; a larger difference is change and is left to be measured.
 
+use crate::geom::median;
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use nalgebra::{Matrix6, Rotation3, Vector3, Vector6};
 use rayon::prelude::*;
@@ -132,14 +133,6 @@ fn stride_sample(pts: &[[f64; 3]], max: usize) -> Vec<[f64; 3]> {
     pts.iter().step_by(step).copied().collect()
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
-}
-
 /// Aligns `moving` (the later epoch) onto `reference`; pairs farther apart than
 /// `reach_m` are not the same surface and are left out. After the rigid fit, each
 /// `reach_len_m` of chainage (`station` gives a point's) gets its own translation,
@@ -167,6 +160,17 @@ pub fn align(
     let mut rot = Rotation3::identity();
     let mut t = Vector3::zeros();
     let reach2 = reach_m * reach_m;
+    // a moved point's pair: its residual along the nearest reference point's normal,
+    // and that normal; none beyond reach
+    let pair = |q: &Vector3<f64>| -> Option<(f64, Vector3<f64>)> {
+        let nn = tree.query(&[q.x, q.y, q.z]).nearest_one::<SquaredEuclidean<f64>>().execute();
+        if nn.distance > reach2 {
+            return None;
+        }
+        let r = refs[nn.item as usize];
+        let nv = Vector3::from(norms[nn.item as usize]);
+        Some(((q - Vector3::new(r[0], r[1], r[2])).dot(&nv), nv))
+    };
     let mut report = (0, 0, f64::NAN, f64::NAN, f64::NAN);
     let mut iterations = 0;
     let mut stable_band = f64::INFINITY;
@@ -177,13 +181,7 @@ pub fn align(
             .par_iter()
             .filter_map(|p| {
                 let q = rot * Vector3::new(p[0], p[1], p[2]) + t;
-                let nn = tree.query(&[q.x, q.y, q.z]).nearest_one::<SquaredEuclidean<f64>>().execute();
-                if nn.distance > reach2 {
-                    return None;
-                }
-                let r = refs[nn.item as usize];
-                let nv = Vector3::from(norms[nn.item as usize]);
-                Some((q, (q - Vector3::new(r[0], r[1], r[2])).dot(&nv), nv))
+                pair(&q).map(|(r, nv)| (q, r, nv))
             })
             .collect();
         if pairs.len() < 10 {
@@ -249,14 +247,7 @@ pub fn align(
                 .zip(&stations)
                 .filter_map(|(q, &s)| {
                     let k = reach_of(s);
-                    let q = q + shifts[k];
-                    let nn = tree.query(&[q.x, q.y, q.z]).nearest_one::<SquaredEuclidean<f64>>().execute();
-                    if nn.distance > reach2 {
-                        return None;
-                    }
-                    let r = refs[nn.item as usize];
-                    let nv = Vector3::from(norms[nn.item as usize]);
-                    Some((k, (q - Vector3::new(r[0], r[1], r[2])).dot(&nv), nv))
+                    pair(&(q + shifts[k])).map(|(r, nv)| (k, r, nv))
                 })
                 .collect();
             for k in 0..count {
@@ -295,12 +286,7 @@ pub fn align(
             .zip(&stations)
             .filter_map(|(q, &s)| {
                 let d = al.shift_at(s);
-                let q = q + Vector3::new(d[0], d[1], d[2]);
-                let nn = tree.query(&[q.x, q.y, q.z]).nearest_one::<SquaredEuclidean<f64>>().execute();
-                (nn.distance <= reach2).then(|| {
-                    let r = refs[nn.item as usize];
-                    (q - Vector3::new(r[0], r[1], r[2])).dot(&Vector3::from(norms[nn.item as usize]))
-                })
+                pair(&(q + Vector3::new(d[0], d[1], d[2]))).map(|(r, _)| r)
             })
             .collect();
         let stable: Vec<f64> = res.into_iter().filter(|r| r.abs() <= stable_band).collect();

@@ -18,6 +18,7 @@
 
 use crate::chainage::Locator;
 use crate::dem::Dem;
+use crate::geom::median;
 use crate::io::raster::Grid;
 use serde::Serialize;
 
@@ -63,14 +64,6 @@ pub struct Dod {
     /// The per-cell level of detection, NaN where not compared.
     pub lod_m: Vec<f32>,
     pub budget: Budget,
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
 }
 
 /// The squared tangent of a cell's slope, from central differences of its neighbours
