@@ -101,10 +101,10 @@ fn compare_against_truth() {
         );
         assert_eq!(hit["centroid_from"].is_null(), d.centroid_from.is_none(), "{}: presence in from", d.name);
         assert_eq!(hit["centroid_to"].is_null(), d.centroid_to.is_none(), "{}: presence in to", d.name);
-        // today's accuracy (issue 6 aims at 15 % and 1 m of migration)
         for (mine, truth) in [(vf, d.volume_from_m3), (vt, d.volume_to_m3)] {
-            assert!((mine - truth).abs() <= 0.2 * truth.max(1.0), "{}: {mine} vs {truth}", d.name);
+            assert!((mine - truth).abs() <= 0.15 * truth.max(1.0), "{}: {mine} vs {truth}", d.name);
         }
+        // today's accuracy (issue 6 aims at 1 m)
         if let (Some(m), Some(tm)) = (hit["migration_m"].as_f64(), d.migration_m) {
             assert!((m - tm).abs() < 2.0, "{}: migration {m} vs {tm}", d.name);
         }

@@ -3,10 +3,10 @@
 //!
 //! Every DEM cell is placed by chainage `s` and signed offset `n` along the
 //! reference path. In each metre of chainage the **bed** is a line across,
-//! `z = a + c·n`, fitted to the lowest cells and refitted after peeling off those
-//! more than 0.25 m above it (so deposits, boulders and wall feet do not lift it,
-//! and a bed cut obliquely at a bend keeps its cross fall; smoothed by running
-//! medians), and each **wall** is the line `|n| = toe + b·h` fitted to
+//! `z = a + c·n`: its level fitted to the lowest cells and refitted after peeling
+//! off those more than 0.25 m above it (so deposits, boulders and wall feet do not
+//! lift it; smoothed by a running median), its cross fall `c` from the geometry
+//! (where the walk crosses the channel obliquely, the bed's own fall), and each **wall** is the line `|n| = toe + b·h` fitted to
 //! the wall 7–14 m above the bed (above the talus that leans on it: per half metre of
 //! height the outermost cell, so a deposit standing in front is not taken for the
 //! wall) over ±3 m of chainage, taken down to the bed. The baseline is the bed between the toes and
@@ -35,6 +35,9 @@ const WALL_WINDOW_M: usize = 3;
 const GROW_THICKNESS_M: f64 = 0.1;
 /// Cells within this height of the lowest in a metre of chainage are bed candidates.
 const BED_BAND_M: f64 = 2.5;
+/// Half the chord (m of chainage) over which the channel's drift against the path and
+/// the bed's fall are taken for the cross fall.
+const TILT_CHORD_M: usize = 5;
 /// Bed candidates more than this above the bed line are peeled off and the line refitted.
 const BED_PEEL_M: f64 = 0.25;
 /// Running-median half-widths along the channel (m): the bed keeps a 5-m ramp.
@@ -193,39 +196,36 @@ fn placed_cells(dem: &Grid, path: &Locator) -> Vec<(usize, f64, f64, f64)> {
         .collect()
 }
 
-/// Fits the baseline of one epoch's DEM along `length_m` of the path.
-pub fn baseline(cells: &[(usize, f64, f64, f64)], length_m: f64) -> Baseline {
-    let bins = length_m.ceil() as usize + 1;
-    let mut by_bin: Vec<Vec<(f64, f64)>> = vec![Vec::new(); bins];
-    for &(_, s, n, z) in cells {
-        if s >= 0.0 && s <= length_m {
-            by_bin[(s as usize).min(bins - 1)].push((n, z));
-        }
-    }
-    // the bed: a line z = a + c·n through the lowest cells, refitted after peeling the
-    // cells more than BED_PEEL_M above it (deposits, boulders, the walls' feet)
-    let mut bed = vec![f64::NAN; bins];
-    let mut tilt = vec![f64::NAN; bins];
+/// The bed per metre of chainage under a given cross fall: the level `a` of
+/// `z = a + tilt·n` through the lowest cells, refitted after peeling the cells more
+/// than BED_PEEL_M above it (deposits, boulders, the walls' feet); smoothed.
+fn fit_bed(by_bin: &[Vec<(f64, f64)>], tilt: &[f64]) -> Vec<f64> {
+    let mut bed = vec![f64::NAN; by_bin.len()];
     for (i, b) in by_bin.iter().enumerate() {
         if b.len() < 10 {
             continue;
         }
-        let zmin = b.iter().map(|c| c.1).fold(f64::INFINITY, f64::min);
-        let mut low: Vec<(f64, f64)> = b.iter().copied().filter(|c| c.1 <= zmin + BED_BAND_M).collect();
+        let level = |c: &(f64, f64)| c.1 - tilt[i] * c.0;
+        let zmin = b.iter().map(level).fold(f64::INFINITY, f64::min);
+        let mut low: Vec<f64> = b.iter().map(level).filter(|z| *z <= zmin + BED_BAND_M).collect();
         for _ in 0..8 {
-            let Some((a, c, _)) = line_fit(&low) else { break };
-            (bed[i], tilt[i]) = (a, c);
+            let a = low.iter().sum::<f64>() / low.len() as f64;
+            bed[i] = a;
             let before = low.len();
-            low.retain(|p| p.1 - (a + c * p.0) <= BED_PEEL_M);
-            if low.len() == before {
+            low.retain(|z| z - a <= BED_PEEL_M);
+            if low.len() == before || low.is_empty() {
                 break;
             }
         }
     }
     let mut bed = running_median(&bed, BED_SMOOTH_M);
-    let mut tilt = running_median(&tilt, BED_SMOOTH_M);
     fill_nearest(&mut bed);
-    fill_nearest(&mut tilt);
+    bed
+}
+
+/// The wall lines per metre of chainage and side over a given bed: `(toe, slope)`.
+fn fit_walls(by_bin: &[Vec<(f64, f64)>], bed: &[f64], tilt: &[f64]) -> ([Vec<f64>; 2], [Vec<f64>; 2]) {
+    let bins = by_bin.len();
     let mut toe = [vec![f64::NAN; bins], vec![f64::NAN; bins]];
     let mut slope = [vec![f64::NAN; bins], vec![f64::NAN; bins]];
     // per bin and side, the wall cells in the band as (height above the bed, |n|)
@@ -272,6 +272,38 @@ pub fn baseline(cells: &[(usize, f64, f64, f64)], length_m: f64) -> Baseline {
         fill_nearest(&mut toe[side]);
         fill_nearest(&mut slope[side]);
     }
+    (toe, slope)
+}
+
+/// Fits the baseline of one epoch's DEM along `length_m` of the path.
+///
+/// The bed's cross fall is geometric, not fitted to the bed (a deposit covering one
+/// side would tilt a fitted line): where the channel runs at an angle φ to the path
+/// (its centre between the wall toes drifting by `tan φ` a metre), a section across
+/// the path cuts the bed's fall `g` obliquely, `z = bed + g·tan φ·n`.
+pub fn baseline(cells: &[(usize, f64, f64, f64)], length_m: f64) -> Baseline {
+    let bins = length_m.ceil() as usize + 1;
+    let mut by_bin: Vec<Vec<(f64, f64)>> = vec![Vec::new(); bins];
+    for &(_, s, n, z) in cells {
+        if s >= 0.0 && s <= length_m {
+            by_bin[(s as usize).min(bins - 1)].push((n, z));
+        }
+    }
+    let mut tilt = vec![0.0; bins];
+    let mut bed = fit_bed(&by_bin, &tilt);
+    let (toe, _) = fit_walls(&by_bin, &bed, &tilt);
+    let h = TILT_CHORD_M;
+    for (i, t) in tilt.iter_mut().enumerate() {
+        let (lo, hi) = (i.saturating_sub(h), (i + h).min(bins - 1));
+        if hi > lo {
+            let centre = |k: usize| (toe[0][k] - toe[1][k]) / 2.0;
+            let drift = (centre(hi) - centre(lo)) / (hi - lo) as f64;
+            let fall = (bed[hi] - bed[lo]) / (hi - lo) as f64;
+            *t = if (drift * fall).is_finite() { drift * fall } else { 0.0 };
+        }
+    }
+    bed = fit_bed(&by_bin, &tilt);
+    let (toe, slope) = fit_walls(&by_bin, &bed, &tilt);
     Baseline { bed, tilt, toe, slope }
 }
 

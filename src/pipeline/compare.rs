@@ -132,6 +132,7 @@ pub fn compare_epochs(
     if std::env::var_os("ASCDAMS_DEBUG").is_some() {
         for (name, g) in [("thickness_from", &c.thickness_from), ("thickness_to", &c.thickness_to)] {
             super::figures::write_diverging_raster(&dir.join(format!("{name}.png")), g, 3.0).map_err(io_err)?;
+            write_geotiff(&dir.join(format!("{name}.tif")), g, &cat.site.crs_wkt).map_err(io_err)?;
         }
     }
     let mut lod = Grid {

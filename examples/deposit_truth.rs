@@ -1,0 +1,48 @@
+//! Compares a comparison's deposit thickness grids (written with ASCDAMS_DEBUG=1)
+//! with the synthetic truth, deposit by deposit:
+//! `cargo run --release --example deposit_truth -- SYNTH_DIR CMP_DIR`.
+use ascdams::io::raster::read_grid;
+use ascdams::synth::gully::{Gully, Shape};
+use ascdams::synth::read_truth;
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let truth = read_truth(std::path::Path::new(&args[1]).join("truth.json").as_path()).unwrap();
+    let mut spec = truth.options.gully.clone();
+    spec.seed = truth.options.seed;
+    let g = Gully::new(spec);
+    let dir = std::path::Path::new(&args[2]);
+    for (file, from) in [("thickness_from.tif", true), ("thickness_to.tif", false)] {
+        let (t, _) = read_grid(&dir.join(file)).unwrap();
+        let a = t.cell_m * t.cell_m;
+        for d in &g.deposits {
+            let Some(shape): Option<Shape> = (if from { d.from } else { d.to }) else { continue };
+            let b = shape.bbox();
+            // cells inside the shape's box (grown by 2 m): found vs true thickness
+            let (mut found, mut truev, mut missed, mut extra) = (0.0, 0.0, 0.0, 0.0);
+            for r in 0..t.height {
+                for c in 0..t.width {
+                    let (x, y) = (t.x0 + (c as f64 + 0.5) * t.cell_m, t.y0 - (r as f64 + 0.5) * t.cell_m);
+                    if x < b[0] - 2.0 || x > b[2] + 2.0 || y < b[1] - 2.0 || y > b[3] + 2.0 {
+                        continue;
+                    }
+                    let v = t.get(c, r);
+                    let mine = if t.is_nodata(v) { 0.0 } else { v as f64 };
+                    let tt = shape.thickness(x, y);
+                    found += mine * a;
+                    truev += tt * a;
+                    if mine == 0.0 {
+                        missed += tt * a;
+                    }
+                    if tt == 0.0 {
+                        extra += mine * a;
+                    }
+                }
+            }
+            println!(
+                "{file} {:10}: found {found:7.1} m³ over its box, true {truev:7.1}; missed where none found {missed:6.1}, extra where none is {extra:6.1}",
+                d.name
+            );
+        }
+    }
+}
