@@ -2,15 +2,13 @@
 //! with the synthetic truth, deposit by deposit:
 //! `cargo run --release --example deposit_truth -- SYNTH_DIR CMP_DIR`.
 use ascdams::io::raster::read_grid;
-use ascdams::synth::gully::{Gully, Shape};
+use ascdams::synth::gully::Shape;
 use ascdams::synth::read_truth;
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let truth = read_truth(std::path::Path::new(&args[1]).join("truth.json").as_path()).unwrap();
-    let mut spec = truth.options.gully.clone();
-    spec.seed = truth.options.seed;
-    let g = Gully::new(spec);
+    let g = truth.options.gully_model();
     let dir = std::path::Path::new(&args[2]);
     for (file, from) in [("thickness_from.tif", true), ("thickness_to.tif", false)] {
         let (t, _) = read_grid(&dir.join(file)).unwrap();

@@ -1,15 +1,13 @@
 //! Splits a comparison's DoD volumes by what the synthetic truth says happened in
 //! each counted cell: `cargo run --release --example dod_truth -- SYNTH_DIR CMP_DIR`.
 use ascdams::io::raster::read_grid;
-use ascdams::synth::gully::{Epoch, Gully};
+use ascdams::synth::gully::Epoch;
 use ascdams::synth::read_truth;
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let truth = read_truth(std::path::Path::new(&args[1]).join("truth.json").as_path()).unwrap();
-    let mut spec = truth.options.gully.clone();
-    spec.seed = truth.options.seed;
-    let g = Gully::new(spec);
+    let g = truth.options.gully_model();
     let dir = std::path::Path::new(&args[2]);
     let (dod, _) = read_grid(&dir.join("dod.tif")).unwrap();
     let (lod, _) = read_grid(&dir.join("dod_lod.tif")).unwrap();

@@ -124,6 +124,11 @@ impl Default for SynthOptions {
 
 impl SynthOptions {
     /// A survey with no drift at all (scale 1, yaw 0): corrections must leave it unchanged.
+    /// The gully these options generate (its own seed is the options' seed).
+    pub fn gully_model(&self) -> Gully {
+        Gully::new(GullySpec { seed: self.seed, ..self.gully.clone() })
+    }
+
     pub fn undrifted(mut self) -> Self {
         for e in &mut self.epochs {
             e.drift = Drift { f_h: 1.0, f_e: 1.0, yaw_deg: 0.0, heading_drift_deg: 0.0 };
@@ -391,9 +396,7 @@ fn fmt_point(v: &[f64]) -> String {
 /// Generates a synthetic survey pair under `out` and returns it.
 pub fn generate(out: &Path, opts: &SynthOptions, progress: &dyn Fn(&str)) -> Result<Generated> {
     let crs = crs_wkt(&opts.crs).map_err(|e| IoError::content(Path::new(&opts.crs), format!("not a CRS: {e}")))?;
-    let mut gspec = opts.gully.clone();
-    gspec.seed = opts.seed;
-    let g = Gully::new(gspec);
+    let g = opts.gully_model();
     progress("walking the surveys");
     let walk = |i: usize, epoch: Epoch| {
         let e = &opts.epochs[i];
