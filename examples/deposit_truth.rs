@@ -20,7 +20,7 @@ fn main() {
             let (mut found, mut truev, mut missed, mut extra) = (0.0, 0.0, 0.0, 0.0);
             for r in 0..t.height {
                 for c in 0..t.width {
-                    let (x, y) = (t.x0 + (c as f64 + 0.5) * t.cell_m, t.y0 - (r as f64 + 0.5) * t.cell_m);
+                    let (x, y) = t.centre(c, r);
                     if x < b[0] - 2.0 || x > b[2] + 2.0 || y < b[1] - 2.0 || y > b[3] + 2.0 {
                         continue;
                     }

@@ -22,7 +22,7 @@ fn main() {
             if dod.is_nodata(v) {
                 continue;
             }
-            let (x, y) = (dod.x0 + (c as f64 + 0.5) * dod.cell_m, dod.y0 - (r as f64 + 0.5) * dod.cell_m);
+            let (x, y) = dod.centre(c, r);
             let (Some(f), Some(t)) = (g.floor_z(x, y, Epoch::From), g.floor_z(x, y, Epoch::To)) else { continue };
             let td = t - f;
             if td > 0.0 {

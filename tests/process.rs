@@ -107,7 +107,7 @@ fn smoothing_colouring_and_dem_against_truth() {
             if dem.is_nodata(v) {
                 continue;
             }
-            let (x, y) = (dem.x0 + (c as f64 + 0.5) * dem.cell_m, dem.y0 - (r as f64 + 0.5) * dem.cell_m);
+            let (x, y) = dem.centre(c, r);
             let Some(t) = gully.floor_z(x, y, Epoch::From) else { continue };
             let (s, off) = gully.locate(x, y);
             // the channel: bed and notch floor, away from the ends and pools

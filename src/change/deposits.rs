@@ -189,7 +189,7 @@ fn placed_cells(dem: &Grid, path: &Locator) -> Vec<(usize, f64, f64, f64)> {
         .filter(|&i| !dem.is_nodata(dem.data[i]))
         .map(|i| {
             let (r, c) = (i / dem.width, i % dem.width);
-            let (x, y) = (dem.x0 + (c as f64 + 0.5) * dem.cell_m, dem.y0 - (r as f64 + 0.5) * dem.cell_m);
+            let (x, y) = dem.centre(c, r);
             let (s, n) = path.locate(x, y);
             (i, s, n, dem.data[i] as f64)
         })
@@ -365,7 +365,7 @@ pub fn bodies(dem: &Grid, path: &Locator, length_m: f64, p: &DepositParams) -> (
         for &k in &members {
             let t = thick[k];
             let (r, c) = (k / w, k % w);
-            let (x, y) = (dem.x0 + (c as f64 + 0.5) * dem.cell_m, dem.y0 - (r as f64 + 0.5) * dem.cell_m);
+            let (x, y) = dem.centre(c, r);
             let z = dem.data[k] as f64 - t / 2.0;
             v += t * area;
             m = [m[0] + x * t * area, m[1] + y * t * area, m[2] + z * t * area];

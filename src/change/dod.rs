@@ -125,7 +125,7 @@ pub fn difference(
     let mut cells: Vec<(usize, f64, f64, f64)> = Vec::new(); // (index, dz, lod, σ² sum)
     for r in 0..height {
         for c in 0..width {
-            let (x, y) = (x0 + (c as f64 + 0.5) * cell, y0 - (r as f64 + 0.5) * cell);
+            let (x, y) = grid.centre(c, r);
             let (Some(ia), Some(ib)) = (index(a, x, y), index(b, x, y)) else { continue };
             let (za, zb) = (a.data[ia], b.data[ib]);
             if a.is_nodata(za) || b.is_nodata(zb) {

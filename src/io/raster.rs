@@ -46,6 +46,11 @@ impl Grid {
         [self.x0, self.cell_m, 0.0, self.y0, 0.0, -self.cell_m]
     }
 
+    /// World x, y of the centre of a cell.
+    pub fn centre(&self, col: usize, row: usize) -> (f64, f64) {
+        (self.x0 + (col as f64 + 0.5) * self.cell_m, self.y0 - (row as f64 + 0.5) * self.cell_m)
+    }
+
     pub fn get(&self, col: usize, row: usize) -> f32 {
         self.data[row * self.width + col]
     }
