@@ -19,6 +19,7 @@
 pub mod channel;
 pub mod fit;
 pub mod path;
+pub mod quality;
 pub mod vertical;
 
 use crate::catalogue::EndPoint;
@@ -100,7 +101,7 @@ pub struct Correction {
 }
 
 /// What `correction.json` holds (contract section 3 keys first).
-#[derive(Debug, Clone, Serialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, serde::Deserialize, PartialEq)]
 pub struct CorrectionReport {
     pub f_h: f64,
     pub f_e: f64,
@@ -129,6 +130,8 @@ pub struct CorrectionReport {
     pub dense_points: usize,
     pub unit_spacing_m: f64,
     pub channel_pixels: usize,
+    /// The paper's Tables 3 and 4 against the references at hand.
+    pub quality: quality::Quality,
 }
 
 /// Fits the correction of one epoch.
@@ -243,12 +246,14 @@ pub fn fit_correction(inp: &Inputs) -> Result<Correction, CorrectError> {
             dense_points: dense.xyz.len(),
             unit_spacing_m: p.unit_spacing_m,
             channel_pixels: ch.channel_pixels,
+            quality: quality::Quality::default(),
         },
         dense,
     };
     let t = corr.correct_trajectory(traj);
     corr.report.trajectory_start = t.xyz[0];
     corr.report.trajectory_end = *t.xyz.last().unwrap();
+    corr.report.quality = quality::quality(&corr, traj, &t, inp.end, inp.barometer);
     Ok(corr)
 }
 
@@ -321,7 +326,7 @@ impl Correction {
 }
 
 /// Table 3–4 figures of a corrected (or raw) trajectory against a reference one.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
 pub struct TrajectoryErrors {
     /// Horizontal distance between the end points (m).
     pub end_point_bias_m: f64,

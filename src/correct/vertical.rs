@@ -61,7 +61,7 @@ pub fn altitude_at(b: &Barometer, t: f64, half_s: f64) -> Option<f64> {
 }
 
 /// Where the vertical scale came from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum VerticalSource {
     Barometer,
