@@ -20,7 +20,7 @@ pub struct ColourParams {
 }
 
 /// What colouring did.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ColourStats {
     pub coloured_before: usize,
     pub recoloured: usize,

@@ -4,10 +4,12 @@ use anyhow::{Context, Result};
 use ascdams::synth::{self, EndPointMode, MapFormat, SynthOptions, TrajectoryFormat};
 use ascdams::{Catalogue, check};
 use clap::{Args, Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+use std::cell::RefCell;
 use std::io::IsTerminal;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 /// SLAM LiDAR surveys of debris-flow gullies: corrected maps, cross sections,
 /// DEMs and multi-temporal change reports.
@@ -55,6 +57,9 @@ enum Command {
         /// Output folder (default: reports/<site name as a slug>).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Run again even where the products are there from the same inputs and parameters.
+        #[arg(long)]
+        force: bool,
     },
     /// Compare two processed epochs: alignment, matched sections, DoD, deposits, 3-D change.
     ///
@@ -76,7 +81,72 @@ enum Command {
         /// Output folder holding the processed epochs (default: reports/<site name as a slug>).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Run again even where the products are there from the same epochs and parameters.
+        #[arg(long)]
+        force: bool,
     },
+    /// `process` every epoch, `compare` every [[comparison]], and write OUT/report.html.
+    ///
+    /// Products already there from the same inputs and parameters are reused (each
+    /// folder's inputs.json records what made it), so a second run with nothing
+    /// changed does no processing; a changed epoch re-runs itself and the
+    /// comparisons that use it. With --base-dem, also the flow-model exports of every
+    /// epoch (see `export`).
+    Run {
+        /// The survey catalogue (TOML).
+        catalogue: PathBuf,
+        /// Output folder (default: reports/<site name as a slug>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Run every stage again.
+        #[arg(long)]
+        force: bool,
+        #[command(flatten)]
+        export: ExportArgs,
+    },
+    /// The built-in synthetic February/November pair, end to end.
+    ///
+    /// Writes the pair under surveys/demo/ (kept when there already), processes and
+    /// compares it, and writes the report, the flow-model exports and every product
+    /// under OUT (default reports/demo): open OUT/report.html.
+    Demo {
+        /// Output folder.
+        #[arg(long, default_value = "reports/demo")]
+        out: PathBuf,
+    },
+    /// Flow-model grids of a processed epoch (r.avaflow, EDDA).
+    ///
+    /// Writes under OUT/exports/<id>/ flow_dem.tif and flow_dem.asc (the channel DEM
+    /// on a square grid aligned on whole cells, burnt into --base-dem when given,
+    /// on the base's extent), entrainment.tif and entrainment.asc (the loose-deposit
+    /// thickness of the latest comparison ending at this epoch: r.avaflow's maximum
+    /// entrainment depth) and export.json (their statistics, as r.univar gives them).
+    Export {
+        /// The survey catalogue (TOML).
+        catalogue: PathBuf,
+        /// The epoch to export.
+        #[arg(long)]
+        epoch: String,
+        /// Output folder holding the processed epochs (default: reports/<site name as a slug>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[command(flatten)]
+        export: ExportArgs,
+    },
+}
+
+#[derive(Args)]
+struct ExportArgs {
+    /// A coarser DEM of the surroundings (GeoTIFF or any raster GDAL reads, in the
+    /// site's CRS) to burn the channel DEM into.
+    #[arg(long)]
+    base_dem: Option<PathBuf>,
+    /// Cell of the exported grids (m; default: the epoch's DEM cell).
+    #[arg(long)]
+    cell_m: Option<f64>,
+    /// Width over which the channel DEM is blended into the base DEM at its edge (m).
+    #[arg(long, default_value_t = 5.0)]
+    feather_m: f64,
 }
 
 #[derive(Args)]
@@ -151,90 +221,244 @@ fn synth_options(a: &SynthArgs) -> SynthOptions {
     o
 }
 
-fn run(cli: Cli) -> Result<ExitCode> {
-    let show = !cli.quiet && std::io::stderr().is_terminal();
-    let started = Instant::now();
-    let progress = move |msg: &str| {
-        if show {
-            eprintln!("[{:6.1} s] {msg}", started.elapsed().as_secs_f64());
+/// Progress on stderr: a spinner with the running stage and its elapsed time while
+/// stderr is a terminal, and one line per finished stage with its time (unless
+/// `--quiet`).
+struct StageLog {
+    quiet: bool,
+    terminal: bool,
+    current: RefCell<Option<(String, Instant, Option<ProgressBar>)>>,
+}
+
+impl StageLog {
+    fn new(quiet: bool) -> StageLog {
+        StageLog { quiet, terminal: std::io::stderr().is_terminal(), current: RefCell::new(None) }
+    }
+
+    /// Ends the running stage and starts `msg`.
+    fn stage(&self, msg: &str) {
+        self.finish();
+        if self.quiet {
+            return;
         }
+        let bar = self.terminal.then(|| {
+            let b = ProgressBar::new_spinner();
+            b.set_style(ProgressStyle::with_template("{spinner} {msg} [{elapsed}]").expect("a valid template"));
+            b.set_message(msg.to_string());
+            b.enable_steady_tick(Duration::from_millis(120));
+            b
+        });
+        *self.current.borrow_mut() = Some((msg.to_string(), Instant::now(), bar));
+    }
+
+    /// Ends the running stage, printing its line.
+    fn finish(&self) {
+        if let Some((msg, t, bar)) = self.current.borrow_mut().take() {
+            if let Some(b) = bar {
+                b.finish_and_clear();
+            }
+            eprintln!("  {msg}: {:.1} s", t.elapsed().as_secs_f64());
+        }
+    }
+}
+
+/// Writes a line to stdout; a closed stdout (`ascdams run … | head`) is not an error.
+fn say(line: &str) {
+    use std::io::Write;
+    let _ = writeln!(std::io::stdout(), "{line}");
+}
+
+fn known_epoch(cat: &Catalogue, catalogue: &Path, id: &str) -> Result<()> {
+    if cat.epoch(id).is_none() {
+        let known: Vec<_> = cat.epochs.iter().map(|e| e.id.as_str()).collect();
+        anyhow::bail!("{}: no epoch '{id}' (epochs: {})", catalogue.display(), known.join(", "));
+    }
+    Ok(())
+}
+
+fn process(cat: &Catalogue, ids: &[String], out: &Path, force: bool, log: &StageLog) -> Result<()> {
+    for e in cat.epochs.iter().filter(|e| ids.is_empty() || ids.contains(&e.id)) {
+        let Some(r) = ascdams::pipeline::process_epoch(cat, e, out, force, &|m| log.stage(m))? else {
+            log.finish();
+            say(&format!(
+                "epoch {}: unchanged inputs and parameters, products reused -> {}",
+                e.id,
+                ascdams::pipeline::epoch_dir(out, &e.id).display()
+            ));
+            continue;
+        };
+        log.finish();
+        let c = &r.correction.report;
+        say(&format!(
+            "epoch {}: f_h {:.4}, f_e {:.4}, yaw {:.2}°, heading drift {:.2}°, DOM fit residual {:.2} m, {} points in {:.1} s -> {}",
+            r.id,
+            c.f_h,
+            c.f_e,
+            c.yaw_deg,
+            c.heading_drift_deg,
+            c.fit_residual_m,
+            r.points,
+            r.seconds,
+            r.dir.display()
+        ));
+        let stages: Vec<String> = r.stage_seconds.iter().map(|(n, s)| format!("{n} {s:.1} s")).collect();
+        say(&format!(
+            "  stages: {}; recoloured {} of {} uncoloured points; DEM {} × {} cells of {} m",
+            stages.join(", "),
+            r.colour.recoloured,
+            r.colour.recoloured + r.colour.still_uncoloured,
+            r.dem.width,
+            r.dem.height,
+            r.dem.cell_m
+        ));
+    }
+    Ok(())
+}
+
+fn compare(cat: &Catalogue, from: &str, to: &str, out: &Path, force: bool, log: &StageLog) -> Result<()> {
+    let r = ascdams::pipeline::compare::compare_epochs(cat, from, to, out, force, &|m| log.stage(m))?;
+    log.finish();
+    let s = &r.summary;
+    let how = if r.reused {
+        "unchanged epochs and parameters, products reused".to_string()
+    } else {
+        format!("in {:.1} s", r.seconds)
     };
+    say(&format!(
+        "{from} -> {to}: stations {:.1}–{:.1} m; erosion {:.1} ± {:.1} m³, deposition {:.1} ± {:.1} m³, net {:+.1} ± {:.1} m³ (LoD {:.3} m); {} deposits; alignment residual {:.3} m; {how} -> {}",
+        s.station_range_m[0],
+        s.station_range_m[1],
+        s.erosion_m3,
+        s.erosion_uncertainty_m3,
+        s.deposition_m3,
+        s.deposition_uncertainty_m3,
+        s.net_m3,
+        s.net_uncertainty_m3,
+        s.lod_m,
+        s.deposits.len(),
+        s.alignment.median_residual_after_m,
+        r.dir.display()
+    ));
+    Ok(())
+}
+
+fn export(cat: &Catalogue, id: &str, out: &Path, a: &ExportArgs, log: &StageLog) -> Result<()> {
+    log.stage(&format!("epoch {id}: flow-model exports"));
+    let r = ascdams::pipeline::export::export_epoch(cat, id, out, a.base_dem.as_deref(), a.cell_m, a.feather_m)?;
+    log.finish();
+    let s = &r.summary;
+    say(&format!(
+        "epoch {id}: flow DEM {} × {} cells of {} m ({} from the channel DEM{}){} -> {}",
+        s.dem.width,
+        s.dem.height,
+        s.cell_m,
+        s.channel_cells,
+        s.base_dem.as_ref().map_or(String::new(), |b| format!(", the rest from {b}")),
+        s.entrainment_from
+            .as_ref()
+            .map_or(", no entrainment depth (no comparison ends at this epoch)".to_string(), |c| format!(
+                ", entrainment depth from {c}"
+            )),
+        r.dir.display()
+    ));
+    Ok(())
+}
+
+/// `run`: every epoch, every comparison, the site's report (and exports with a base DEM).
+fn run_all(cat: &Catalogue, out: &Path, force: bool, exports: Option<&ExportArgs>, log: &StageLog) -> Result<PathBuf> {
+    process(cat, &[], out, force, log)?;
+    let pairs: Vec<(String, String)> = cat.comparisons.iter().map(|c| (c.from.clone(), c.to.clone())).collect();
+    for (a, b) in &pairs {
+        compare(cat, a, b, out, force, log)?;
+    }
+    if let Some(x) = exports {
+        for e in &cat.epochs {
+            export(cat, &e.id, out, x, log)?;
+        }
+    }
+    let html = out.join("report.html");
+    ascdams::report::write_report(cat, out, &html, &pairs).with_context(|| format!("writing {}", html.display()))?;
+    say(&format!("report: {}", html.display()));
+    Ok(html)
+}
+
+/// The demo's survey pair: the built-in synthetic pair, written once.
+fn demo_survey(dir: &Path, log: &StageLog) -> Result<PathBuf> {
+    let opts = SynthOptions::default();
+    let stamp = dir.join("demo.json");
+    let want = serde_json::json!({ "tool": env!("CARGO_PKG_VERSION"), "seed": opts.seed, "points": opts.epochs[0].survey.points });
+    let catalogue = dir.join("catalogue.toml");
+    let have: Option<serde_json::Value> =
+        std::fs::read_to_string(&stamp).ok().and_then(|t| serde_json::from_str(&t).ok());
+    if have.as_ref() == Some(&want) && Catalogue::load(&catalogue).is_ok() {
+        say(&format!("demo survey pair already in {}", dir.display()));
+        return Ok(catalogue);
+    }
+    let generated = synth::generate(dir, &opts, &|m| log.stage(m)).context("writing the demo survey pair")?;
+    log.finish();
+    ascdams::io::atomic::write_atomic(&stamp, |tmp| {
+        std::fs::write(tmp, want.to_string()).map_err(|e| ascdams::io::IoError::Os { path: tmp.into(), source: e })
+    })?;
+    say(&format!("demo survey pair written to {}", dir.display()));
+    Ok(generated.catalogue)
+}
+
+fn run(cli: Cli) -> Result<ExitCode> {
+    let log = StageLog::new(cli.quiet);
+    let started = Instant::now();
     match cli.command {
         Command::Check { catalogue } => {
             let cat = Catalogue::load(&catalogue)?;
             let report = check::check_inputs(&cat);
             if report.ok() {
-                println!("{report}");
+                say(&report.to_string());
                 Ok(ExitCode::SUCCESS)
             } else {
                 eprintln!("{report}");
                 Ok(ExitCode::from(1))
             }
         }
-        Command::Process { catalogue, epochs, out } => {
+        Command::Process { catalogue, epochs, out, force } => {
             let cat = Catalogue::load(&catalogue)?;
             for id in &epochs {
-                if cat.epoch(id).is_none() {
-                    let known: Vec<_> = cat.epochs.iter().map(|e| e.id.as_str()).collect();
-                    anyhow::bail!("{}: no epoch '{id}' (epochs: {})", catalogue.display(), known.join(", "));
-                }
+                known_epoch(&cat, &catalogue, id)?;
             }
             let out = out.unwrap_or_else(|| cat.default_out_dir());
-            for e in cat.epochs.iter().filter(|e| epochs.is_empty() || epochs.contains(&e.id)) {
-                let r = ascdams::pipeline::process_epoch(&cat, e, &out, &progress)?;
-                let c = &r.correction.report;
-                println!(
-                    "epoch {}: f_h {:.4}, f_e {:.4}, yaw {:.2}°, heading drift {:.2}°, DOM fit residual {:.2} m, {} points in {:.1} s -> {}",
-                    r.id,
-                    c.f_h,
-                    c.f_e,
-                    c.yaw_deg,
-                    c.heading_drift_deg,
-                    c.fit_residual_m,
-                    r.points,
-                    r.seconds,
-                    r.dir.display()
-                );
-                let stages: Vec<String> = r.stage_seconds.iter().map(|(n, s)| format!("{n} {s:.1} s")).collect();
-                println!(
-                    "  stages: {}; recoloured {} of {} uncoloured points; DEM {} × {} cells of {} m",
-                    stages.join(", "),
-                    r.colour.recoloured,
-                    r.colour.recoloured + r.colour.still_uncoloured,
-                    r.dem.width,
-                    r.dem.height,
-                    r.dem.cell_m
-                );
-            }
+            process(&cat, &epochs, &out, force, &log)?;
             Ok(ExitCode::SUCCESS)
         }
-        Command::Compare { catalogue, from, to, out } => {
+        Command::Compare { catalogue, from, to, out, force } => {
             let cat = Catalogue::load(&catalogue)?;
             for id in [&from, &to] {
-                if cat.epoch(id).is_none() {
-                    let known: Vec<_> = cat.epochs.iter().map(|e| e.id.as_str()).collect();
-                    anyhow::bail!("{}: no epoch '{id}' (epochs: {})", catalogue.display(), known.join(", "));
-                }
+                known_epoch(&cat, &catalogue, id)?;
             }
             let out = out.unwrap_or_else(|| cat.default_out_dir());
-            let r = ascdams::pipeline::compare::compare_epochs(&cat, &from, &to, &out, &progress)?;
-            let s = &r.summary;
-            println!(
-                "{from} -> {to}: stations {:.1}–{:.1} m; erosion {:.1} ± {:.1} m³, deposition {:.1} ± {:.1} m³, net {:+.1} ± {:.1} m³ (LoD {:.3} m); {} deposits; alignment residual {:.3} m; in {:.1} s -> {}",
-                s.station_range_m[0],
-                s.station_range_m[1],
-                s.erosion_m3,
-                s.erosion_uncertainty_m3,
-                s.deposition_m3,
-                s.deposition_uncertainty_m3,
-                s.net_m3,
-                s.net_uncertainty_m3,
-                s.lod_m,
-                s.deposits.len(),
-                s.alignment.median_residual_after_m,
-                r.seconds,
-                r.dir.display()
-            );
+            compare(&cat, &from, &to, &out, force, &log)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Run { catalogue, out, force, export: x } => {
+            let cat = Catalogue::load(&catalogue)?;
+            let out = out.unwrap_or_else(|| cat.default_out_dir());
+            run_all(&cat, &out, force, x.base_dem.is_some().then_some(&x), &log)?;
+            say(&format!("run finished in {:.1} s", started.elapsed().as_secs_f64()));
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Demo { out } => {
+            let catalogue = demo_survey(Path::new("surveys/demo"), &log)?;
+            let cat = Catalogue::load(&catalogue)?;
+            let x = ExportArgs { base_dem: None, cell_m: None, feather_m: 5.0 };
+            let html = run_all(&cat, &out, false, None, &log)?;
+            for c in &cat.comparisons {
+                export(&cat, &c.to, &out, &x, &log)?;
+            }
+            say(&format!("demo finished in {:.1} s: open {}", started.elapsed().as_secs_f64(), html.display()));
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Export { catalogue, epoch, out, export: x } => {
+            let cat = Catalogue::load(&catalogue)?;
+            known_epoch(&cat, &catalogue, &epoch)?;
+            let out = out.unwrap_or_else(|| cat.default_out_dir());
+            export(&cat, &epoch, &out, &x, &log)?;
             Ok(ExitCode::SUCCESS)
         }
         Command::Synth(args) => {
@@ -244,20 +468,21 @@ fn run(cli: Cli) -> Result<ExitCode> {
                     "--no-barometer needs --end-point xyz: the vertical scale then comes from the end elevation"
                 );
             }
-            let generated = synth::generate(&args.out, &opts, &progress).context("synth failed")?;
+            let generated = synth::generate(&args.out, &opts, &|m| log.stage(m)).context("synth failed")?;
             if args.plots {
-                progress("plotting");
+                log.stage("plotting");
                 synth::plots::plot_dom(&args.out.join("plots/dom.png"), &generated, &generated.dom)?;
                 synth::plots::plot_sections(&args.out.join("plots/sections.png"), &generated)?;
             }
+            log.finish();
             let points: Vec<String> = generated.surveys.iter().map(|s| s.map.len().to_string()).collect();
-            println!(
+            say(&format!(
                 "wrote {} ({} map points) in {:.1} s; catalogue {}",
                 args.out.display(),
                 points.join(" + "),
                 started.elapsed().as_secs_f64(),
                 generated.catalogue.display()
-            );
+            ));
             Ok(ExitCode::SUCCESS)
         }
     }

@@ -14,6 +14,219 @@ fn run(args: &[&std::ffi::OsStr]) {
     assert!(o.status.success(), "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
 }
 
+/// The numbers of `html` marked with their source (`data-file`, `data-key`,
+/// `data-decimals`) equal the JSON products they name, as shown; and every file it
+/// refers to is there.
+fn report_numbers_are_the_products(html: &std::path::Path) {
+    let here = html.parent().unwrap();
+    let text = std::fs::read_to_string(html).unwrap();
+    let attr = |tag: &str, name: &str| -> String {
+        let k = format!("{name}=\"");
+        let i = tag.find(&k).unwrap_or_else(|| panic!("no {name} in {tag}")) + k.len();
+        tag[i..i + tag[i..].find('"').unwrap()].to_string()
+    };
+    let mut files: std::collections::HashMap<String, Value> = Default::default();
+    let mut checked = std::collections::BTreeSet::new();
+    let mut rest = text.as_str();
+    while let Some(i) = rest.find("<span class=\"n\"") {
+        let tag_end = i + rest[i..].find('>').unwrap();
+        let tag = &rest[i..tag_end];
+        let shown = &rest[tag_end + 1..tag_end + rest[tag_end..].find("</span>").unwrap()];
+        let (file, key, decimals) = (attr(tag, "data-file"), attr(tag, "data-key"), attr(tag, "data-decimals"));
+        let json = files
+            .entry(file.clone())
+            .or_insert_with(|| serde_json::from_str(&std::fs::read_to_string(here.join(&file)).unwrap()).unwrap());
+        let mut v = &*json;
+        for part in key.split('.') {
+            v = match part.parse::<usize>() {
+                Ok(n) => &v[n],
+                Err(_) => &v[part],
+            };
+        }
+        let value = v.as_f64().unwrap_or_else(|| panic!("{file} {key}: {v}"));
+        let d: usize = decimals.parse().unwrap();
+        assert_eq!(shown, format!("{value:.d$}"), "{}: {file} {key}", html.display());
+        checked.insert(format!("{file} {key}"));
+        rest = &rest[tag_end..];
+    }
+    let summary = checked.iter().filter(|k| k.contains("summary.json")).count();
+    eprintln!(
+        "{}: {} numbers checked against the products, {summary} from summary.json",
+        html.display(),
+        checked.len()
+    );
+    for key in ["erosion_m3", "deposition_m3", "net_m3", "lod_m", "deposits.0.volume_from_m3", "deposits.1.migration_m"]
+    {
+        assert!(checked.iter().any(|k| k.ends_with(&format!("summary.json {key}"))), "{key} is not in the report");
+    }
+    for quote in ["src=\"", "href=\""] {
+        for (i, _) in text.match_indices(quote) {
+            let start = i + quote.len();
+            let f = &text[start..start + text[start..].find('"').unwrap()];
+            assert!(here.join(f).is_file(), "{}: {f} is missing", html.display());
+        }
+    }
+}
+
+/// Headless Chromium (Debian `chromium`) loads `html` with every image, as the
+/// report's own check says; a screenshot goes to the test's target folder.
+fn report_opens_in_chromium(html: &std::path::Path) {
+    let profile = tempfile::tempdir().unwrap();
+    let url = format!("file://{}", html.canonicalize().unwrap().display());
+    let chromium = |extra: &[&str]| {
+        let o = std::process::Command::new("chromium")
+            .args([
+                "--headless",
+                "--no-sandbox",
+                "--disable-gpu",
+                "--disable-quic",
+                "--no-first-run",
+                "--disable-background-networking",
+                "--disable-component-update",
+                "--disable-sync",
+                "--virtual-time-budget=10000",
+            ])
+            .arg(format!("--user-data-dir={}", profile.path().display()))
+            .args(extra)
+            .arg(&url)
+            .output()
+            .unwrap_or_else(|e| panic!("Chromium is needed for this test (apt-get install chromium): {e}"));
+        assert!(o.status.success(), "chromium: {}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8_lossy(&o.stdout).into_owned()
+    };
+    let dom = chromium(&["--dump-dom"]);
+    let images = std::fs::read_to_string(html).unwrap().matches("<img ").count();
+    assert!(images >= 8, "{images} images");
+    assert!(dom.contains("data-images=\"ok\""), "an image did not load in {}", html.display());
+    assert!(dom.contains(&format!("data-image-count=\"{images}\"")), "Chromium saw another number of images");
+    let name = html.parent().unwrap().file_name().unwrap().to_string_lossy().into_owned();
+    let shot = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("report_{name}.png"));
+    chromium(&["--window-size=1280,14000", &format!("--screenshot={}", shot.display())]);
+    assert!(std::fs::metadata(&shot).unwrap().len() > 100_000, "{}", shot.display());
+    eprintln!("screenshot of {}: {}", html.display(), shot.display());
+}
+
+/// `export` of the later epoch burnt into a coarser surrounding DEM: the grids open
+/// in GRASS with the statistics `export.json` gives, and the entrainment depth holds
+/// the loose deposits the summary reports.
+fn exports_open_in_grass(cat: &std::path::Path, out: &std::path::Path, s: &Value) {
+    use ascdams::io::raster::{Grid, crs_wkt, read_grid, write_geotiff};
+    let (dem, _) = read_grid(&out.join("epochs/2023-11/dem.tif")).unwrap();
+    // a 5 m DEM of the surroundings, 100 m beyond the channel's, a plane 3 m above it
+    let (x0, y0) = (dem.x0 - 100.0, dem.y0 + 100.0);
+    let (w, h) =
+        ((dem.width as f64 * dem.cell_m / 5.0) as usize + 40, (dem.height as f64 * dem.cell_m / 5.0) as usize + 40);
+    let mut base = Grid::new(w, h, x0, y0, 5.0, -9999.0);
+    let mean = dem.valid().map(|v| v as f64).sum::<f64>() / dem.valid().count() as f64;
+    for r in 0..h {
+        for c in 0..w {
+            let (x, y) = base.centre(c, r);
+            base.data[r * w + c] = (mean + 3.0 + 0.1 * (x - x0) - 0.05 * (y0 - y)) as f32;
+        }
+    }
+    let base_path = out.join("base_dem.tif");
+    write_geotiff(&base_path, &base, &crs_wkt("EPSG:32648").unwrap()).unwrap();
+    run(&[
+        "export".as_ref(),
+        "--quiet".as_ref(),
+        cat.as_os_str(),
+        "--epoch".as_ref(),
+        "2023-11".as_ref(),
+        "--out".as_ref(),
+        out.as_os_str(),
+        "--base-dem".as_ref(),
+        base_path.as_os_str(),
+        "--cell-m".as_ref(),
+        "1".as_ref(),
+    ]);
+    let ex = out.join("exports/2023-11");
+    let summary: Value = serde_json::from_str(&std::fs::read_to_string(ex.join("export.json")).unwrap()).unwrap();
+    let (flow, _) = read_grid(&ex.join("flow_dem.tif")).unwrap();
+    assert_eq!((flow.cell_m, flow.x0 % 1.0, flow.y0 % 1.0), (1.0, 0.0, 0.0), "square cells on an aligned origin");
+    assert_eq!((flow.width, flow.height), (w * 5, h * 5), "the base's extent");
+    assert_eq!(flow.valid().count(), flow.data.len(), "no hole where the base has data");
+    // deep in the channel (6 m inside its DEM's edge, beyond the 5 m blend), the
+    // channel DEM averaged to 1 m, not the base 3 m above it
+    let dem_at = |x: f64, y: f64| -> Option<f64> {
+        let (c, r) = (((x - dem.x0) / dem.cell_m).floor(), ((dem.y0 - y) / dem.cell_m).floor());
+        if c < 0.0 || r < 0.0 || c >= dem.width as f64 || r >= dem.height as f64 {
+            return None;
+        }
+        let v = dem.get(c as usize, r as usize);
+        (!dem.is_nodata(v)).then_some(v as f64)
+    };
+    let mut deep = 0;
+    for r in (0..flow.height).step_by(7) {
+        for c in (0..flow.width).step_by(7) {
+            let (x, y) = flow.centre(c, r);
+            let ring = (-12..=12).flat_map(|i| (-12..=12).map(move |j| (i as f64 * 0.5, j as f64 * 0.5)));
+            if ring.clone().any(|(dx, dy)| dem_at(x + dx, y + dy).is_none()) {
+                continue;
+            }
+            let own: Vec<f64> = [(-0.25, -0.25), (0.25, -0.25), (-0.25, 0.25), (0.25, 0.25)]
+                .iter()
+                .filter_map(|(dx, dy)| dem_at(x + dx, y + dy))
+                .collect();
+            let mean = own.iter().sum::<f64>() / own.len() as f64;
+            assert!((flow.get(c, r) as f64 - mean).abs() < 1e-3, "at {x} {y}: {} vs {mean}", flow.get(c, r));
+            deep += 1;
+        }
+    }
+    assert!(deep > 100, "{deep} cells deep in the channel");
+    let (ent, _) = read_grid(&ex.join("entrainment.tif")).unwrap();
+    let volume: f64 = ent.valid().map(|v| v as f64).sum::<f64>() * ent.cell_m * ent.cell_m;
+    let loose = s["loose_volume_to_m3"].as_f64().unwrap();
+    eprintln!("entrainment depth: {volume:.1} m³ over the export grid; loose deposits in 2023-11: {loose:.1} m³");
+    assert!((volume - loose).abs() < 0.15 * loose, "entrainment {volume} vs deposits {loose}");
+    assert!(ent.valid().all(|v| v >= 0.0));
+    let channel_cells = summary["channel_cells"].as_f64().unwrap();
+    assert!(channel_cells > 0.2 * dem.valid().count() as f64 / 4.0, "{channel_cells} channel cells");
+    common::grass_agrees(&ex.join("flow_dem.tif"), &summary["dem"]);
+    common::grass_agrees(&ex.join("entrainment.tif"), &summary["entrainment"]);
+    for f in ["flow_dem.asc", "flow_dem.prj", "entrainment.asc", "entrainment.prj"] {
+        assert!(ex.join(f).is_file(), "{f}");
+    }
+}
+
+/// Modification time of a product.
+fn mtime(p: &std::path::Path) -> std::time::SystemTime {
+    std::fs::metadata(p).unwrap().modified().unwrap()
+}
+
+/// A second `run` with nothing changed rewrites nothing; after one parameter of the
+/// later epoch changes, that epoch and the comparison run again and the reference
+/// epoch does not.
+fn reuse_and_rerun(cat: &std::path::Path, out: &std::path::Path) {
+    let products = [
+        out.join("epochs/2023-02/map_corrected.laz"),
+        out.join("epochs/2023-11/map_smoothed.laz"),
+        out.join("comparisons/2023-02__2023-11/summary.json"),
+    ];
+    let before: Vec<_> = products.iter().map(|p| mtime(p)).collect();
+    let summary_before = std::fs::read_to_string(&products[2]).unwrap();
+    let args = ["run".as_ref(), "--quiet".as_ref(), cat.as_os_str(), "--out".as_ref(), out.as_os_str()];
+    let o = bin().args(args).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(stdout.matches("products reused").count(), 3, "{stdout}");
+    assert_eq!(products.iter().map(|p| mtime(p)).collect::<Vec<_>>(), before, "a product was rewritten");
+
+    let text = std::fs::read_to_string(cat).unwrap();
+    let i = text.find("[[comparison]]").unwrap();
+    std::fs::write(cat, format!("{}[epoch.params]\ncolour_k = 6\n\n{}", &text[..i], &text[i..])).unwrap();
+    let o = bin().args(args).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(stdout.matches("products reused").count(), 1, "{stdout}");
+    assert!(stdout.contains("epoch 2023-02: unchanged"), "{stdout}");
+    let after: Vec<_> = products.iter().map(|p| mtime(p)).collect();
+    assert_eq!(after[0], before[0], "the reference epoch ran again");
+    assert!(after[1] != before[1] && after[2] != before[2], "the changed epoch or its comparison did not run");
+    // colouring does not enter the comparison: the same numbers, byte for byte
+    assert_eq!(std::fs::read_to_string(&products[2]).unwrap(), summary_before);
+    std::fs::write(cat, text).unwrap();
+}
+
 /// `process` every epoch of `cat` into `out`.
 fn process(cat: &std::path::Path, out: &std::path::Path) {
     run(&["process".as_ref(), "--quiet".as_ref(), cat.as_os_str(), "--out".as_ref(), out.as_os_str()]);
@@ -41,8 +254,11 @@ fn compare_against_truth() {
     let dir = tempfile::tempdir().unwrap();
     let g = generate(&dir.path().join("in"), &SynthOptions::default(), &|_| {}).unwrap();
     let out = dir.path().join("out");
-    process(&g.catalogue, &out);
-    let s = compare(&g.catalogue, &out, "2023-02", "2023-11");
+    // `run`: both epochs processed, the catalogue's comparison, the report
+    run(&["run".as_ref(), "--quiet".as_ref(), g.catalogue.as_os_str(), "--out".as_ref(), out.as_os_str()]);
+    let s: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("comparisons/2023-02__2023-11/summary.json")).unwrap())
+            .unwrap();
     let cmp = out.join("comparisons/2023-02__2023-11");
     let t = &g.truth.comparisons["2023-02__2023-11"];
     let f = |k: &str| s[k].as_f64().unwrap_or_else(|| panic!("summary.json has no number {k}"));
@@ -141,6 +357,16 @@ fn compare_against_truth() {
     {
         assert!(cmp.join(f).exists(), "{f}");
     }
+
+    // the report and the flow-model exports
+    for html in [out.join("report.html"), cmp.join("report.html")] {
+        report_numbers_are_the_products(&html);
+        report_opens_in_chromium(&html);
+    }
+    exports_open_in_grass(&g.catalogue, &out, &s);
+    // nothing changed: nothing runs; one epoch's parameter changed: that epoch and
+    // its comparison run again, no more
+    reuse_and_rerun(&g.catalogue, &out);
 
     // an epoch compared with itself: nothing changed
     let s = compare(&g.catalogue, &out, "2023-02", "2023-02");

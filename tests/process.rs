@@ -145,58 +145,9 @@ fn smoothing_colouring_and_dem_against_truth() {
 /// GRASS (Debian `grass-core`, as r.avaflow runs in it) builds a location from
 /// `dem.tif`, imports it with `r.in.gdal`, and `r.univar` agrees with `epoch.json`.
 fn grass_reads_the_dem(ep: &std::path::Path) {
-    let dir = tempfile::tempdir().unwrap();
-    let loc = dir.path().join("site");
-    let dem = ep.join("dem.tif");
-    let grass = |args: &[&std::ffi::OsStr]| {
-        let o = std::process::Command::new("grass").args(args).output().unwrap_or_else(|e| {
-            panic!("GRASS is needed for this test (apt-get install grass-core): {e}");
-        });
-        assert!(o.status.success(), "grass {args:?}: {}", String::from_utf8_lossy(&o.stderr));
-        String::from_utf8(o.stdout).unwrap()
-    };
-    grass(&["-e".as_ref(), "-c".as_ref(), dem.as_os_str(), loc.as_os_str()]);
-    let exec = |script: &str| {
-        grass(&[loc.join("PERMANENT").as_os_str(), "--exec".as_ref(), "sh".as_ref(), "-c".as_ref(), script.as_ref()])
-    };
-    let univar =
-        exec(&format!("r.in.gdal input={} output=dem && g.region raster=dem && r.univar -g map=dem", dem.display()));
-    let region = exec("g.region -g && g.proj -j");
-    let key = |out: &str, key: &str| -> f64 {
-        out.lines()
-            .find_map(|l| l.strip_prefix(&format!("{key}=")))
-            .unwrap_or_else(|| panic!("no {key}= in GRASS's output:\n{out}"))
-            .parse()
-            .unwrap()
-    };
-    let value = |k: &str| key(&univar, k);
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(ep.join("epoch.json")).unwrap()).unwrap();
-    let d = &summary["dem"];
-    let f = |k: &str| d[k].as_f64().unwrap();
-    eprintln!(
-        "GRASS r.univar: n {} min {} max {} mean {} stddev {}; tool: {} {} {} {} {}",
-        value("n"),
-        value("min"),
-        value("max"),
-        value("mean"),
-        value("stddev"),
-        f("data_cells"),
-        f("min_m"),
-        f("max_m"),
-        f("mean_m"),
-        f("stddev_m")
-    );
-    assert_eq!(value("n"), f("data_cells"));
-    assert_eq!(value("null_cells"), f("nodata_cells"));
-    for (g, t) in [("min", "min_m"), ("max", "max_m"), ("mean", "mean_m"), ("stddev", "stddev_m")] {
-        assert!((value(g) - f(t)).abs() < 1e-4, "{g}: GRASS {} vs tool {}", value(g), f(t));
-    }
-    assert_eq!(key(&region, "nsres"), f("cell_m"));
-    assert_eq!(key(&region, "ewres"), f("cell_m"));
-    assert_eq!((key(&region, "w"), key(&region, "n")), (f("x0"), f("y0")));
-    assert_eq!(key(&region, "cols"), f("width"));
-    assert!(region.contains("+proj=utm") && region.contains("+zone=48"), "GRASS's location is not UTM 48N:\n{region}");
+    common::grass_agrees(&ep.join("dem.tif"), &summary["dem"]);
 }
 
 /// A station row of `section_stations.csv`.

@@ -29,7 +29,7 @@ const MAX_ITERATIONS: usize = 40;
 const MIN_REACH_PAIRS: usize = 300;
 
 /// The fitted alignment `p ↦ R (p − c) + c + t` (c: the reference sample's centroid).
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub struct Alignment {
     pub rotation: [[f64; 3]; 3],
     pub centre: [f64; 3],
@@ -53,7 +53,7 @@ pub struct Alignment {
 }
 
 /// The translation of one reach (at `station_m`, its centre).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
 pub struct ReachShift {
     pub station_m: f64,
     pub shift: [f64; 3],

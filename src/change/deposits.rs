@@ -68,7 +68,7 @@ pub struct Body {
 }
 
 /// A deposit across the two epochs (contract keys).
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub struct Deposit {
     pub station_m: f64,
     pub volume_from_m3: f64,

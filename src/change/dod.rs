@@ -31,7 +31,7 @@ const BLOCK_M: f64 = 5.0;
 const REACH_M: f64 = 50.0;
 
 /// The volume budget from the DoD.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
 pub struct Budget {
     pub erosion_m3: f64,
     pub erosion_uncertainty_m3: f64,
@@ -56,6 +56,18 @@ pub struct Budget {
     pub residual_offset_m: f64,
 }
 
+/// Reaches the budget is also split into along the chainage (m).
+pub const ALONG_M: f64 = 10.0;
+
+/// The budget of one reach of `ALONG_M` (cells placed by their chainage).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
+pub struct ReachBudget {
+    pub station_from_m: f64,
+    pub station_to_m: f64,
+    pub erosion_m3: f64,
+    pub deposition_m3: f64,
+}
+
 /// The DoD and what it adds up to.
 #[derive(Debug, Clone)]
 pub struct Dod {
@@ -64,6 +76,8 @@ pub struct Dod {
     /// The per-cell level of detection, NaN where not compared.
     pub lod_m: Vec<f32>,
     pub budget: Budget,
+    /// The budget reach by reach (every reach of the compared range, in order).
+    pub along: Vec<ReachBudget>,
 }
 
 /// The squared tangent of a cell's slope, from central differences of its neighbours
@@ -122,7 +136,7 @@ pub fn difference(
     let (ms_a, ms_b) = (median_sigma(from), median_sigma(to));
     let (mut layered, mut compared, mut sparse) = (0usize, 0usize, 0usize);
     let mut reach_sum: std::collections::BTreeMap<i64, (f64, usize)> = Default::default();
-    let mut cells: Vec<(usize, f64, f64, f64)> = Vec::new(); // (index, dz, lod, σ² sum)
+    let mut cells: Vec<(usize, f64, f64, f64, f64)> = Vec::new(); // (index, dz, lod, σ² sum, chainage)
     for r in 0..height {
         for c in 0..width {
             let (x, y) = grid.centre(c, r);
@@ -162,7 +176,7 @@ pub fn difference(
                 e.0 += dz;
                 e.1 += 1;
             }
-            cells.push((k, dz, t, s2));
+            cells.push((k, dz, t, s2, s));
         }
     }
     let means: Vec<f64> = reach_sum.values().filter(|v| v.1 >= 50).map(|v| v.0 / v.1 as f64).collect();
@@ -175,7 +189,21 @@ pub fn difference(
     let block = ((BLOCK_M / cell).round() as usize).max(1);
     let (mut ero, mut dep, mut ne, mut nd) = (0.0, 0.0, 0usize, 0usize);
     let mut blocks: std::collections::BTreeMap<(usize, usize), [f64; 2]> = Default::default();
-    for &(k, dz, t, s2) in &cells {
+    let first = (range[0] / ALONG_M).floor() as i64;
+    let reaches = ((range[1] / ALONG_M).ceil() as i64 - first).max(1) as usize;
+    let mut along: Vec<ReachBudget> = (0..reaches)
+        .map(|i| {
+            let s0 = (first + i as i64) as f64 * ALONG_M;
+            ReachBudget { station_from_m: s0, station_to_m: s0 + ALONG_M, erosion_m3: 0.0, deposition_m3: 0.0 }
+        })
+        .collect();
+    for &(k, dz, t, s2, s) in &cells {
+        let reach = &mut along[((s / ALONG_M).floor() as i64 - first).clamp(0, reaches as i64 - 1) as usize];
+        if dz > t {
+            reach.deposition_m3 += dz * area;
+        } else if dz < -t {
+            reach.erosion_m3 += -dz * area;
+        }
         let side = if dz > t {
             dep += dz * area;
             nd += 1;
@@ -220,5 +248,5 @@ pub fn difference(
         noise_m: sigma_e,
         expected_false_m3: false_volume,
     };
-    Dod { grid, lod_m: lod, budget }
+    Dod { grid, lod_m: lod, budget, along }
 }

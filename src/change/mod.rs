@@ -55,7 +55,7 @@ pub enum ChangeError {
 }
 
 /// Volumes between matched sections (prismoidal over the regular stations).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
 pub struct SectionVolumes {
     pub erosion_m3: f64,
     pub deposition_m3: f64,
@@ -65,7 +65,7 @@ pub struct SectionVolumes {
 }
 
 /// Summary of the 3-D change.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
 pub struct WallChange {
     pub core_points: usize,
     pub measured: usize,

@@ -29,7 +29,7 @@ pub struct DemParams {
 }
 
 /// A DEM's statistics over its data cells (as `r.univar` and `gdalinfo -stats` give them).
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct DemStats {
     pub cell_m: f64,
     pub width: usize,

@@ -8,12 +8,17 @@
 //! reference epoch's smoothed map with the M3C2 distance of its nearest core point,
 //! for CloudCompare). Every product is written after every stage has succeeded.
 
-use super::{PipelineError, epoch_dir, tables};
+use super::{PipelineError, epoch_dir, reuse, tables};
 use crate::catalogue::Catalogue;
-use crate::change::{self, Change, EpochData, SectionVolumes, WallChange, align::Alignment, dod::Budget};
+use crate::change::{
+    self, Change, EpochData, SectionVolumes, WallChange,
+    align::Alignment,
+    dod::{Budget, ReachBudget},
+};
 use crate::cloud::PointCloud;
+use crate::correct::channel::Gray;
 use crate::io::las::{LasWriteOptions, read_las, write_las};
-use crate::io::raster::{Grid, write_geotiff};
+use crate::io::raster::{Grid, read_dom, write_ascii_grid, write_geotiff};
 use crate::io::table::{write_csv, write_parquet};
 use crate::io::{IoError, atomic};
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
@@ -23,7 +28,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 /// `summary.json` (contract keys first).
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, serde::Deserialize)]
 pub struct Summary {
     pub from: String,
     pub to: String,
@@ -38,11 +43,45 @@ pub struct Summary {
     pub net_uncertainty_m3: f64,
     /// The DoD's budget in full (the volumes above come from it).
     pub dod: Budget,
+    /// The DoD's budget reach by reach along the chainage.
+    pub budget_along_chainage: Vec<ReachBudget>,
     /// Volumes between the matched sections, as a cross-check.
     pub volumes_from_sections: SectionVolumes,
     pub alignment: Alignment,
     pub wall_change: WallChange,
     pub sections: usize,
+    /// Deposits present in the later epoch and their volume: the loose material the
+    /// next flow can entrain (`entrainment.tif` holds their thickness).
+    pub loose_deposits_to: usize,
+    pub loose_volume_to_m3: f64,
+    /// The stations the report shows in cross section: the largest changes and the
+    /// named ones.
+    pub report_stations: Vec<ReportStation>,
+}
+
+/// A station the report shows in cross section.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
+pub struct ReportStation {
+    pub station_m: f64,
+    pub erosion_area_m2: f64,
+    pub deposition_area_m2: f64,
+    pub named: bool,
+}
+
+/// Sections of the largest change shown in the report.
+const REPORT_LARGEST: usize = 3;
+
+/// Indices of the matched sections the report shows: the `REPORT_LARGEST` of the
+/// largest erosion plus deposition area, then the named stations, in station order.
+fn report_sections(c: &Change) -> Vec<usize> {
+    let mut by_change: Vec<usize> = (0..c.sections.len()).collect();
+    let area = |i: usize| c.sections[i].erosion_area_m2 + c.sections[i].deposition_area_m2;
+    by_change.sort_by(|&a, &b| area(b).total_cmp(&area(a)).then(a.cmp(&b)));
+    let mut pick: Vec<usize> = by_change.into_iter().filter(|&i| area(i) > 0.0).take(REPORT_LARGEST).collect();
+    pick.extend((0..c.from_sections.len()).filter(|&i| c.from_sections[i].station.named));
+    pick.sort_unstable();
+    pick.dedup();
+    pick
 }
 
 impl Summary {
@@ -61,10 +100,25 @@ impl Summary {
             deposition_uncertainty_m3: b.deposition_uncertainty_m3,
             net_uncertainty_m3: b.net_uncertainty_m3,
             dod: b,
+            budget_along_chainage: c.dod.along.clone(),
             volumes_from_sections: c.section_volumes,
             alignment: c.alignment.clone(),
             wall_change: c.wall,
             sections: c.sections.len(),
+            loose_deposits_to: c.deposits.iter().filter(|d| d.centroid_to.is_some()).count(),
+            loose_volume_to_m3: c.deposits.iter().filter(|d| d.centroid_to.is_some()).map(|d| d.volume_to_m3).sum(),
+            report_stations: report_sections(c)
+                .into_iter()
+                .map(|i| {
+                    let s = &c.sections[i];
+                    ReportStation {
+                        station_m: s.station_m,
+                        erosion_area_m2: s.erosion_area_m2,
+                        deposition_area_m2: s.deposition_area_m2,
+                        named: c.from_sections[i].station.named,
+                    }
+                })
+                .collect(),
         }
     }
 }
@@ -74,6 +128,8 @@ pub struct CompareOutput {
     pub dir: PathBuf,
     pub summary: Summary,
     pub seconds: f64,
+    /// The products were there already, from the same epochs and parameters.
+    pub reused: bool,
 }
 
 /// The folder of a comparison's products.
@@ -98,17 +154,45 @@ fn load(out: &Path, id: &str) -> Result<Loaded, PipelineError> {
     Ok(Loaded { xyz: map.cloud.xyz, path })
 }
 
-/// Compares two processed epochs and writes the products.
+/// What a comparison's products are made from: both epochs' products (standing for
+/// them, their records' keys) and the reference's parameters. `None` when an epoch
+/// has no record (processed by an older version): then it always runs.
+fn comparison_key(out: &Path, cat: &Catalogue, from: &str, to: &str) -> Option<reuse::Key> {
+    let mut inputs = std::collections::BTreeMap::new();
+    for (role, id) in [("from", from), ("to", to)] {
+        let dir = epoch_dir(out, id);
+        let r = reuse::read(&dir)?;
+        let record = dir.join(reuse::RECORD).display().to_string();
+        inputs.insert(role.to_string(), reuse::Input { path: record, blake3: r.key.key, bytes: 0 });
+    }
+    let params = serde_json::json!({ "params": cat.epoch(from)?.params, "crs": cat.site.crs_wkt });
+    Some(reuse::Key::of(inputs, params))
+}
+
+/// Compares two processed epochs and writes the products and `report.html`, unless
+/// they are there already from the same epochs' products and parameters (and not
+/// `force`).
 pub fn compare_epochs(
     cat: &Catalogue,
     from_id: &str,
     to_id: &str,
     out: &Path,
+    force: bool,
     progress: &dyn Fn(&str),
 ) -> Result<CompareOutput, PipelineError> {
     let started = Instant::now();
     let from_epoch = cat.epoch(from_id).expect("the caller checked the ids");
     let to_epoch = cat.epoch(to_id).expect("the caller checked the ids");
+    let dir = comparison_dir(out, from_id, to_id);
+    let io_err = |source| PipelineError::Io { epoch: from_id.into(), source };
+    let key = comparison_key(out, cat, from_id, to_id);
+    if let Some(key) = &key
+        && !force
+        && reuse::fresh(&dir, key)
+    {
+        let summary = crate::report::read_json(&dir.join("summary.json")).map_err(io_err)?;
+        return Ok(CompareOutput { dir, summary, seconds: started.elapsed().as_secs_f64(), reused: true });
+    }
     progress(&format!("reading epochs {from_id} and {to_id}"));
     let a = load(out, from_id)?;
     let b = if from_id == to_id { None } else { Some(load(out, to_id)?) };
@@ -118,8 +202,7 @@ pub fn compare_epochs(
     let c = change::compare(&from, &to, progress)?;
 
     progress("writing the comparison's products");
-    let dir = comparison_dir(out, from_id, to_id);
-    let io_err = |source| PipelineError::Io { epoch: from_id.into(), source };
+    reuse::invalidate(&dir).map_err(io_err)?;
     let summary = Summary::of(&c);
     let mut tables: Vec<(&str, DataFrame)> =
         vec![("sections", section_table(&c)), ("deposits", deposit_table(&c)), ("profiles", profile_table(&c))];
@@ -135,6 +218,9 @@ pub fn compare_epochs(
             write_geotiff(&dir.join(format!("{name}.tif")), g, &cat.site.crs_wkt).map_err(io_err)?;
         }
     }
+    let entrainment = entrainment(&c);
+    write_geotiff(&dir.join("entrainment.tif"), &entrainment, &cat.site.crs_wkt).map_err(io_err)?;
+    write_ascii_grid(&dir.join("entrainment.asc"), &entrainment, &cat.site.crs_wkt).map_err(io_err)?;
     let mut lod = Grid {
         data: c.dod.lod_m.iter().map(|v| if v.is_finite() { *v } else { c.dod.grid.nodata }).collect(),
         ..c.dod.grid.clone()
@@ -149,10 +235,76 @@ pub fn compare_epochs(
         let smoothed = read_las(&smoothed_path).map_err(io_err)?.cloud;
         write_las(&dir.join("map_change.laz"), &with_core_change(smoothed, &c), &las).map_err(io_err)?;
     }
+
+    progress("drawing the report's figures");
+    report_figures(&dir, &c, from_epoch, &a.path, &b_ref.path).map_err(io_err)?;
     let json = serde_json::to_string_pretty(&summary).expect("summary serialises");
     let f = dir.join("summary.json");
     atomic::write_atomic(&f, |tmp| std::fs::write(tmp, &json).map_err(|e| IoError::os(tmp, e))).map_err(io_err)?;
-    Ok(CompareOutput { dir, summary, seconds: started.elapsed().as_secs_f64() })
+    let pair = [(from_id.to_string(), to_id.to_string())];
+    crate::report::write_report(cat, out, &dir.join("report.html"), &pair).map_err(io_err)?;
+    if let Some(key) = &key {
+        reuse::record(&dir, key).map_err(io_err)?;
+    }
+    Ok(CompareOutput { dir, summary, seconds: started.elapsed().as_secs_f64(), reused: false })
+}
+
+/// The report's figures (see [`crate::report::figures`]).
+fn report_figures(
+    dir: &Path,
+    c: &Change,
+    from_epoch: &crate::catalogue::Epoch,
+    from_path: &[[f64; 3]],
+    to_path: &[[f64; 3]],
+) -> crate::io::Result<()> {
+    use crate::report::{self, figures};
+    let dom = read_dom(&from_epoch.dom)?;
+    let gray = Gray::from_bands(dom.info.width, dom.info.height, dom.info.geotransform, &dom.bands);
+    let to_aligned: Vec<[f64; 3]> = to_path.iter().map(|q| c.alignment.apply(*q)).collect();
+    figures::trajectories(&dir.join(report::FIG_TRAJECTORIES), &gray, (&c.from, from_path), (&c.to, &to_aligned))?;
+    figures::long_profile(&dir.join(report::FIG_PROFILE), c)?;
+    figures::dod_map(&dir.join(report::FIG_DOD), c, from_path)?;
+    figures::budget_along(&dir.join(report::FIG_ALONG), (&c.from, &c.to), &c.dod.along)?;
+    figures::walls(&dir.join(report::FIG_WALLS), c, from_path)?;
+    // overlays of this run's stations only: an earlier run's would be taken for this one's
+    let picked = report_sections(c);
+    let names: Vec<String> = picked.iter().map(|&i| report::section_figure(c.sections[i].station_m)).collect();
+    if let Ok(entries) = std::fs::read_dir(dir) {
+        for e in entries.flatten() {
+            let n = e.file_name().to_string_lossy().into_owned();
+            if n.starts_with("fig_section_") && !names.contains(&n) {
+                let _ = std::fs::remove_file(e.path());
+            }
+        }
+    }
+    for (&i, name) in picked.iter().zip(&names) {
+        let ids = (c.from.as_str(), c.to.as_str());
+        figures::section_overlay(&dir.join(name), ids, &c.from_sections[i], &c.to_sections[i], &c.sections[i])?;
+    }
+    Ok(())
+}
+
+/// The later epoch's loose-deposit thickness on its DEM's grid, for r.avaflow's
+/// maximum entrainment depth: each deposit body's thickness above the channel's
+/// baseline, 0 elsewhere on the DEM, nodata off it.
+fn entrainment(c: &Change) -> Grid {
+    let dem = &c.to_dem.z;
+    let mut g = Grid { data: vec![dem.nodata; dem.data.len()], ..dem.clone() };
+    for (k, v) in dem.data.iter().enumerate() {
+        if !dem.is_nodata(*v) {
+            g.data[k] = 0.0;
+        }
+    }
+    let t = &c.thickness_to;
+    for b in &c.bodies_to {
+        for &k in &b.cells {
+            let v = t.data[k];
+            if !t.is_nodata(v) && v > 0.0 {
+                g.data[k] = v;
+            }
+        }
+    }
+    g
 }
 
 /// `sections.csv`: one row a matched section.

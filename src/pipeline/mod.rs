@@ -10,7 +10,9 @@
 //! so a failed epoch leaves nothing new.
 
 pub mod compare;
+pub mod export;
 pub mod figures;
+pub mod reuse;
 pub mod tables;
 
 use crate::catalogue::{Catalogue, Epoch};
@@ -61,7 +63,7 @@ pub struct EpochOutput {
 
 /// `epoch.json`: what processing found, for scripts and the report (no timings, so
 /// the same inputs give the same file).
-#[derive(Debug, Clone, serde::Serialize)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct EpochSummary {
     pub id: String,
     pub date: String,
@@ -94,15 +96,41 @@ pub fn epoch_dir(out: &Path, id: &str) -> PathBuf {
     out.join("epochs").join(id)
 }
 
-/// Processes one epoch and writes its products under `out/epochs/<id>/`.
+/// What an epoch's products are made from: its input files, its parameters, the
+/// referred points and the site's CRS.
+pub fn epoch_key(cat: &Catalogue, e: &Epoch) -> Result<reuse::Key, IoError> {
+    let mut inputs: Vec<(&str, &Path)> = vec![("map", &e.map), ("trajectory", &e.trajectory), ("dom", &e.dom)];
+    if let Some(b) = &e.barometer {
+        inputs.push(("barometer", b));
+    }
+    let params = serde_json::json!({
+        "date": e.date.to_string(),
+        "start": e.start,
+        "end": e.end.map(|p| (p.xy, p.z)),
+        "crs": cat.site.crs_wkt,
+        "params": e.params,
+    });
+    reuse::Key::new(&inputs, params)
+}
+
+/// Processes one epoch and writes its products under `out/epochs/<id>/`, unless
+/// they are there already from the same inputs and parameters (and not `force`):
+/// then `None`.
 pub fn process_epoch(
     cat: &Catalogue,
     e: &Epoch,
     out: &Path,
+    force: bool,
     progress: &dyn Fn(&str),
-) -> Result<EpochOutput, PipelineError> {
+) -> Result<Option<EpochOutput>, PipelineError> {
     let started = Instant::now();
     let io_err = |source| PipelineError::Io { epoch: e.id.clone(), source };
+    let dir = epoch_dir(out, &e.id);
+    progress(&format!("epoch {}: hashing inputs", e.id));
+    let key = epoch_key(cat, e).map_err(io_err)?;
+    if !force && reuse::fresh(&dir, &key) {
+        return Ok(None);
+    }
     let stage_err = |file: &Path| {
         let (epoch, file) = (e.id.clone(), file.to_path_buf());
         move |source| PipelineError::Correct { epoch, file, source }
@@ -184,7 +212,7 @@ pub fn process_epoch(
     tick("DEM");
 
     progress(&format!("epoch {}: writing products", e.id));
-    let dir = epoch_dir(out, &e.id);
+    reuse::invalidate(&dir).map_err(io_err)?;
     let json = serde_json::to_string_pretty(&corr.report).expect("report serialises");
     let write = |name: &str, text: &str| {
         atomic::write_atomic(&dir.join(name), |tmp| std::fs::write(tmp, text).map_err(|err| IoError::os(tmp, err)))
@@ -230,7 +258,8 @@ pub fn process_epoch(
         stations_not_cut: beyond,
     };
     write("epoch.json", &serde_json::to_string_pretty(&summary).expect("summary serialises")).map_err(io_err)?;
-    Ok(EpochOutput {
+    reuse::record(&dir, &key).map_err(io_err)?;
+    Ok(Some(EpochOutput {
         id: e.id.clone(),
         dir,
         points: corrected_map.len(),
@@ -240,5 +269,5 @@ pub fn process_epoch(
         sections,
         seconds: started.elapsed().as_secs_f64(),
         stage_seconds,
-    })
+    }))
 }

@@ -84,3 +84,59 @@ pub fn survey() -> (tempfile::TempDir, PathBuf) {
     std::fs::write(&cat, CATALOGUE).unwrap();
     (dir, cat)
 }
+
+/// GRASS (Debian `grass-core`, as r.avaflow runs in it) builds a location from
+/// `raster`'s CRS, imports it with `r.in.gdal`, and `r.univar` and `g.region` agree
+/// with the tool's statistics `stats` (a `DemStats` as JSON); the location is UTM 48N.
+pub fn grass_agrees(raster: &Path, stats: &serde_json::Value) {
+    let dir = tempfile::tempdir().unwrap();
+    let loc = dir.path().join("site");
+    let grass = |args: &[&std::ffi::OsStr]| {
+        let o = std::process::Command::new("grass").args(args).output().unwrap_or_else(|e| {
+            panic!("GRASS is needed for this test (apt-get install grass-core): {e}");
+        });
+        assert!(o.status.success(), "grass {args:?}: {}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8(o.stdout).unwrap()
+    };
+    grass(&["-e".as_ref(), "-c".as_ref(), raster.as_os_str(), loc.as_os_str()]);
+    let exec = |script: &str| {
+        grass(&[loc.join("PERMANENT").as_os_str(), "--exec".as_ref(), "sh".as_ref(), "-c".as_ref(), script.as_ref()])
+    };
+    let univar =
+        exec(&format!("r.in.gdal input={} output=r && g.region raster=r && r.univar -g map=r", raster.display()));
+    let region = exec("g.region -g && g.proj -j");
+    let key = |out: &str, key: &str| -> f64 {
+        out.lines()
+            .find_map(|l| l.strip_prefix(&format!("{key}=")))
+            .unwrap_or_else(|| panic!("no {key}= in GRASS's output:\n{out}"))
+            .parse()
+            .unwrap()
+    };
+    let value = |k: &str| key(&univar, k);
+    let f = |k: &str| stats[k].as_f64().unwrap_or_else(|| panic!("no {k} in {stats}"));
+    eprintln!(
+        "GRASS r.univar of {}: n {} min {} max {} mean {} stddev {}; tool: {} {} {} {} {}",
+        raster.display(),
+        value("n"),
+        value("min"),
+        value("max"),
+        value("mean"),
+        value("stddev"),
+        f("data_cells"),
+        f("min_m"),
+        f("max_m"),
+        f("mean_m"),
+        f("stddev_m")
+    );
+    assert_eq!(value("n"), f("data_cells"));
+    assert_eq!(value("null_cells"), f("nodata_cells"));
+    for (g, t) in [("min", "min_m"), ("max", "max_m"), ("mean", "mean_m"), ("stddev", "stddev_m")] {
+        assert!((value(g) - f(t)).abs() < 1e-4, "{g}: GRASS {} vs tool {}", value(g), f(t));
+    }
+    assert_eq!(key(&region, "nsres"), f("cell_m"));
+    assert_eq!(key(&region, "ewres"), f("cell_m"));
+    assert_eq!((key(&region, "w"), key(&region, "n")), (f("x0"), f("y0")));
+    assert_eq!(key(&region, "cols"), f("width"));
+    assert_eq!(key(&region, "rows"), f("height"));
+    assert!(region.contains("+proj=utm") && region.contains("+zone=48"), "GRASS's location is not UTM 48N:\n{region}");
+}
