@@ -46,9 +46,11 @@ pub fn recolour(cloud: &PointCloud, p: &ColourParams) -> (PointCloud, ColourStat
     let tree: ImmutableKdTree<f64, 3> = ImmutableKdTree::new_from_slice(&pts).expect("points");
     let k = NonZero::new(p.k.max(1)).unwrap();
     let max2 = p.max_distance_m * p.max_distance_m;
+    crate::progress::begin(cloud.len());
     let new: Vec<[u16; 3]> = (0..cloud.len())
         .into_par_iter()
         .map(|i| {
+            crate::progress::tick(i);
             if rgb[i] != [0, 0, 0] {
                 return rgb[i];
             }
@@ -68,6 +70,7 @@ pub fn recolour(cloud: &PointCloud, p: &ColourParams) -> (PointCloud, ColourStat
             s.map(|v| ((v / near.len() as u64) as u16).max(1))
         })
         .collect();
+    crate::progress::end();
     stats.recoloured = new.iter().zip(rgb).filter(|(n, o)| **o == [0, 0, 0] && **n != [0, 0, 0]).count();
     stats.still_uncoloured = new.iter().filter(|c| **c == [0, 0, 0]).count();
     let mut out = cloud.clone();

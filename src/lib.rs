@@ -21,6 +21,7 @@ pub mod io;
 pub mod params;
 pub mod pipeline;
 pub mod plot;
+pub mod progress;
 pub mod report;
 pub mod sections;
 pub mod smooth;

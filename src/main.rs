@@ -9,6 +9,8 @@ use std::cell::RefCell;
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 /// SLAM LiDAR surveys of debris-flow gullies: corrected maps, cross sections,
@@ -221,13 +223,65 @@ fn synth_options(a: &SynthArgs) -> SynthOptions {
     o
 }
 
-/// Progress on stderr: a spinner with the running stage and its elapsed time while
-/// stderr is a terminal, and one line per finished stage with its time (unless
-/// `--quiet`).
+/// Progress on stderr: while stderr is a terminal, a spinner with the running stage
+/// and its elapsed time, which turns into a bar while the library counts the
+/// stage's work (WEVG, colouring, unit assignment, M3C2); one line per finished
+/// stage with its time (unless `--quiet`).
 struct StageLog {
     quiet: bool,
     terminal: bool,
-    current: RefCell<Option<(String, Instant, Option<ProgressBar>)>>,
+    current: RefCell<Option<(String, Instant, Option<Bar>)>>,
+}
+
+/// A stage's bar and the thread that moves it with the library's work counter.
+struct Bar {
+    bar: ProgressBar,
+    stop: Arc<AtomicBool>,
+    poller: std::thread::JoinHandle<()>,
+}
+
+impl Bar {
+    fn start(msg: &str) -> Bar {
+        let bar = ProgressBar::new_spinner();
+        bar.set_style(ProgressStyle::with_template("{spinner} {msg} [{elapsed}]").expect("a valid template"));
+        bar.set_message(msg.to_string());
+        bar.enable_steady_tick(Duration::from_millis(120));
+        let stop = Arc::new(AtomicBool::new(false));
+        let (b, s) = (bar.clone(), stop.clone());
+        let poller = std::thread::spawn(move || {
+            let mut counting = false;
+            while !s.load(Ordering::Relaxed) {
+                match ascdams::progress::get() {
+                    Some((done, total)) => {
+                        if !counting {
+                            b.set_style(
+                                ProgressStyle::with_template("{spinner} {msg} [{elapsed}] {bar:30} {percent:>3}%")
+                                    .expect("a valid template"),
+                            );
+                            counting = true;
+                        }
+                        b.set_length(total);
+                        b.set_position(done);
+                    }
+                    None if counting => {
+                        b.set_style(
+                            ProgressStyle::with_template("{spinner} {msg} [{elapsed}]").expect("a valid template"),
+                        );
+                        counting = false;
+                    }
+                    None => {}
+                }
+                std::thread::sleep(Duration::from_millis(100));
+            }
+        });
+        Bar { bar, stop, poller }
+    }
+
+    fn finish(self) {
+        self.stop.store(true, Ordering::Relaxed);
+        let _ = self.poller.join();
+        self.bar.finish_and_clear();
+    }
 }
 
 impl StageLog {
@@ -241,13 +295,7 @@ impl StageLog {
         if self.quiet {
             return;
         }
-        let bar = self.terminal.then(|| {
-            let b = ProgressBar::new_spinner();
-            b.set_style(ProgressStyle::with_template("{spinner} {msg} [{elapsed}]").expect("a valid template"));
-            b.set_message(msg.to_string());
-            b.enable_steady_tick(Duration::from_millis(120));
-            b
-        });
+        let bar = self.terminal.then(|| Bar::start(msg));
         *self.current.borrow_mut() = Some((msg.to_string(), Instant::now(), bar));
     }
 
@@ -255,7 +303,7 @@ impl StageLog {
     fn finish(&self) {
         if let Some((msg, t, bar)) = self.current.borrow_mut().take() {
             if let Some(b) = bar {
-                b.finish_and_clear();
+                b.finish();
             }
             eprintln!("  {msg}: {:.1} s", t.elapsed().as_secs_f64());
         }

@@ -126,9 +126,12 @@ pub fn m3c2(
     let origin = cores.first().copied().unwrap_or([0.0; 3]);
     let (a, b) = (Cloud::new(from, origin), Cloud::new(to, origin));
     let reach = p.cylinder_radius_m.hypot(p.max_distance_m);
-    cores
+    crate::progress::begin(cores.len());
+    let out = cores
         .par_iter()
-        .map(|&c| {
+        .enumerate()
+        .map(|(i, &c)| {
+            crate::progress::tick(i);
             let near = a.ball(c, p.normal_radius_m);
             let mut n = pca_normal(near.iter().copied());
             let f = facing(c);
@@ -145,7 +148,9 @@ pub fn m3c2(
             };
             CoreChange { xyz: c, normal: n, distance_m: m2 - m1, lod_m: lod, n_from: n1, n_to: n2 }
         })
-        .collect()
+        .collect();
+    crate::progress::end();
+    out
 }
 
 #[cfg(test)]

@@ -310,14 +310,18 @@ impl Correction {
         {
             return Err(CorrectError::MapFarFromTrajectory { median_m: median });
         }
+        crate::progress::begin(map.len());
         let moved: Vec<([f64; 3], u32)> = map
             .xyz
             .par_iter()
-            .map(|p| {
+            .enumerate()
+            .map(|(i, p)| {
+                crate::progress::tick(i);
                 let j = tree.query(&[p[0], p[1]]).nearest_one::<SquaredEuclidean<f64>>().execute().item as usize;
                 (self.move_with(j, *p), j as u32)
             })
             .collect();
+        crate::progress::end();
         let mut out = map.clone();
         out.xyz = moved.iter().map(|m| m.0).collect();
         out.unit = Some(moved.iter().map(|m| m.1).collect());

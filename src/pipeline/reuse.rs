@@ -95,8 +95,17 @@ pub fn fresh(dir: &Path, key: &Key) -> bool {
         && r.products.iter().all(|(name, &bytes)| std::fs::metadata(dir.join(name)).is_ok_and(|m| m.len() == bytes))
 }
 
-/// Forgets the record before `dir`'s products are rewritten.
+/// Forgets the record before `dir`'s products are rewritten, and clears what a
+/// killed run left half-written (hidden `.partial` files of the atomic writer).
 pub fn invalidate(dir: &Path) -> Result<()> {
+    if let Ok(entries) = std::fs::read_dir(dir) {
+        for e in entries.flatten() {
+            let name = e.file_name().to_string_lossy().into_owned();
+            if name.starts_with('.') && name.ends_with(".partial") {
+                let _ = std::fs::remove_file(e.path());
+            }
+        }
+    }
     match std::fs::remove_file(dir.join(RECORD)) {
         Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(IoError::os(&dir.join(RECORD), e)),
         _ => Ok(()),
@@ -146,7 +155,9 @@ mod tests {
         std::fs::write(out.join("dem.tif"), b"rast").unwrap();
         assert!(!fresh(&out, &key), "a product was cut short");
         std::fs::write(out.join("dem.tif"), b"raster").unwrap();
+        std::fs::write(out.join(".dem.tif.x1.partial"), b"half").unwrap();
         invalidate(&out).unwrap();
         assert!(!fresh(&out, &key), "the record was forgotten");
+        assert!(!out.join(".dem.tif.x1.partial").exists(), "a killed run's leftovers stay");
     }
 }

@@ -61,6 +61,9 @@ pub fn morton_order<const D: usize>(pts: &[[f64; D]]) -> Vec<usize> {
     keyed.into_iter().map(|(_, i)| i).collect()
 }
 
+/// Smoothing runs of this many points or more count their work for a progress bar.
+const COUNTED_POINTS: usize = 100_000;
+
 /// WEVG of points in `D` dimensions: the smoothed positions, same order.
 pub fn wevg_points<const D: usize>(pts: &[[f64; D]], p: &WevgParams) -> Vec<[f64; D]> {
     let n = pts.len();
@@ -80,19 +83,28 @@ pub fn wevg_points<const D: usize>(pts: &[[f64; D]], p: &WevgParams) -> Vec<[f64
     // pass 1: neighbours (in sorted indices, one flat block) and density
     let mut neigh = vec![0u32; n * voxel];
     let mut rho = vec![0f64; n];
-    neigh.par_chunks_mut(voxel).zip(rho.par_iter_mut()).zip(rel.par_iter()).for_each(|((nb, r), q)| {
-        let nn = tree.query(q).nearest_n::<SquaredEuclidean<f32>>(k).execute();
-        let rbar =
-            nn.iter().skip(1).take(p.density_k).map(|r| (r.distance as f64).sqrt()).sum::<f64>() / p.density_k as f64;
-        *r = 3.0 / (4.0 * std::f64::consts::PI * rbar.max(1e-6).powi(3));
-        for (slot, hit) in nb.iter_mut().zip(&nn) {
-            *slot = hit.item;
-        }
-    });
+    // a map is counted; the small 2-D smoothing of each cross section is not
+    let counted = n >= COUNTED_POINTS;
+    if counted {
+        crate::progress::begin(2 * n);
+    }
+    neigh.par_chunks_mut(voxel).zip(rho.par_iter_mut()).zip(rel.par_iter()).enumerate().for_each(
+        |(i, ((nb, r), q))| {
+            crate::progress::tick(i);
+            let nn = tree.query(q).nearest_n::<SquaredEuclidean<f32>>(k).execute();
+            let rbar = nn.iter().skip(1).take(p.density_k).map(|r| (r.distance as f64).sqrt()).sum::<f64>()
+                / p.density_k as f64;
+            *r = 3.0 / (4.0 * std::f64::consts::PI * rbar.max(1e-6).powi(3));
+            for (slot, hit) in nb.iter_mut().zip(&nn) {
+                *slot = hit.item;
+            }
+        },
+    );
     // pass 2: density-weighted centroid of each elastic voxel, relative to the point
     let smoothed: Vec<[f64; D]> = (0..n)
         .into_par_iter()
         .map(|i| {
+            crate::progress::tick(i);
             let base = sorted[i];
             let mut acc = [0.0; D];
             let mut w = 0.0;
@@ -111,6 +123,9 @@ pub fn wevg_points<const D: usize>(pts: &[[f64; D]], p: &WevgParams) -> Vec<[f64
             out
         })
         .collect();
+    if counted {
+        crate::progress::end();
+    }
     let mut out = vec![[0.0; D]; n];
     for (s, &i) in order.iter().enumerate() {
         out[i] = smoothed[s];
