@@ -216,3 +216,44 @@ fn a_trajectory_of_a_few_keyframes_is_refused() {
     });
     assert!(e.contains("trajectory.csv") && e.contains("3 keyframes"), "{e}");
 }
+
+#[test]
+fn an_empty_map_is_refused() {
+    let e = failure(|_, dir| {
+        let p = dir.join("2023-02/GlobalMap.laz");
+        ascdams::io::las::write_las(&p, &ascdams::PointCloud::from_xyz(Vec::new()), &Default::default()).unwrap();
+    });
+    assert!(e.contains("GlobalMap.laz") && e.contains("no points"), "{e}");
+}
+
+#[test]
+fn a_truncated_map_is_refused() {
+    let e = failure(|_, dir| {
+        let p = dir.join("2023-02/GlobalMap.laz");
+        let bytes = std::fs::read(&p).unwrap();
+        std::fs::write(&p, &bytes[..bytes.len() / 2]).unwrap();
+    });
+    assert!(e.contains("GlobalMap.laz"), "{e}");
+}
+
+#[test]
+fn a_map_with_infinite_coordinates_is_refused() {
+    let e = failure(|_, dir| {
+        // LAS stores integers, so the non-finite point comes in a PCD map
+        let p = dir.join("2023-02/GlobalMap.laz");
+        let mut m = read_las(&p).unwrap().cloud;
+        m.xyz[7][2] = f64::INFINITY;
+        let pcd = dir.join("2023-02/GlobalMap.pcd");
+        let text: String = std::iter::once(format!(
+            "# .PCD v0.7\nVERSION 0.7\nFIELDS x y z\nSIZE 8 8 8\nTYPE F F F\nCOUNT 1 1 1\nWIDTH {n}\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS {n}\nDATA ascii\n",
+            n = m.len()
+        ))
+        .chain(m.xyz.iter().map(|q| format!("{} {} {}\n", q[0], q[1], q[2])))
+        .collect();
+        std::fs::write(&pcd, text).unwrap();
+        let cat = dir.join("catalogue.toml");
+        let t = std::fs::read_to_string(&cat).unwrap().replacen("2023-02/GlobalMap.laz", "2023-02/GlobalMap.pcd", 1);
+        std::fs::write(&cat, t).unwrap();
+    });
+    assert!(e.contains("GlobalMap.pcd") && (e.contains("inf") || e.contains("finite")), "{e}");
+}

@@ -162,7 +162,8 @@ fn comparison_key(out: &Path, cat: &Catalogue, from: &str, to: &str) -> Option<r
     for (role, id) in [("from", from), ("to", to)] {
         let dir = epoch_dir(out, id);
         let r = reuse::read(&dir)?;
-        let record = dir.join(reuse::RECORD).display().to_string();
+        // relative to OUT: the same products in another folder give the same record
+        let record = format!("epochs/{id}/{}", reuse::RECORD);
         inputs.insert(role.to_string(), reuse::Input { path: record, blake3: r.key.key, bytes: 0 });
     }
     let params = serde_json::json!({ "params": cat.epoch(from)?.params, "crs": cat.site.crs_wkt });

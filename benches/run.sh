@@ -1,0 +1,80 @@
+#!/usr/bin/env bash
+# The benchmarks in one command, side by side with the peer tools on the same data:
+#
+#   benches/run.sh                 # 1 M and 5 M points
+#   SIZES="1000000 5000000 20000000" benches/run.sh
+#
+# For each size: a synthetic pair (`ascdams synth --points N`; the later epoch has
+# 60 % as many points), then, each with its time and peak memory (/usr/bin/time):
+#   - LAZ read: ascdams (examples/read_map) against laspy + lazrs;
+#   - WEVG: ascdams (examples/wevg_bench) against a scipy cKDTree reference of the
+#     same algorithm (benches/wevg_scipy.py, 2 workers) on the corrected map;
+#   - `process` of the first epoch and `compare` of the pair, as wholes, with their
+#     stages;
+#   - M3C2: ascdams's stage inside `compare` against py4dgeo on the same core points,
+#     normals and aligned epochs (benches/m3c2_py4dgeo.py).
+# Prints a table at the end. Work files go to ${WORK:-/tmp/ascdams-bench}.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+SIZES=${SIZES:-"1000000 5000000"}
+WORK=${WORK:-/tmp/ascdams-bench}
+mkdir -p "$WORK"
+
+python3 -c "import scipy, laspy, lazrs, py4dgeo" 2>/dev/null || python3 -m pip install --quiet scipy laspy lazrs py4dgeo
+cargo build --release --quiet --bin ascdams --example read_map --example wevg_bench
+BIN=target/release/ascdams
+EX=target/release/examples
+
+# runs a command under /usr/bin/time; leaves its stdout+stderr in $WORK/last.log and
+# sets SECS and PEAK_MB
+timed() {
+  /usr/bin/time -f "TIME %e %M" "$@" > "$WORK/last.log" 2>&1
+  SECS=$(awk '/^TIME/ {print $2}' "$WORK/last.log")
+  PEAK_MB=$(awk '/^TIME/ {printf "%.0f", $3 / 1024}' "$WORK/last.log")
+}
+
+rows=()
+row() { rows+=("$(printf '| %-9s | %-46s | %9s | %9s | %s |' "$@")"); }
+
+for n in $SIZES; do
+  s="$WORK/s$n" o="$WORK/o$n"
+  rm -rf "$s" "$o"
+  echo "== $n points: synth" >&2
+  timed "$BIN" synth --quiet --out "$s" --points "$n"
+  row "$n" "synth (both epochs)" "$SECS" "$PEAK_MB" ""
+  map="$s/2023-02/GlobalMap.laz"
+  pts=$(python3 -c "import laspy,sys; print(laspy.open(sys.argv[1]).header.point_count)" "$map")
+
+  echo "== $n points: LAZ read" >&2
+  timed "$EX/read_map" "$map"
+  row "$n" "LAZ read, ascdams ($pts points)" "$SECS" "$PEAK_MB" "$(grep -o '[0-9.]* M points/s' "$WORK/last.log")"
+  timed python3 benches/laspy_read.py "$map"
+  row "$n" "LAZ read, laspy + lazrs" "$SECS" "$PEAK_MB" "$(grep -o '[0-9.]* M points/s' "$WORK/last.log")"
+
+  echo "== $n points: process" >&2
+  timed "$BIN" process "$s/catalogue.toml" --epoch 2023-02 --out "$o" --force
+  stages=$(grep -o 'stages: [^;]*' "$WORK/last.log" | head -1)
+  row "$n" "process, epoch 2023-02" "$SECS" "$PEAK_MB" "$stages"
+  timed "$BIN" process "$s/catalogue.toml" --epoch 2023-11 --out "$o" --force
+  row "$n" "process, epoch 2023-11 (60 %)" "$SECS" "$PEAK_MB" ""
+
+  echo "== $n points: WEVG" >&2
+  corrected="$o/epochs/2023-02/map_corrected.laz"
+  timed "$EX/wevg_bench" "$corrected"
+  row "$n" "WEVG k=8 2N=16, ascdams" "$SECS" "$PEAK_MB" "$(grep -o '[0-9.]* M points/s' "$WORK/last.log")"
+  timed python3 benches/wevg_scipy.py "$corrected"
+  row "$n" "WEVG, scipy cKDTree reference (2 workers)" "$SECS" "$PEAK_MB" "$(grep -o '[0-9.]* M points/s' "$WORK/last.log")"
+
+  echo "== $n points: compare" >&2
+  timed "$BIN" compare "$s/catalogue.toml" --from 2023-02 --to 2023-11 --out "$o" --force
+  m3c2=$(grep -o 'M3C2) on core points: [0-9.]* s' "$WORK/last.log" | grep -o '[0-9.]* s$')
+  row "$n" "compare" "$SECS" "$PEAK_MB" "M3C2 stage $m3c2"
+  timed python3 benches/m3c2_py4dgeo.py "$corrected" "$o/comparisons/2023-02__2023-11"
+  p4=$(python3 -c "import json,sys; t=open(sys.argv[1]).read(); d=json.loads(t[t.index('{'):t.rindex('}')+1]); print(f\"{d['py4dgeo_seconds']} s on {d['core_points']} core points; median |diff| {d['median_abs_difference_m']*1000:.1f} mm\")" "$WORK/last.log")
+  row "$n" "M3C2, py4dgeo (same cores, normals, epochs)" "$SECS" "$PEAK_MB" "$p4"
+done
+
+echo
+echo "| points | what | seconds | peak MB | notes |"
+echo "|---|---|---|---|---|"
+printf '%s\n' "${rows[@]}"
