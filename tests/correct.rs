@@ -257,3 +257,21 @@ fn a_map_with_infinite_coordinates_is_refused() {
     });
     assert!(e.contains("GlobalMap.pcd") && (e.contains("inf") || e.contains("finite")), "{e}");
 }
+
+#[test]
+fn duplicate_or_unsorted_trajectory_times_are_refused_with_the_row() {
+    for (name, spoil, what) in [("duplicate", 0.0, "repeats"), ("unsorted", -0.5, "goes back from")] {
+        let e = failure(|g, dir| {
+            let mut t = ascdams::io::trajectory::read_trajectory(&dir.join("2023-02/transformations.pcd")).unwrap();
+            let times = t.time.as_mut().unwrap();
+            times[40] = times[39] + spoil;
+            ascdams::io::trajectory::write_trajectory_csv(&dir.join("2023-02/trajectory.csv"), &t).unwrap();
+            edit_catalogue(g, |t| t.replacen("2023-02/transformations.pcd", "2023-02/trajectory.csv", 1));
+        });
+        // keyframes are counted from 0, as in the file's rows after the header
+        assert!(
+            e.contains("trajectory.csv") && e.contains(&format!("keyframe 40 time")) && e.contains(what),
+            "{name}: {e}"
+        );
+    }
+}

@@ -228,14 +228,24 @@ pub fn compare_epochs(
     };
     lod.nodata = c.dod.grid.nodata;
     write_geotiff(&dir.join("dod_lod.tif"), &lod, &cat.site.crs_wkt).map_err(io_err)?;
+    // the point clouds two at a time: LAZ compression runs on one core a file
     let las = LasWriteOptions { point_format: None, crs_wkt: Some(cat.site.crs_wkt.clone()) };
-    write_las(&dir.join("m3c2.laz"), &core_cloud(&c), &las).map_err(io_err)?;
-    write_las(&dir.join("map_to_aligned.laz"), &PointCloud::from_xyz(c.to_aligned.clone()), &las).map_err(io_err)?;
     let smoothed_path = epoch_dir(out, from_id).join("map_smoothed.laz");
-    if smoothed_path.exists() {
-        let smoothed = read_las(&smoothed_path).map_err(io_err)?.cloud;
-        write_las(&dir.join("map_change.laz"), &with_core_change(smoothed, &c), &las).map_err(io_err)?;
-    }
+    let (clouds, change_map) = rayon::join(
+        || {
+            write_las(&dir.join("m3c2.laz"), &core_cloud(&c), &las)?;
+            write_las(&dir.join("map_to_aligned.laz"), &PointCloud::from_xyz(c.to_aligned.clone()), &las)
+        },
+        || {
+            if !smoothed_path.exists() {
+                return Ok(());
+            }
+            let smoothed = read_las(&smoothed_path)?.cloud;
+            write_las(&dir.join("map_change.laz"), &with_core_change(smoothed, &c), &las)
+        },
+    );
+    clouds.map_err(io_err)?;
+    change_map.map_err(io_err)?;
 
     progress("drawing the report's figures");
     report_figures(&dir, &c, from_epoch, &a.path, &b_ref.path).map_err(io_err)?;

@@ -218,16 +218,16 @@ pub fn process_epoch(
         atomic::write_atomic(&dir.join(name), |tmp| std::fs::write(tmp, text).map_err(|err| IoError::os(tmp, err)))
     };
     write_trajectory_csv(&dir.join("trajectory.csv"), &corrected_traj).map_err(io_err)?;
-    write_las(
-        &dir.join("map_corrected.laz"),
-        &corrected_map,
-        &LasWriteOptions { point_format: None, crs_wkt: Some(cat.site.crs_wkt.clone()) },
-    )
-    .map_err(io_err)?;
+    // the two maps at once: LAZ compression runs on one core a file
+    let las_opts = LasWriteOptions { point_format: None, crs_wkt: Some(cat.site.crs_wkt.clone()) };
+    let (a, b) = rayon::join(
+        || write_las(&dir.join("map_corrected.laz"), &corrected_map, &las_opts),
+        || write_las(&dir.join("map_smoothed.laz"), &smoothed, &las_opts),
+    );
+    a.map_err(io_err)?;
+    b.map_err(io_err)?;
     figures::plot_correction(&dir.join("correction.png"), &gray, &corr, &traj, &corrected_traj, &e.id)
         .map_err(io_err)?;
-    let las_opts = LasWriteOptions { point_format: None, crs_wkt: Some(cat.site.crs_wkt.clone()) };
-    write_las(&dir.join("map_smoothed.laz"), &smoothed, &las_opts).map_err(io_err)?;
     write_geotiff(&dir.join("dem.tif"), &dem_grid, &cat.site.crs_wkt).map_err(io_err)?;
     write_ascii_grid(&dir.join("dem.asc"), &dem_grid, &cat.site.crs_wkt).map_err(io_err)?;
     figures::write_hillshade(&dir.join("hillshade.png"), &dem_grid).map_err(io_err)?;
