@@ -269,9 +269,6 @@ fn duplicate_or_unsorted_trajectory_times_are_refused_with_the_row() {
             edit_catalogue(g, |t| t.replacen("2023-02/transformations.pcd", "2023-02/trajectory.csv", 1));
         });
         // keyframes are counted from 0, as in the file's rows after the header
-        assert!(
-            e.contains("trajectory.csv") && e.contains(&format!("keyframe 40 time")) && e.contains(what),
-            "{name}: {e}"
-        );
+        assert!(e.contains("trajectory.csv") && e.contains("keyframe 40 time") && e.contains(what), "{name}: {e}");
     }
 }
