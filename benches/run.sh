@@ -70,7 +70,7 @@ for n in $SIZES; do
   m3c2=$(grep -o 'M3C2) on core points: [0-9.]* s' "$WORK/last.log" | grep -o '[0-9.]* s$')
   row "$n" "compare" "$SECS" "$PEAK_MB" "M3C2 stage $m3c2"
   timed python3 benches/m3c2_py4dgeo.py "$corrected" "$o/comparisons/2023-02__2023-11"
-  p4=$(python3 -c "import json,sys; t=open(sys.argv[1]).read(); d=json.loads(t[t.index('{'):t.rindex('}')+1]); print(f\"{d['py4dgeo_seconds']} s on {d['core_points']} core points; median |diff| {d['median_abs_difference_m']*1000:.1f} mm\")" "$WORK/last.log")
+  p4=$(python3 -c "import json,sys; t=open(sys.argv[1]).read(); d=json.loads(t[t.index('{'):t.rindex('}')+1]); print(f\"{d['py4dgeo_seconds']} s on {d['core_points']} core points; median abs. difference {d['median_abs_difference_m']*1000:.1f} mm\")" "$WORK/last.log")
   row "$n" "M3C2, py4dgeo (same cores, normals, epochs)" "$SECS" "$PEAK_MB" "$p4"
 done
 
