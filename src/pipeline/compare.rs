@@ -431,10 +431,13 @@ fn with_core_change(mut cloud: PointCloud, c: &Change) -> PointCloud {
         .par_iter()
         .map(|p| {
             let q: [f32; 3] = std::array::from_fn(|a| (p[a] - o[a]) as f32);
-            let nn = tree.query(&q).nearest_one::<SquaredEuclidean<f32>>().execute();
-            if nn.distance > reach * reach {
+            // a bounded search: most of a long map lies beyond the compared reach, where
+            // an unbounded nearest-neighbour search visits much of the tree
+            let hits = tree.query(&q).within::<SquaredEuclidean<f32>>(reach * reach).unsorted().execute();
+            let Some(nn) = hits.iter().min_by(|a, b| a.distance.total_cmp(&b.distance).then(a.item.cmp(&b.item)))
+            else {
                 return (f64::NAN, 0.0);
-            }
+            };
             let k = &c.cores[nn.item as usize];
             (k.distance_m, if k.significant() { 1.0 } else { 0.0 })
         })
