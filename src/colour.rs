@@ -54,7 +54,9 @@ pub fn recolour(cloud: &PointCloud, p: &ColourParams) -> (PointCloud, ColourStat
             if rgb[i] != [0, 0, 0] {
                 return rgb[i];
             }
-            let nn = tree.query(&cloud.xyz[i]).nearest_n::<SquaredEuclidean<f64>>(k).execute();
+            // bounded by the farthest neighbour allowed: far from any coloured point an
+            // unbounded search would visit much of the tree for nothing
+            let nn = tree.query(&cloud.xyz[i]).nearest_n::<SquaredEuclidean<f64>>(k).within(max2).execute();
             let near: Vec<_> = nn.iter().filter(|r| r.distance <= max2).collect();
             if near.is_empty() {
                 return [0, 0, 0];
