@@ -444,9 +444,7 @@ fn demo_survey(dir: &Path, log: &StageLog) -> Result<PathBuf> {
     }
     let generated = synth::generate(dir, &opts, &|m| log.stage(m)).context("writing the demo survey pair")?;
     log.finish();
-    ascdams::io::atomic::write_atomic(&stamp, |tmp| {
-        std::fs::write(tmp, want.to_string()).map_err(|e| ascdams::io::IoError::Os { path: tmp.into(), source: e })
-    })?;
+    ascdams::io::atomic::write_bytes(&stamp, want.to_string())?;
     say(&format!("demo survey pair written to {}", dir.display()));
     Ok(generated.catalogue)
 }

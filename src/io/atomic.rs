@@ -37,6 +37,11 @@ pub fn write_atomic<T>(path: &Path, write: impl FnOnce(&Path) -> Result<T>) -> R
     Ok(value)
 }
 
+/// Writes `bytes` (a text, a JSON document) at `path` through [`write_atomic`].
+pub fn write_bytes(path: &Path, bytes: impl AsRef<[u8]>) -> Result<()> {
+    write_atomic(path, |tmp| std::fs::write(tmp, bytes.as_ref()).map_err(|e| IoError::os(tmp, e)))
+}
+
 /// Creates (truncating) a buffered file for a writer running inside [`write_atomic`].
 pub(crate) fn create(path: &Path) -> Result<std::io::BufWriter<std::fs::File>> {
     std::fs::File::create(path).map(|f| std::io::BufWriter::with_capacity(1 << 20, f)).map_err(|e| IoError::os(path, e))

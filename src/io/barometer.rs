@@ -119,7 +119,7 @@ pub fn write_barometer(path: &Path, b: &Barometer) -> Result<()> {
         }
         s.push('\n');
     }
-    atomic::write_atomic(path, |tmp| std::fs::write(tmp, &s).map_err(|e| IoError::os(tmp, e)))
+    atomic::write_bytes(path, s)
 }
 
 #[cfg(test)]

@@ -226,7 +226,7 @@ pub fn write_ascii_grid(path: &Path, grid: &Grid, crs_wkt: &str) -> Result<()> {
     srs.morph_to_esri().map_err(gdal_err(path))?;
     let esri = srs.to_wkt().map_err(gdal_err(path))?;
     let prj = prj_path(path);
-    atomic::write_atomic(&prj, |tmp| std::fs::write(tmp, &esri).map_err(|e| IoError::os(tmp, e)))?;
+    atomic::write_bytes(&prj, &esri)?;
     atomic::write_atomic(path, |tmp| {
         let mut f = atomic::create(tmp)?;
         let yll = grid.y0 - grid.cell_m * grid.height as f64;

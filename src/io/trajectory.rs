@@ -220,7 +220,7 @@ pub fn write_tum(path: &Path, t: &Trajectory) -> Result<()> {
     for (ti, p) in times.iter().zip(&t.xyz) {
         s.push_str(&format!("{ti:.6} {} {} {} 0 0 0 1\n", p[0], p[1], p[2]));
     }
-    atomic::write_atomic(path, |tmp| std::fs::write(tmp, &s).map_err(|e| IoError::os(tmp, e)))
+    atomic::write_bytes(path, s)
 }
 
 #[cfg(test)]

@@ -17,10 +17,10 @@ use crate::change::{
 };
 use crate::cloud::PointCloud;
 use crate::correct::channel::Gray;
+use crate::io::atomic;
 use crate::io::las::{LasWriteOptions, read_las, write_las};
 use crate::io::raster::{Grid, read_dom, write_ascii_grid, write_geotiff};
 use crate::io::table::{write_csv, write_parquet};
-use crate::io::{IoError, atomic};
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use polars::prelude::{Column, DataFrame};
 use serde::Serialize;
@@ -251,7 +251,7 @@ pub fn compare_epochs(
     report_figures(&dir, &c, from_epoch, &a.path, &b_ref.path).map_err(io_err)?;
     let json = serde_json::to_string_pretty(&summary).expect("summary serialises");
     let f = dir.join("summary.json");
-    atomic::write_atomic(&f, |tmp| std::fs::write(tmp, &json).map_err(|e| IoError::os(tmp, e))).map_err(io_err)?;
+    atomic::write_bytes(&f, json).map_err(io_err)?;
     let pair = [(from_id.to_string(), to_id.to_string())];
     crate::report::write_report(cat, out, &dir.join("report.html"), &pair).map_err(io_err)?;
     if let Some(key) = &key {

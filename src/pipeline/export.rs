@@ -109,6 +109,6 @@ pub fn export_epoch(
     };
     let json = serde_json::to_string_pretty(&summary).expect("summary serialises");
     let f = dir.join("export.json");
-    atomic::write_atomic(&f, |tmp| std::fs::write(tmp, &json).map_err(|e| IoError::os(tmp, e))).map_err(io_err)?;
+    atomic::write_bytes(&f, json).map_err(io_err)?;
     Ok(ExportOutput { dir, summary })
 }

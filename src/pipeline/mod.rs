@@ -214,9 +214,7 @@ pub fn process_epoch(
     progress(&format!("epoch {}: writing products", e.id));
     reuse::invalidate(&dir).map_err(io_err)?;
     let json = serde_json::to_string_pretty(&corr.report).expect("report serialises");
-    let write = |name: &str, text: &str| {
-        atomic::write_atomic(&dir.join(name), |tmp| std::fs::write(tmp, text).map_err(|err| IoError::os(tmp, err)))
-    };
+    let write = |name: &str, text: &str| atomic::write_bytes(&dir.join(name), text);
     write_trajectory_csv(&dir.join("trajectory.csv"), &corrected_traj).map_err(io_err)?;
     // the two maps at once: LAZ compression runs on one core a file
     let las_opts = LasWriteOptions { point_format: None, crs_wkt: Some(cat.site.crs_wkt.clone()) };

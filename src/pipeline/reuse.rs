@@ -125,7 +125,7 @@ pub fn record(dir: &Path, key: &Key) -> Result<()> {
     }
     let text = serde_json::to_string_pretty(&Record { key: key.clone(), products }).expect("records serialise");
     let path = dir.join(RECORD);
-    atomic::write_atomic(&path, |tmp| std::fs::write(tmp, text).map_err(|e| IoError::os(tmp, e)))
+    atomic::write_bytes(&path, text)
 }
 
 #[cfg(test)]

@@ -122,7 +122,7 @@ pub fn write_report(cat: &Catalogue, out: &Path, html: &Path, comparisons: &[(St
         comps.push(ComparisonFacts { rel: relative(&here, &dir), summary: read_json(&dir.join("summary.json"))? });
     }
     let page = render(cat, &epochs, &comps);
-    atomic::write_atomic(html, |tmp| std::fs::write(tmp, page).map_err(|e| IoError::Os { path: tmp.into(), source: e }))
+    atomic::write_bytes(html, page)
 }
 
 const STYLE: &str = r#"

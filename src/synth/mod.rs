@@ -516,7 +516,7 @@ pub fn generate(out: &Path, opts: &SynthOptions, progress: &dyn Fn(&str)) -> Res
         typical_stations_m: typical,
     };
     let json = serde_json::to_string_pretty(&truth).expect("truth serialises");
-    atomic::write_atomic(&out.join("truth.json"), |tmp| std::fs::write(tmp, &json).map_err(|e| IoError::os(tmp, e)))?;
+    atomic::write_bytes(&out.join("truth.json"), &json)?;
     let catalogue = out.join("catalogue.toml");
     atomic::write_atomic(&catalogue, |tmp| std::fs::write(tmp, &cat).map_err(|e| IoError::os(tmp, e)))?;
     Ok(Generated { gully: g, surveys, truth, catalogue, dom })
