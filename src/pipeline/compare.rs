@@ -280,14 +280,7 @@ fn report_figures(
     // overlays of this run's stations only: an earlier run's would be taken for this one's
     let picked = report_sections(c);
     let names: Vec<String> = picked.iter().map(|&i| report::section_figure(c.sections[i].station_m)).collect();
-    if let Ok(entries) = std::fs::read_dir(dir) {
-        for e in entries.flatten() {
-            let n = e.file_name().to_string_lossy().into_owned();
-            if n.starts_with("fig_section_") && !names.contains(&n) {
-                let _ = std::fs::remove_file(e.path());
-            }
-        }
-    }
+    super::figures::remove_stale_plots(dir, "fig_section_", &names);
     for (&i, name) in picked.iter().zip(&names) {
         let ids = (c.from.as_str(), c.to.as_str());
         figures::section_overlay(&dir.join(name), ids, &c.from_sections[i], &c.to_sections[i], &c.sections[i])?;

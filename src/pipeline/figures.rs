@@ -10,6 +10,18 @@ use crate::sections::Section;
 use plotters::prelude::*;
 use std::path::Path;
 
+/// Removes the PNGs in `dir` named `<prefix>…` that are not in `keep`: plots of
+/// stations an earlier run drew and this one does not would be taken for this run's.
+pub fn remove_stale_plots(dir: &Path, prefix: &str, keep: &[String]) {
+    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    for entry in entries.flatten() {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        if name.starts_with(prefix) && name.ends_with(".png") && !keep.contains(&name) {
+            let _ = std::fs::remove_file(entry.path());
+        }
+    }
+}
+
 /// `hillshade.png`: the DEM's hillshade, one pixel a cell, for people to look at.
 pub fn write_hillshade(path: &Path, g: &Grid) -> io::Result<()> {
     let shade = dem::hillshade(g);

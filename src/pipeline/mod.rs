@@ -78,19 +78,6 @@ pub struct EpochSummary {
     pub stations_not_cut: Vec<f64>,
 }
 
-/// Section plots of stations no longer named (an earlier run's) would be taken for
-/// this run's: they go.
-fn remove_stale_section_plots(dir: &Path, plotted: &[std::ffi::OsString]) {
-    let Ok(entries) = std::fs::read_dir(dir) else { return };
-    for entry in entries.flatten() {
-        let name = entry.file_name();
-        let s = name.to_string_lossy();
-        if s.starts_with("section_") && s.ends_with(".png") && !plotted.contains(&name) {
-            let _ = std::fs::remove_file(entry.path());
-        }
-    }
-}
-
 /// The folder of an epoch's products.
 pub fn epoch_dir(out: &Path, id: &str) -> PathBuf {
     out.join("epochs").join(id)
@@ -240,9 +227,9 @@ pub fn process_epoch(
     for sec in sections.iter().filter(|s| s.station.named) {
         let name = format!("section_{:.1}.png", sec.station.station_m);
         figures::plot_section(&dir.join(&name), sec, &e.id).map_err(io_err)?;
-        plotted.push(std::ffi::OsString::from(name));
+        plotted.push(name);
     }
-    remove_stale_section_plots(&dir, &plotted);
+    figures::remove_stale_plots(&dir, "section_", &plotted);
     write("correction.json", &json).map_err(io_err)?;
     let summary = EpochSummary {
         id: e.id.clone(),
