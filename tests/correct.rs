@@ -272,3 +272,126 @@ fn duplicate_or_unsorted_trajectory_times_are_refused_with_the_row() {
         assert!(e.contains("trajectory.csv") && e.contains("keyframe 40 time") && e.contains(what), "{name}: {e}");
     }
 }
+
+/// Replaces the first `from` in a PCD's header (the text before its data) by `to`.
+fn edit_pcd_header(bytes: &[u8], from: &str, to: &str) -> Vec<u8> {
+    let data = bytes.windows(5).position(|w| w == b"DATA ").unwrap();
+    let data = data + bytes[data..].iter().position(|&b| b == b'\n').unwrap() + 1;
+    let header = String::from_utf8(bytes[..data].to_vec()).unwrap();
+    assert!(header.contains(from), "{from} not in {header}");
+    let mut out = header.replacen(from, to, 1).into_bytes();
+    out.extend_from_slice(&bytes[data..]);
+    out
+}
+
+#[test]
+fn a_pcd_trajectory_whose_header_disagrees_with_its_data_is_refused() {
+    use ascdams::io::pcd::{PcdEncoding, encode_pcd, read_pcd};
+    type Spoil = fn(&[u8], usize) -> Vec<u8>;
+    let cases: [(&str, Spoil, &str); 5] = [
+        ("POINTS", |b, n| edit_pcd_header(b, &format!("POINTS {n}"), &format!("POINTS {}", n + 1)), "is not WIDTH"),
+        (
+            "WIDTH and POINTS",
+            |b, n| {
+                let b = edit_pcd_header(b, &format!("WIDTH {n}"), &format!("WIDTH {}", n + 1));
+                edit_pcd_header(&b, &format!("POINTS {n}"), &format!("POINTS {}", n + 1))
+            },
+            "short of POINTS",
+        ),
+        ("SIZE", |b, _| edit_pcd_header(b, "SIZE 4 4 4 4 4 4 4 8", "SIZE 4 4 4 4 4 4 4 4"), "more than POINTS"),
+        ("a short binary block", |b, _| b[..b.len() - 100].to_vec(), "short of POINTS"),
+        (
+            "corrupt LZF",
+            |b, _| {
+                let p = Path::new("t.pcd");
+                let mut pcd = ascdams::io::pcd::parse_pcd(p, b).unwrap();
+                pcd.encoding = PcdEncoding::BinaryCompressed;
+                let mut c = encode_pcd(p, &pcd).unwrap();
+                // the stream's first control byte made a back-reference: nothing to refer to yet
+                let data = c.windows(24).position(|w| w == b"DATA binary_compressed\n".as_slice()).unwrap() + 23;
+                c[data + 8] = 0xe0;
+                c
+            },
+            "corrupt LZF",
+        ),
+    ];
+    for (what, spoil, message) in cases {
+        let e = failure(|_, dir| {
+            let p = dir.join("2023-02/transformations.pcd");
+            let n = read_pcd(&p).unwrap().points;
+            let bytes = std::fs::read(&p).unwrap();
+            std::fs::write(&p, spoil(&bytes, n)).unwrap();
+        });
+        assert!(e.contains("transformations.pcd") && e.contains(message), "{what}: {e}");
+    }
+}
+
+#[test]
+fn a_dom_without_a_crs_is_refused() {
+    let e = failure(|_, dir| {
+        let p = dir.join("dom/orthophoto.tif");
+        let info = ascdams::io::raster::raster_info(&p).unwrap();
+        let (w, h) = (info.width, info.height);
+        ascdams::io::raster::write_geotiff_u8(&p, (w, h, info.geotransform), &[vec![120; w * h]], "").unwrap();
+    });
+    assert!(e.contains("orthophoto.tif") && e.contains("no CRS"), "{e}");
+}
+
+/// Rewrites an epoch's barometer through `f`.
+fn edit_barometer(dir: &Path, f: impl Fn(&mut ascdams::io::barometer::Barometer, (f64, f64))) {
+    let p = dir.join("2023-02/pressure.csv");
+    let mut b = ascdams::io::barometer::read_barometer(&p).unwrap();
+    let t = read_trajectory(&dir.join("2023-02/transformations.pcd")).unwrap();
+    let times = t.time.unwrap();
+    f(&mut b, (times[0], *times.last().unwrap()));
+    ascdams::io::barometer::write_barometer(&p, &b).unwrap();
+}
+
+#[test]
+fn barometer_spikes_and_short_gaps_are_ridden_out() {
+    let dir = tempfile::tempdir().unwrap();
+    let g = generate(&dir.path().join("in"), &SynthOptions::default().with_points(20_000), &|_| {}).unwrap();
+    edit_barometer(&dir.path().join("in"), |b, (t0, t1)| {
+        // half-second bursts of +20 hPa (a false drop of ~190 m) on both ends of the walk
+        // and every 60 s, and 40 s of silence across the last keyframe
+        for (t, p) in b.time.iter().zip(b.pressure_pa.iter_mut()) {
+            let burst = |c: f64| (t - c).abs() < 0.25;
+            if burst(t0) || burst(t1 - 45.0) || ((t - t0) % 60.0) < 0.5 {
+                *p += 2000.0;
+            }
+        }
+        let keep: Vec<bool> = b.time.iter().map(|&t| !(t1 - 20.0..t1 + 20.0).contains(&t)).collect();
+        let mut k = keep.iter();
+        b.time.retain(|_| *k.next().unwrap());
+        let mut k = keep.iter();
+        b.pressure_pa.retain(|_| *k.next().unwrap());
+        if let Some(temp) = b.temperature_c.as_mut() {
+            let mut k = keep.iter();
+            temp.retain(|_| *k.next().unwrap());
+        }
+    });
+    let out = dir.path().join("out");
+    let o = bin().args(["process", "--quiet", "--epoch", "2023-02"]).arg(&g.catalogue).arg("--out").arg(&out).output();
+    let o = o.unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let c: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("epochs/2023-02/correction.json")).unwrap()).unwrap();
+    let (f_e, truth) = (c["f_e"].as_f64().unwrap(), g.truth.epochs["2023-02"].f_e);
+    eprintln!("f_e {f_e:.4} with spikes and a gap (true {truth:.4})");
+    assert!((f_e / truth - 1.0).abs() < 0.02, "f_e {f_e} vs {truth}");
+}
+
+#[test]
+fn a_barometer_that_stops_before_the_walk_ends_is_refused() {
+    let e = failure(|_, dir| {
+        edit_barometer(dir, |b, (_, t1)| {
+            let n = b.time.partition_point(|&t| t < t1 - 600.0);
+            b.time.truncate(n);
+            b.pressure_pa.truncate(n);
+            if let Some(temp) = b.temperature_c.as_mut() {
+                temp.truncate(n);
+            }
+        });
+    });
+    assert!(e.contains("pressure.csv") && e.contains("within 60 s of the walk's last keyframe"), "{e}");
+}

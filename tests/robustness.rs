@@ -91,3 +91,50 @@ fn an_output_folder_that_cannot_be_written_is_named_and_nothing_is_written() {
     assert!(err.contains("not-a-folder"), "{err}");
     assert_eq!(std::fs::read(&blocker).unwrap(), b"", "the blocking file was touched");
 }
+
+#[test]
+fn epochs_with_no_common_chainage_are_refused_and_no_comparison_is_written() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("in");
+    let g = generate(&input, &SynthOptions::default().with_points(20_000), &|_| {}).unwrap();
+    // the later survey placed in another gully 5 km east: its own orthophoto, start and end
+    let east = 5000.0;
+    let dom = input.join("dom/orthophoto.tif");
+    let moved = input.join("dom/east.tif");
+    std::fs::copy(&dom, &moved).unwrap();
+    {
+        let mut ds = gdal::Dataset::open_ex(
+            &moved,
+            gdal::DatasetOptions { open_flags: gdal::GdalOpenFlags::GDAL_OF_UPDATE, ..Default::default() },
+        )
+        .unwrap();
+        let mut gt = ds.geo_transform().unwrap();
+        gt[0] += east;
+        ds.set_geo_transform(&gt).unwrap();
+    }
+    let text = std::fs::read_to_string(&g.catalogue).unwrap();
+    let later = text.find("id         = \"2023-11\"").unwrap();
+    let (head, tail) = text.split_at(later);
+    let tail = tail.replacen("dom/orthophoto.tif", "dom/east.tif", 1);
+    let shift = |tail: String, key: &str| {
+        let at = tail.find(key).unwrap() + key.len();
+        let end = at + tail[at..].find(',').unwrap();
+        let x: f64 = tail[at..end].trim().parse().unwrap();
+        format!("{}{:.3}{}", &tail[..at], x + east, &tail[end..])
+    };
+    let tail = shift(shift(tail, "start      = ["), "end        = [");
+    std::fs::write(&g.catalogue, format!("{head}{tail}")).unwrap();
+
+    let out = dir.path().join("out");
+    let o = bin().args(["run", "--quiet"]).arg(&g.catalogue).arg("--out").arg(&out).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "must fail");
+    assert!(err.contains("catalogue.toml") && err.contains("share no chainage"), "{err}");
+    // both epochs are processed; of the comparison nothing is left, not even a hidden file
+    assert!(out.join("epochs/2023-11/map_corrected.laz").exists());
+    let cmp = out.join("comparisons");
+    let left: Vec<_> = std::fs::read_dir(&cmp).map(|d| d.flatten().map(|e| e.path()).collect()).unwrap_or_default();
+    let nested: Vec<_> = left.iter().filter_map(|d| std::fs::read_dir(d).ok()).flat_map(|d| d.flatten()).collect();
+    assert!(nested.is_empty(), "a refused comparison wrote {:?}", nested.iter().map(|e| e.path()).collect::<Vec<_>>());
+    assert!(!out.join("report.html").exists());
+}

@@ -34,6 +34,9 @@ use serde::Serialize;
 const ALIGN_REACH_M: f64 = 1.0;
 /// Length of the reaches that get their own translation after the rigid fit (m).
 const ALIGN_REACH_LEN_M: f64 = 50.0;
+/// A later keyframe farther than this from the reference path (m) is off the
+/// reference's gully: it does not count towards the common chainage.
+const COMMON_OFFSET_M: f64 = 50.0;
 
 /// One processed epoch, in memory.
 pub struct EpochData<'a> {
@@ -49,7 +52,7 @@ pub struct EpochData<'a> {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ChangeError {
     #[error(
-        "epochs {from} and {to} share no chainage: {to}'s trajectory maps onto {from}'s at {s0:.1}–{s1:.1} m (of {length:.1} m); are they surveys of the same gully?"
+        "epochs {from} and {to} share no chainage: {to}'s trajectory comes within 50 m of {from}'s along {s0:.1}–{s1:.1} m of its {length:.1} m; are they surveys of the same gully?"
     )]
     NoCommonChainage { from: String, to: String, s0: f64, s1: f64, length: f64 },
 }
@@ -113,6 +116,37 @@ impl From<&Params> for DepositParams {
     }
 }
 
+/// The reference's chainage covered by both walks: the stations of the later
+/// trajectory's keyframes (moved by `moved`) that lie within COMMON_OFFSET_M of the
+/// reference path; an error when they span less than one section spacing.
+fn common_chainage(
+    from: &EpochData,
+    to: &EpochData,
+    loc: &Locator,
+    length: f64,
+    moved: impl Fn([f64; 3]) -> [f64; 3],
+) -> Result<[f64; 2], ChangeError> {
+    let mut range = [f64::INFINITY, f64::NEG_INFINITY];
+    for q in to.path {
+        let q = moved(*q);
+        let (s, n) = loc.locate(q[0], q[1]);
+        if n.abs() <= COMMON_OFFSET_M {
+            range = [range[0].min(s), range[1].max(s)];
+        }
+    }
+    range = if range[0] <= range[1] { [range[0].max(0.0), range[1].min(length)] } else { [0.0, 0.0] };
+    if range[1] - range[0] < from.params.section_spacing_m {
+        return Err(ChangeError::NoCommonChainage {
+            from: from.id.into(),
+            to: to.id.into(),
+            s0: range[0],
+            s1: range[1],
+            length,
+        });
+    }
+    Ok(range)
+}
+
 /// Compares `to` with the reference `from`.
 pub fn compare(from: &EpochData, to: &EpochData, progress: &dyn Fn(&str)) -> Result<Change, ChangeError> {
     let p = from.params;
@@ -120,6 +154,9 @@ pub fn compare(from: &EpochData, to: &EpochData, progress: &dyn Fn(&str)) -> Res
     let path = Chainage::new(from.path);
     let loc = Locator::new(&path);
     let station = |p: [f64; 3]| loc.locate(p[0], p[1]).0;
+    // the corrected trajectories are in world coordinates already: epochs that share
+    // no chainage are refused before any alignment is tried on them
+    common_chainage(from, to, &loc, path.length(), |q| q)?;
     let alignment = if std::ptr::eq(from.xyz, to.xyz) {
         Alignment::identity()
     } else {
@@ -130,19 +167,7 @@ pub fn compare(from: &EpochData, to: &EpochData, progress: &dyn Fn(&str)) -> Res
         alignment.apply_at(q, station(r))
     };
     let to_aligned: Vec<[f64; 3]> = to.xyz.par_iter().map(|q| moved(*q)).collect();
-    let to_path: Vec<[f64; 3]> = to.path.iter().map(|q| moved(*q)).collect();
-    let (a, b) = (to_path[0], *to_path.last().unwrap());
-    let (sa, sb) = (loc.locate(a[0], a[1]).0, loc.locate(b[0], b[1]).0);
-    let range = [sa.min(sb).max(0.0), sa.max(sb).min(path.length())];
-    if range[1] - range[0] < p.section_spacing_m {
-        return Err(ChangeError::NoCommonChainage {
-            from: from.id.into(),
-            to: to.id.into(),
-            s0: range[0],
-            s1: range[1],
-            length: path.length(),
-        });
-    }
+    let range = common_chainage(from, to, &loc, path.length(), moved)?;
 
     progress("cutting matched cross sections");
     let sp = SectionParams::from(p);

@@ -55,6 +55,11 @@ pub enum CorrectError {
     ChannelTooShort { length_m: f64 },
     #[error("the barometer (times {:.1}..{:.1} s) does not overlap the trajectory ({:.1}..{:.1} s): different clocks?", barometer.0, barometer.1, trajectory.0, trajectory.1)]
     BarometerNoOverlap { barometer: (f64, f64), trajectory: (f64, f64) },
+    #[error(
+        "the barometer (times {:.1}..{:.1} s) has no sample within 60 s of the walk's {} keyframe ({t:.1} s): the climb cannot be measured; give the end point's elevation in the catalogue and drop the barometer, or supply the complete pressure log",
+        barometer.0, barometer.1, if *last { "last" } else { "first" }
+    )]
+    BarometerUncovered { last: bool, t: f64, barometer: (f64, f64) },
     #[error("the trajectory has no times, so the barometer cannot be read at its keyframes")]
     NoTrajectoryTimes,
     #[error("no vertical reference: give a barometer or an end point with an elevation")]
@@ -192,6 +197,7 @@ pub fn fit_correction(inp: &Inputs) -> Result<Correction, CorrectError> {
         VerticalError::NoOverlap { barometer, trajectory } => {
             CorrectError::BarometerNoOverlap { barometer, trajectory }
         }
+        VerticalError::Uncovered { last, t, barometer } => CorrectError::BarometerUncovered { last, t, barometer },
         VerticalError::Flat { delta_m } => CorrectError::FlatTrajectory { delta_m },
     })?;
 

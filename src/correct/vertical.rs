@@ -105,8 +105,20 @@ pub struct VerticalInputs<'a> {
 pub enum VerticalError {
     NoReference,
     NoTimes,
-    NoOverlap { barometer: (f64, f64), trajectory: (f64, f64) },
-    Flat { delta_m: f64 },
+    NoOverlap {
+        barometer: (f64, f64),
+        trajectory: (f64, f64),
+    },
+    /// The barometer overlaps the walk but has no sample near its first (`last` false)
+    /// or last keyframe.
+    Uncovered {
+        last: bool,
+        t: f64,
+        barometer: (f64, f64),
+    },
+    Flat {
+        delta_m: f64,
+    },
 }
 
 /// Computes the vertical correction.
@@ -117,10 +129,13 @@ pub fn vertical(v: &VerticalInputs) -> Result<Vertical, VerticalError> {
         Some(b) => {
             let (t0, t1) = v.t_first_last.ok_or(VerticalError::NoTimes)?;
             let span = b.span().unwrap_or((0.0, 0.0));
-            let (a0, a1) = match (altitude_at(b, t0, 2.0), altitude_at(b, t1, 2.0)) {
-                (Some(a), Some(z)) if span.0 <= t1 && span.1 >= t0 => (a, z),
-                _ => return Err(VerticalError::NoOverlap { barometer: span, trajectory: (t0, t1) }),
+            if span.0 > t1 || span.1 < t0 {
+                return Err(VerticalError::NoOverlap { barometer: span, trajectory: (t0, t1) });
+            }
+            let at = |t: f64, last: bool| {
+                altitude_at(b, t, 2.0).ok_or(VerticalError::Uncovered { last, t, barometer: span })
             };
+            let (a0, a1) = (at(t0, false)?, at(t1, true)?);
             Some((a0, a1 - a0))
         }
     };

@@ -495,6 +495,14 @@ pub fn parse_pcd(path: &Path, bytes: &[u8]) -> Result<Pcd> {
                     rec * n - data.len()
                 )));
             }
+            if rec > 0 && data.len() >= rec * (n + 1) {
+                // a whole record or more left over: the header's sizes or count are wrong
+                return Err(bad(format!(
+                    "the binary data holds {} bytes, {} more than POINTS {n} × {rec} bytes: SIZE, COUNT or POINTS disagrees with the data",
+                    data.len(),
+                    data.len() - rec * n
+                )));
+            }
             for p in data[..rec * n].chunks_exact(rec) {
                 let mut at = 0;
                 for c in cols.iter_mut() {

@@ -200,7 +200,8 @@ pub fn compare_epochs(
     let b_ref = b.as_ref().unwrap_or(&a);
     let from = EpochData { id: from_id, xyz: &a.xyz, path: &a.path, params: &from_epoch.params };
     let to = EpochData { id: to_id, xyz: &b_ref.xyz, path: &b_ref.path, params: &to_epoch.params };
-    let c = change::compare(&from, &to, progress)?;
+    let c = change::compare(&from, &to, progress)
+        .map_err(|source| PipelineError::Change { catalogue: cat.path.clone(), source })?;
 
     progress("writing the comparison's products");
     reuse::invalidate(&dir).map_err(io_err)?;

@@ -40,8 +40,8 @@ pub enum PipelineError {
     Correct { epoch: String, file: PathBuf, source: CorrectError },
     #[error("epoch {epoch} is not processed ({} is missing): run `ascdams process CATALOGUE --epoch {epoch}` first", file.display())]
     NotProcessed { epoch: String, file: PathBuf },
-    #[error("{0}")]
-    Change(#[from] crate::change::ChangeError),
+    #[error("{}: {source}", catalogue.display())]
+    Change { catalogue: PathBuf, source: crate::change::ChangeError },
     #[error("epoch {epoch}: {}: the orthophoto's CRS is not the site's ({crs}): reproject it with `gdalwarp -t_srs {crs}`", file.display())]
     DomCrs { epoch: String, file: PathBuf, crs: String },
 }
@@ -149,7 +149,9 @@ pub fn process_epoch(
             CorrectError::TooFewKeyframes { .. }
             | CorrectError::FlatTrajectory { .. }
             | CorrectError::NoTrajectoryTimes => &e.trajectory,
-            CorrectError::BarometerNoOverlap { .. } => e.barometer.as_ref().unwrap_or(&e.trajectory),
+            CorrectError::BarometerNoOverlap { .. } | CorrectError::BarometerUncovered { .. } => {
+                e.barometer.as_ref().unwrap_or(&e.trajectory)
+            }
             CorrectError::NoVerticalReference => &cat.path,
             _ => &e.dom,
         };
