@@ -48,7 +48,13 @@ const PLAUSIBLE_PA: std::ops::RangeInclusive<f64> = 10_000.0..=120_000.0;
 
 /// Reads a barometer CSV.
 pub fn read_barometer(path: &Path) -> Result<Barometer> {
-    let mut rdr = csv_reader(path)?;
+    let bytes = std::fs::read(path).map_err(|e| IoError::os(path, e))?;
+    parse_barometer(path, &bytes)
+}
+
+/// Parses a barometer CSV's bytes (`path` names it in messages).
+pub fn parse_barometer(path: &Path, bytes: &[u8]) -> Result<Barometer> {
+    let mut rdr = csv_reader(bytes);
     let headers = rdr.headers().map_err(|e| csv_err(path, e))?.clone();
     let need = |n: &str| {
         header_index(&headers, n).ok_or_else(|| {

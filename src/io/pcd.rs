@@ -292,9 +292,12 @@ pub fn parse_header(path: &Path, bytes: &[u8]) -> Result<PcdHeader> {
             "COUNT" => {
                 counts = Some(
                     rest.iter()
-                        .map(|s| {
-                            s.parse::<usize>()
-                                .map_err(|_| bad(format!("header line {line_no}: COUNT '{s}' is not a whole number")))
+                        .map(|s| match s.parse::<usize>() {
+                            Ok(0) => {
+                                Err(bad(format!("header line {line_no}: COUNT 0: a field has at least one value")))
+                            }
+                            Ok(c) => Ok(c),
+                            Err(_) => Err(bad(format!("header line {line_no}: COUNT '{s}' is not a whole number"))),
                         })
                         .collect::<Result<Vec<_>>>()?,
                 )
@@ -745,6 +748,19 @@ mod tests {
             *b ^= 0x5a;
         }
         assert!(parse_pcd(p, &c).is_err());
+    }
+
+    #[test]
+    fn found_by_fuzzing_a_count_of_zero_is_refused() {
+        // cargo fuzz (target pcd): COUNT 0 for x made a column of no values, indexed
+        let p = Path::new("count0.pcd");
+        let text = "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 0 1 1\nWIDTH 2\nHEIGHT 1\nPOINTS 2\nDATA binary\n";
+        let mut bytes = text.as_bytes().to_vec();
+        bytes.extend_from_slice(&[0u8; 16]);
+        let e = parse_pcd(p, &bytes).unwrap_err().to_string();
+        assert!(e.contains("count0.pcd") && e.contains("COUNT 0"), "{e}");
+        let crash = std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/pcd/fuzz_count_zero.pcd")).unwrap();
+        assert!(parse_pcd(p, &crash).is_err());
     }
 
     #[test]

@@ -73,25 +73,32 @@ impl Trajectory {
 
 /// Reads a trajectory in any supported form, chosen by extension.
 pub fn read_trajectory(path: &Path) -> Result<Trajectory> {
+    let bytes = std::fs::read(path).map_err(|e| IoError::os(path, e))?;
+    parse_trajectory(path, &bytes)
+}
+
+/// Parses a trajectory file's bytes, its form chosen by `path`'s extension (which
+/// the messages name): LIO-SAM PCD, CSV `time,x,y,z`, or TUM otherwise.
+pub fn parse_trajectory(path: &Path, bytes: &[u8]) -> Result<Trajectory> {
     let traj = match extension(path).as_str() {
-        "pcd" => read_pcd_trajectory(path)?,
-        "csv" => read_csv_trajectory(path)?,
-        _ => read_tum(path)?,
+        "pcd" => pcd_trajectory(path, &pcd::parse_pcd(path, bytes)?)?,
+        "csv" => parse_csv_trajectory(path, bytes)?,
+        _ => parse_tum(path, bytes)?,
     };
     traj.validate(path)?;
     Ok(traj)
 }
 
-fn read_pcd_trajectory(path: &Path) -> Result<Trajectory> {
-    let p = pcd::read_pcd(path)?;
+fn pcd_trajectory(path: &Path, p: &pcd::Pcd) -> Result<Trajectory> {
     let col =
         |n: &str| p.column_f64(n).ok_or_else(|| IoError::format(path, "PCD trajectory", format!("no '{n}' field")));
     let (x, y, z) = (col("x")?, col("y")?, col("z")?);
     Ok(Trajectory { time: p.column_f64("time"), xyz: (0..p.points).map(|i| [x[i], y[i], z[i]]).collect() })
 }
 
-fn read_tum(path: &Path) -> Result<Trajectory> {
-    let text = std::fs::read_to_string(path).map_err(|e| IoError::os(path, e))?;
+fn parse_tum(path: &Path, bytes: &[u8]) -> Result<Trajectory> {
+    let text = std::str::from_utf8(bytes)
+        .map_err(|e| IoError::format(path, "TUM trajectory", format!("not UTF-8 text ({e})")))?;
     let mut t = Trajectory { time: Some(Vec::new()), xyz: Vec::new() };
     for (k, line) in text.lines().enumerate() {
         let line = line.trim();
@@ -124,9 +131,10 @@ pub(crate) fn header_index(headers: &csv::StringRecord, name: &str) -> Option<us
     headers.iter().position(|h| h.trim().eq_ignore_ascii_case(name))
 }
 
-pub(crate) fn csv_reader(path: &Path) -> Result<csv::Reader<std::fs::File>> {
-    let f = std::fs::File::open(path).map_err(|e| IoError::os(path, e))?;
-    Ok(csv::ReaderBuilder::new().trim(csv::Trim::All).comment(Some(b'#')).from_reader(f))
+/// A CSV reader over a file's bytes, as every CSV input is read: fields trimmed, `#`
+/// comments skipped.
+pub(crate) fn csv_reader(bytes: &[u8]) -> csv::Reader<&[u8]> {
+    csv::ReaderBuilder::new().trim(csv::Trim::All).comment(Some(b'#')).from_reader(bytes)
 }
 
 pub(crate) fn csv_err(path: &Path, e: csv::Error) -> IoError {
@@ -147,8 +155,8 @@ pub(crate) fn csv_number(path: &Path, rec: &csv::StringRecord, idx: usize, name:
     }
 }
 
-fn read_csv_trajectory(path: &Path) -> Result<Trajectory> {
-    let mut rdr = csv_reader(path)?;
+fn parse_csv_trajectory(path: &Path, bytes: &[u8]) -> Result<Trajectory> {
+    let mut rdr = csv_reader(bytes);
     let headers = rdr.headers().map_err(|e| csv_err(path, e))?.clone();
     let need = |n: &str| {
         header_index(&headers, n).ok_or_else(|| {
