@@ -298,7 +298,7 @@ fn a_pcd_trajectory_whose_header_disagrees_with_its_data_is_refused() {
             },
             "short of POINTS",
         ),
-        ("SIZE", |b, _| edit_pcd_header(b, "SIZE 4 4 4 4 4 4 4 8", "SIZE 4 4 4 4 4 4 4 4"), "more than POINTS"),
+        ("SIZE", |b, _| edit_pcd_header(b, "SIZE 4 4 4 4 4 4 4 8", "SIZE 8 4 4 4 4 4 4 8"), "short of POINTS"),
         ("a short binary block", |b, _| b[..b.len() - 100].to_vec(), "short of POINTS"),
         (
             "corrupt LZF",
@@ -308,7 +308,7 @@ fn a_pcd_trajectory_whose_header_disagrees_with_its_data_is_refused() {
                 pcd.encoding = PcdEncoding::BinaryCompressed;
                 let mut c = encode_pcd(p, &pcd).unwrap();
                 // the stream's first control byte made a back-reference: nothing to refer to yet
-                let data = c.windows(24).position(|w| w == b"DATA binary_compressed\n".as_slice()).unwrap() + 23;
+                let data = c.windows(23).position(|w| w == b"DATA binary_compressed\n".as_slice()).unwrap() + 23;
                 c[data + 8] = 0xe0;
                 c
             },
@@ -356,7 +356,7 @@ fn barometer_spikes_and_short_gaps_are_ridden_out() {
         // and every 60 s, and 40 s of silence across the last keyframe
         for (t, p) in b.time.iter().zip(b.pressure_pa.iter_mut()) {
             let burst = |c: f64| (t - c).abs() < 0.25;
-            if burst(t0) || burst(t1 - 45.0) || ((t - t0) % 60.0) < 0.5 {
+            if burst(t0) || burst(t1 - 45.0) || (t - t0).rem_euclid(60.0) < 0.5 {
                 *p += 2000.0;
             }
         }

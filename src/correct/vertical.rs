@@ -22,8 +22,8 @@ pub fn isa_altitude_m(p_pa: f64) -> f64 {
 }
 
 /// Barometric altitude at time `t`: the median pressure of the samples within
-/// `half_s` seconds; across a gap, the medians of the samples just before and just
-/// after, interpolated in time (up to 60 s away). `None` when no sample is that near.
+/// `half_s` seconds; across a gap, the medians of the last and first 5 s (at least
+/// 50 samples) before and after it, interpolated in time (up to 60 s away). `None` when no sample is that near.
 pub fn altitude_at(b: &Barometer, t: f64, half_s: f64) -> Option<f64> {
     let median = |v: &[f64]| {
         let mut v = v.to_vec();
@@ -42,11 +42,27 @@ pub fn altitude_at(b: &Barometer, t: f64, half_s: f64) -> Option<f64> {
             return Some(isa_altitude_m(median(&b.pressure_pa[lo..hi])));
         }
     }
+    // each side of a gap: the samples of its last (first) BRIDGE_S seconds, at
+    // least N of them (a burst of spikes at the gap's edge is outvoted)
     const N: usize = 50;
-    let before = mid.saturating_sub(N)..mid;
-    let after = mid..(mid + N).min(b.len());
+    const BRIDGE_S: f64 = 5.0;
+    const MIN_SIDE: usize = 10;
+    let before = if mid == 0 {
+        0..0
+    } else {
+        let edge = b.time[mid - 1];
+        b.time.partition_point(|&x| x < edge - BRIDGE_S).min(mid.saturating_sub(N))..mid
+    };
+    let after = if mid == b.len() {
+        mid..mid
+    } else {
+        let edge = b.time[mid];
+        mid..b.time.partition_point(|&x| x <= edge + BRIDGE_S).max((mid + N).min(b.len()))
+    };
+    // a side of a handful of samples (the series' first or last instants) is not
+    // enough to outvote a spike
     let side = |r: std::ops::Range<usize>| {
-        (!r.is_empty()).then(|| {
+        (r.len() >= MIN_SIDE).then(|| {
             let tm = b.time[r.clone()].iter().sum::<f64>() / r.len() as f64;
             (tm, median(&b.pressure_pa[r]))
         })

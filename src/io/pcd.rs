@@ -133,6 +133,8 @@ pub struct Pcd {
 }
 
 const FMT: &str = "PCD";
+/// The most an LZF stream can expand (a 3-byte back-reference copies 264 bytes).
+const LZF_MAX_RATIO: usize = 88;
 
 impl Pcd {
     /// A PCD of unorganised points from named columns (each `points` long, count 1).
@@ -324,6 +326,9 @@ pub fn parse_header(path: &Path, bytes: &[u8]) -> Result<PcdHeader> {
                     }
                 };
                 let names = names.ok_or_else(|| bad("no FIELDS line".into()))?;
+                if names.is_empty() {
+                    return Err(bad("the FIELDS line names no field".into()));
+                }
                 let sizes = sizes.ok_or_else(|| bad("no SIZE line".into()))?;
                 let types = types.ok_or_else(|| bad("no TYPE line".into()))?;
                 let counts = counts.unwrap_or_else(|| vec![1; names.len()]);
@@ -456,9 +461,34 @@ pub fn parse_pcd(path: &Path, bytes: &[u8]) -> Result<Pcd> {
     let h = parse_header(path, bytes)?;
     let bad = |d: String| IoError::format(path, FMT, d);
     let n = h.points;
-    let mut cols: Vec<Column> = h.fields.iter().map(|(name, ty, count)| Column::new(name, *ty, *count, n)).collect();
-    let rec: usize = cols.iter().map(|c| c.ty.size() * c.count).sum();
     let data = &bytes[h.data_start..];
+    // every value takes a byte at least (a digit, or its binary size): a header that
+    // declares more values than the data has bytes cannot be read, and is refused
+    // before anything is allocated for it
+    let per_point = h.fields.iter().try_fold(0usize, |a, (_, _, count)| a.checked_add(*count));
+    let values = per_point.and_then(|v| v.checked_mul(n));
+    let packed = h.encoding == PcdEncoding::BinaryCompressed;
+    match values {
+        Some(v) if packed || v <= data.len() => {}
+        _ => {
+            return Err(bad(format!(
+                "the header declares {} points of {} values each, more than the {} bytes of data can hold",
+                n,
+                per_point.map_or("too many".to_string(), |v| v.to_string()),
+                data.len()
+            )));
+        }
+    }
+    let rec = h.fields.iter().try_fold(0usize, |a, (_, ty, count)| a.checked_add(ty.size().checked_mul(*count)?));
+    let Some(rec) = rec.filter(|r| r.checked_mul(n).is_some()) else {
+        return Err(bad("the header's SIZE × COUNT × POINTS overflows".into()));
+    };
+    let mut cols: Vec<Column> = if packed {
+        // a compressed block's size is known only once unpacked: grow as read
+        h.fields.iter().map(|(name, ty, count)| Column::new(name, *ty, *count, 0)).collect()
+    } else {
+        h.fields.iter().map(|(name, ty, count)| Column::new(name, *ty, *count, n)).collect()
+    };
     match h.encoding {
         PcdEncoding::Ascii => {
             let text = std::str::from_utf8(data).map_err(|_| bad("the ascii data is not text".into()))?;
@@ -498,14 +528,7 @@ pub fn parse_pcd(path: &Path, bytes: &[u8]) -> Result<Pcd> {
                     rec * n - data.len()
                 )));
             }
-            if rec > 0 && data.len() >= rec * (n + 1) {
-                // a whole record or more left over: the header's sizes or count are wrong
-                return Err(bad(format!(
-                    "the binary data holds {} bytes, {} more than POINTS {n} × {rec} bytes: SIZE, COUNT or POINTS disagrees with the data",
-                    data.len(),
-                    data.len() - rec * n
-                )));
-            }
+            // bytes past POINTS × the record are allowed: PCL's own binary files carry them
             for p in data[..rec * n].chunks_exact(rec) {
                 let mut at = 0;
                 for c in cols.iter_mut() {
@@ -530,6 +553,13 @@ pub fn parse_pcd(path: &Path, bytes: &[u8]) -> Result<Pcd> {
                 return Err(bad(format!(
                     "binary_compressed data is {} bytes, its header says {csize}",
                     data.len() - 8
+                )));
+            }
+            // LZF writes at most 264 bytes for a 3-byte back-reference: a block that
+            // claims more is corrupt, and is not given the memory it claims
+            if usize_ > csize.saturating_mul(LZF_MAX_RATIO).max(64) {
+                return Err(bad(format!(
+                    "corrupt LZF data: {csize} bytes cannot unpack to the {usize_} its header says"
                 )));
             }
             let raw = if n == 0 {
@@ -761,6 +791,35 @@ mod tests {
         assert!(e.contains("count0.pcd") && e.contains("COUNT 0"), "{e}");
         let crash = std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/pcd/fuzz_count_zero.pcd")).unwrap();
         assert!(parse_pcd(p, &crash).is_err());
+    }
+
+    #[test]
+    fn found_by_fuzzing_a_header_of_no_fields_is_refused() {
+        // cargo fuzz (target pcd): empty FIELDS, SIZE and TYPE made a record of 0 bytes
+        let crash = std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/pcd/fuzz_no_fields.pcd")).unwrap();
+        let e = parse_pcd(Path::new("none.pcd"), &crash).unwrap_err().to_string();
+        assert!(e.contains("none.pcd"), "{e}");
+        let text = "VERSION 0.7\nFIELDS\nSIZE\nTYPE\nWIDTH 3\nHEIGHT 1\nPOINTS 3\nDATA binary\nabc";
+        let e = parse_pcd(Path::new("none.pcd"), text.as_bytes()).unwrap_err().to_string();
+        assert!(e.contains("names no field"), "{e}");
+    }
+
+    #[test]
+    fn found_by_fuzzing_a_header_that_declares_more_than_the_data_holds_is_refused() {
+        // cargo fuzz (target pcd): COUNT 37777777777777 aborted on allocating for it
+        let crash = std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/pcd/fuzz_count_huge.pcd")).unwrap();
+        let e = parse_pcd(Path::new("huge.pcd"), &crash).unwrap_err().to_string();
+        assert!(e.contains("huge.pcd") && e.contains("more than the"), "{e}");
+        // POINTS far beyond the data, and an LZF block claiming more than LZF can unpack
+        let p = Path::new("big.pcd");
+        let text = "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 4000000000\nHEIGHT 1\nPOINTS 4000000000\nDATA ascii\n1 2 3\n";
+        assert!(parse_pcd(p, text.as_bytes()).unwrap_err().to_string().contains("more than the"));
+        let mut c = b"VERSION 0.7\nFIELDS x\nSIZE 4\nTYPE F\nWIDTH 100000000\nHEIGHT 1\nPOINTS 100000000\nDATA binary_compressed\n".to_vec();
+        c.extend_from_slice(&10u32.to_le_bytes());
+        c.extend_from_slice(&400_000_000u32.to_le_bytes());
+        c.extend_from_slice(&[0u8; 10]);
+        let e = parse_pcd(p, &c).unwrap_err().to_string();
+        assert!(e.contains("cannot unpack"), "{e}");
     }
 
     #[test]
