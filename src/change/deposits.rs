@@ -3,14 +3,17 @@
 //!
 //! Every DEM cell is placed by chainage `s` and signed offset `n` along the
 //! reference path. In each metre of chainage the **bed** is a line across,
-//! `z = a + c·n`: its level fitted to the lowest cells and refitted after peeling
-//! off those more than 0.25 m above it (so deposits, boulders and wall feet do not
-//! lift it; smoothed by a running median), its cross fall `c` from the geometry
-//! (where the walk crosses the channel obliquely, the bed's own fall), and each **wall** is the line `|n| = toe + b·h` fitted to
-//! the wall 7–14 m above the bed (above the talus that leans on it: per half metre of
-//! height the outermost cell, so a deposit standing in front is not taken for the
-//! wall) over ±3 m of chainage, taken down to the bed. The baseline is the bed between the toes and
-//! the wall line beyond. Bodies grow from seed cells thicker than `min_thickness_m`
+//! `z = a + c·n`: its level the densest level of the lowest cells (a mean shift from
+//! their tenth percentile, so deposits, boulders and wall feet above and stray low
+//! cells below do not move it; smoothed by a running median), its cross fall `c`
+//! from the geometry (where the walk crosses the channel obliquely, the bed's own
+//! fall) refitted on the bed cells near it. Each **wall** is the line
+//! `|n| = toe + b·h` fitted to the wall 7–14 m above the bed over ±3 m of chainage
+//! (per half metre of height the outermost cell, Theil–Sen, then the cells in front
+//! of it, talus reaching into the band, peeled off), taken down to the bed. The
+//! walls are fitted on both epochs' cells together, each epoch keeping its own bed
+//! (`baselines`). The baseline is the bed between the toes and the wall line beyond.
+//! Bodies grow from seed cells thicker than `min_thickness_m`
 //! measured normal to the baseline (on a steep wall a vertical thickness is mostly
 //! the wall line's own error) into the connected cells above the baseline; those
 //! of at least `min_volume_m3` are deposits, with their volume (vertical thickness
@@ -30,6 +33,16 @@ use serde::Serialize;
 const WALL_BAND_M: (f64, f64) = (7.0, 14.0);
 /// A wall line is fitted on the cells of ± this many metres of chainage.
 const WALL_WINDOW_M: usize = 3;
+/// Bodies down to this fraction of the least deposit volume are matched across epochs.
+const MATCH_FLOOR: f64 = 0.5;
+/// Wall cells more than this inside the wall line (m) are peeled off and the line refitted.
+const WALL_PEEL_M: f64 = 0.5;
+/// A wall line flatter than this spread (dn/dh; 1.2 is 40°) or with its toe nearer
+/// the path than this (m) is not a wall.
+const WALL_MAX_SPREAD: f64 = 1.2;
+const WALL_MIN_TOE_M: f64 = 0.5;
+/// Most refits of a wall line.
+const WALL_PASSES: usize = 6;
 /// Cells grown onto a body from its seeds down to this thickness normal to the
 /// baseline (m).
 const GROW_THICKNESS_M: f64 = 0.1;
@@ -38,6 +51,10 @@ const BED_BAND_M: f64 = 2.5;
 /// Half the chord (m of chainage) over which the channel's drift against the path and
 /// the bed's fall are taken for the cross fall.
 const TILT_CHORD_M: usize = 5;
+/// The bed's cross fall is fitted over ± this many metres of chainage, and may
+/// differ from the geometric one by at most MAX_TILT_ERROR (dz/dn).
+const TILT_FIT_M: usize = 2;
+const MAX_TILT_ERROR: f64 = 0.1;
 /// Bed candidates more than this above the bed line are peeled off and the line refitted.
 const BED_PEEL_M: f64 = 0.25;
 /// Running-median half-widths along the channel (m): the bed keeps a 5-m ramp.
@@ -141,6 +158,32 @@ fn line_fit(pts: &[(f64, f64)]) -> Option<(f64, f64, f64)> {
     Some((a, b, rms))
 }
 
+/// Theil–Sen line `y = a + b x` of `(x, y)` pairs: `b` the median slope of the pairs
+/// at least 0.25 apart in x, `a` the median of `y − b x`; `(a, b, 0)`. `None` below 8
+/// pairs.
+fn theil_sen(pts: &[(f64, f64)]) -> Option<(f64, f64, f64)> {
+    if pts.len() < 8 {
+        return None;
+    }
+    let mut slopes = Vec::with_capacity(pts.len() * (pts.len() - 1) / 2);
+    for (k, p) in pts.iter().enumerate() {
+        for q in &pts[k + 1..] {
+            if (q.0 - p.0).abs() >= 0.25 {
+                slopes.push((q.1 - p.1) / (q.0 - p.0));
+            }
+        }
+    }
+    if slopes.is_empty() {
+        return None;
+    }
+    let mid = slopes.len() / 2;
+    let b = *slopes.select_nth_unstable_by(mid, f64::total_cmp).1;
+    let mut a: Vec<f64> = pts.iter().map(|p| p.1 - b * p.0).collect();
+    let mid = a.len() / 2;
+    let a = *a.select_nth_unstable_by(mid, f64::total_cmp).1;
+    Some((a, b, 0.0))
+}
+
 /// The channel's baseline along the path: per metre of chainage the bed and, per
 /// side, the wall toe offset and its spread `dn/dh`.
 #[derive(Debug, Clone)]
@@ -155,6 +198,24 @@ pub struct Baseline {
 }
 
 impl Baseline {
+    /// The same walls over another bed: each toe moves to where its wall line meets
+    /// the new bed (a bed raised by `d` meets a wall of spread `b` a distance
+    /// `b·d / (1 − b·tilt·side)` farther out).
+    pub fn on_bed(&self, bed: Vec<f64>) -> Baseline {
+        let mut toe = self.toe.clone();
+        for (side, sign) in [(0, 1.0), (1, -1.0)] {
+            for i in 0..bed.len() {
+                let b = self.slope[side][i];
+                let rise = bed[i] - self.bed[i];
+                let d = b * rise / (1.0 - b * self.tilt[i] * sign);
+                if b.is_finite() && b > 0.0 && d.is_finite() {
+                    toe[side][i] = (self.toe[side][i] + d).max(0.0);
+                }
+            }
+        }
+        Baseline { bed, tilt: self.tilt.clone(), toe, slope: self.slope.clone() }
+    }
+
     /// The bed's elevation at chainage `s` under the path.
     pub fn bed_at(&self, s: f64) -> f64 {
         self.bed[(s.max(0.0) as usize).min(self.bed.len() - 1)]
@@ -182,7 +243,7 @@ impl Baseline {
 }
 
 /// Cells of a DEM with their place along the path: (index, s, n, z).
-fn placed_cells(dem: &Grid, path: &Locator) -> Vec<(usize, f64, f64, f64)> {
+pub fn placed_cells(dem: &Grid, path: &Locator) -> Vec<(usize, f64, f64, f64)> {
     use rayon::prelude::*;
     (0..dem.data.len())
         .into_par_iter()
@@ -197,30 +258,81 @@ fn placed_cells(dem: &Grid, path: &Locator) -> Vec<(usize, f64, f64, f64)> {
 }
 
 /// The bed per metre of chainage under a given cross fall: the level `a` of
-/// `z = a + tilt·n` through the lowest cells, refitted after peeling the cells more
-/// than BED_PEEL_M above it (deposits, boulders, the walls' feet); smoothed.
+/// `z = a + tilt·n`, the densest level of the low cells. It starts from the tenth
+/// percentile of the cells within BED_BAND_M of the lowest (a few stray low cells
+/// do not reach it) and moves to the mean of the cells within BED_PEEL_M of it until
+/// it stays (a mean shift: deposits, boulders and the walls' feet lie above that
+/// window, stray cells below it); smoothed.
 fn fit_bed(by_bin: &[Vec<(f64, f64)>], tilt: &[f64]) -> Vec<f64> {
     let mut bed = vec![f64::NAN; by_bin.len()];
     for (i, b) in by_bin.iter().enumerate() {
         if b.len() < 10 {
             continue;
         }
-        let level = |c: &(f64, f64)| c.1 - tilt[i] * c.0;
-        let zmin = b.iter().map(level).fold(f64::INFINITY, f64::min);
-        let mut low: Vec<f64> = b.iter().map(level).filter(|z| *z <= zmin + BED_BAND_M).collect();
-        for _ in 0..8 {
-            let a = low.iter().sum::<f64>() / low.len() as f64;
-            bed[i] = a;
-            let before = low.len();
-            low.retain(|z| z - a <= BED_PEEL_M);
-            if low.len() == before || low.is_empty() {
+        let mut z: Vec<f64> = b.iter().map(|c| c.1 - tilt[i] * c.0).collect();
+        z.sort_by(f64::total_cmp);
+        let low = &z[..z.partition_point(|v| *v <= z[0] + BED_BAND_M)];
+        let mut a = low[low.len() / 10];
+        for _ in 0..20 {
+            let near: Vec<f64> = low.iter().copied().filter(|v| (v - a).abs() <= BED_PEEL_M).collect();
+            let next = near.iter().sum::<f64>() / near.len() as f64;
+            let done = (next - a).abs() < 1e-4;
+            a = next;
+            if done {
                 break;
             }
         }
+        bed[i] = a;
     }
     let mut bed = running_median(&bed, BED_SMOOTH_M);
     fill_nearest(&mut bed);
     bed
+}
+
+/// The bed's cross fall per metre of chainage, fitted from `start` (the geometric
+/// one): the line `z = a + c·n` through the bed cells of ± TILT_FIT_M metres, each
+/// measured from its own metre's level in `bed`: from that level, refitted on the
+/// cells within BED_PEEL_M of the line until it stays; a deposit, above that window
+/// from the first fit, does not tilt it. It stays within MAX_TILT_ERROR of the
+/// geometric one, and is that one where bed is seen on one side of the path only;
+/// smoothed.
+fn fit_tilt(by_bin: &[Vec<(f64, f64)>], bed: &[f64], start: &[f64]) -> Vec<f64> {
+    let bins = by_bin.len();
+    let mut tilt: Vec<f64> = (0..bins)
+        .map(|i| {
+            let lo = i.saturating_sub(TILT_FIT_M);
+            let hi = (i + TILT_FIT_M + 1).min(bins);
+            // (n, height above the own metre's level under the geometric tilt)
+            let pts: Vec<(f64, f64)> = (lo..hi)
+                .filter(|&k| bed[k].is_finite())
+                .flat_map(|k| by_bin[k].iter().map(move |&(n, z)| (n, z - bed[k] - start[k] * n)))
+                .filter(|p| p.1 <= BED_BAND_M)
+                .collect();
+            // from the levels' own line, the line through the cells near it, until it stays
+            let (mut a, mut c) = (0.0, 0.0);
+            for _ in 0..10 {
+                let near: Vec<(f64, f64)> =
+                    pts.iter().copied().filter(|p| (p.1 - a - c * p.0).abs() <= BED_PEEL_M).collect();
+                // a fall across needs bed on both sides of the path: where a deposit
+                // covers one side, the strip left is too narrow to tilt a line by
+                let side = |sign: f64| near.iter().filter(|p| p.0 * sign > 1.0).count();
+                if side(1.0).min(side(-1.0)) * 10 < near.len() {
+                    return start[i];
+                }
+                let Some((fa, fc, _)) = line_fit(&near) else { return f64::NAN };
+                let done = (fa - a).abs() < 1e-4 && (fc - c).abs() < 1e-5;
+                (a, c) = (fa, fc);
+                if done {
+                    break;
+                }
+            }
+            let c = c.clamp(-MAX_TILT_ERROR, MAX_TILT_ERROR);
+            start[i] + c
+        })
+        .collect();
+    tilt = running_median(&tilt, BED_SMOOTH_M);
+    fill_nearest(&mut tilt);
+    tilt.iter().map(|t| if t.is_finite() { *t } else { 0.0 }).collect()
 }
 
 /// The wall lines per metre of chainage and side over a given bed: `(toe, slope)`.
@@ -258,30 +370,52 @@ fn fit_walls(by_bin: &[Vec<(f64, f64)>], bed: &[f64], tilt: &[f64]) -> ([Vec<f64
                 .iter()
                 .flat_map(|b| b[side].iter().copied())
                 .collect();
-            // a line |n| = toe + b·h, refitted once without its outliers
-            for pass in 0..2 {
-                let Some((t, b, rms)) = line_fit(&pts) else { break };
+            // a line |n| = toe + b·h, refitted without the cells off it: where talus
+            // covers the wall's foot, the outermost cell of a height slice is the talus,
+            // nearer the path than the wall; those are peeled off (as the bed's upper
+            // cells are) until none lies more than WALL_PEEL_M, or 3 σ, off the line.
+            // The first line is Theil–Sen: a talus slice at the band's foot has the
+            // leverage to rotate a least-squares line past any threshold.
+            let mut first = theil_sen(&pts);
+            for _ in 0..WALL_PASSES {
+                let Some((t, b, _)) = first.take().or_else(|| line_fit(&pts)) else { break };
                 (toe[side][i], slope[side][i]) = (t, b);
-                if pass == 0 {
-                    pts.retain(|p| (p.1 - t - b * p.0).abs() <= (3.0 * rms).max(0.05));
+                // the spread of the residuals by their median (the talus in front may
+                // be a good part of them): σ = 1.4826·MAD
+                let mut r: Vec<f64> = pts.iter().map(|p| (p.1 - t - b * p.0).abs()).collect();
+                r.sort_by(f64::total_cmp);
+                let sigma = 1.4826 * r[r.len() / 2];
+                let before = pts.len();
+                pts.retain(|p| {
+                    let r = p.1 - t - b * p.0;
+                    r >= -(3.0 * sigma).max(WALL_PEEL_M) && r <= (3.0 * sigma).max(WALL_PEEL_M)
+                });
+                if pts.len() == before {
+                    break;
                 }
             }
         }
     }
     for side in 0..2 {
+        // a line that cannot be a gully wall (out past the path, leaning over the
+        // channel or flatter than WALL_MAX_SPREAD: a hillslope or a fan caught in the
+        // band) is dropped for its neighbours'; a running median takes out the rest
+        for i in 0..bins {
+            let (t, b) = (toe[side][i], slope[side][i]);
+            if !(t >= WALL_MIN_TOE_M && (0.0..=WALL_MAX_SPREAD).contains(&b)) {
+                (toe[side][i], slope[side][i]) = (f64::NAN, f64::NAN);
+            }
+        }
+        toe[side] = running_median(&toe[side], WALL_WINDOW_M);
+        slope[side] = running_median(&slope[side], WALL_WINDOW_M);
         fill_nearest(&mut toe[side]);
         fill_nearest(&mut slope[side]);
     }
     (toe, slope)
 }
 
-/// Fits the baseline of one epoch's DEM along `length_m` of the path.
-///
-/// The bed's cross fall is geometric, not fitted to the bed (a deposit covering one
-/// side would tilt a fitted line): where the channel runs at an angle φ to the path
-/// (its centre between the wall toes drifting by `tan φ` a metre), a section across
-/// the path cuts the bed's fall `g` obliquely, `z = bed + g·tan φ·n`.
-pub fn baseline(cells: &[(usize, f64, f64, f64)], length_m: f64) -> Baseline {
+/// Cells per metre of chainage along `length_m`: `(n, z)`.
+fn bin_cells(cells: &[(usize, f64, f64, f64)], length_m: f64) -> Vec<Vec<(f64, f64)>> {
     let bins = length_m.ceil() as usize + 1;
     let mut by_bin: Vec<Vec<(f64, f64)>> = vec![Vec::new(); bins];
     for &(_, s, n, z) in cells {
@@ -289,9 +423,35 @@ pub fn baseline(cells: &[(usize, f64, f64, f64)], length_m: f64) -> Baseline {
             by_bin[(s as usize).min(bins - 1)].push((n, z));
         }
     }
+    by_bin
+}
+
+/// Fits the baselines of two epochs' DEMs along `length_m` of the reference path:
+/// each epoch its own bed (a bed that rose as a whole is not a body), both the same
+/// walls, fitted on the cells of both (the walls stand; where talus hides a wall's
+/// foot in one epoch, the other may show it, and the outermost cell of a height
+/// slice is taken over both). Give the same cells twice for one epoch alone.
+///
+/// The bed's cross fall starts geometric: where the channel runs at an angle φ to
+/// the path (its centre between the wall toes drifting by `tan φ` a metre), a section
+/// across the path cuts the bed's fall `g` obliquely, `z = bed + g·tan φ·n`; it is
+/// then refitted on the bed cells near that line (`fit_tilt`), which a deposit
+/// covering one side cannot tilt.
+pub fn baselines(
+    from: &[(usize, f64, f64, f64)],
+    to: &[(usize, f64, f64, f64)],
+    length_m: f64,
+) -> (Baseline, Baseline) {
+    let (bin_from, bin_to) = (bin_cells(from, length_m), bin_cells(to, length_m));
+    let both: Vec<Vec<(f64, f64)>> = if std::ptr::eq(from, to) {
+        bin_from.clone()
+    } else {
+        bin_from.iter().zip(&bin_to).map(|(a, b)| a.iter().chain(b).copied().collect()).collect()
+    };
+    let bins = bin_from.len();
     let mut tilt = vec![0.0; bins];
-    let mut bed = fit_bed(&by_bin, &tilt);
-    let (toe, _) = fit_walls(&by_bin, &bed, &tilt);
+    let bed = fit_bed(&bin_from, &tilt);
+    let (toe, _) = fit_walls(&both, &bed, &tilt);
     let h = TILT_CHORD_M;
     for (i, t) in tilt.iter_mut().enumerate() {
         let (lo, hi) = (i.saturating_sub(h), (i + h).min(bins - 1));
@@ -302,23 +462,51 @@ pub fn baseline(cells: &[(usize, f64, f64, f64)], length_m: f64) -> Baseline {
             *t = if (drift * fall).is_finite() { drift * fall } else { 0.0 };
         }
     }
-    bed = fit_bed(&by_bin, &tilt);
-    let (toe, slope) = fit_walls(&by_bin, &bed, &tilt);
-    Baseline { bed, tilt, toe, slope }
+    let bed = fit_bed(&bin_from, &tilt);
+    let tilt = fit_tilt(&bin_from, &bed, &tilt);
+    let bed = fit_bed(&bin_from, &tilt);
+    let (toe, slope) = fit_walls(&both, &bed, &tilt);
+    let from_base = Baseline { bed, tilt, toe, slope };
+    let to_bed = if std::ptr::eq(from, to) { from_base.bed.clone() } else { fit_bed(&bin_to, &from_base.tilt) };
+    let to_base = from_base.on_bed(to_bed);
+    (from_base, to_base)
 }
 
-/// Deposit bodies of one epoch's DEM (cells placed along the reference `path`).
-/// Also returns the thickness above the baseline, cell for cell (nodata where none),
-/// and the baseline.
-pub fn bodies(dem: &Grid, path: &Locator, length_m: f64, p: &DepositParams) -> (Vec<Body>, Grid, Baseline) {
-    let cells = placed_cells(dem, path);
-    let base = baseline(&cells, length_m);
+/// Deposit bodies of both epochs' DEMs (one aligned grid, cells placed along the
+/// reference `path`) over their baselines (`baselines`). Per epoch: the bodies, the
+/// thickness above the baseline cell for cell (nodata where none), and the baseline.
+pub fn bodies_of_pair(
+    from: &Grid,
+    to: &Grid,
+    path: &Locator,
+    length_m: f64,
+    p: &DepositParams,
+) -> [(Vec<Body>, Grid, Baseline); 2] {
+    let from_cells = placed_cells(from, path);
+    let same = std::ptr::eq(from, to);
+    let to_cells = if same { Vec::new() } else { placed_cells(to, path) };
+    let (bf, bt) = baselines(&from_cells, if same { &from_cells } else { &to_cells }, length_m);
+    let (a, ga) = bodies(from, &from_cells, &bf, path, length_m, p);
+    let (b, gb) = if same { (a.clone(), ga.clone()) } else { bodies(to, &to_cells, &bt, path, length_m, p) };
+    [(a, ga, bf), (b, gb, bt)]
+}
+
+/// Deposit bodies of one epoch's DEM (its `cells` placed along `path`) over `base`,
+/// and the thickness above the baseline, cell for cell (nodata where none).
+fn bodies(
+    dem: &Grid,
+    cells: &[(usize, f64, f64, f64)],
+    base: &Baseline,
+    path: &Locator,
+    length_m: f64,
+    p: &DepositParams,
+) -> (Vec<Body>, Grid) {
     // vertical thickness above the baseline, and seeds: cells thicker than the threshold
     // normal to the baseline (a vertical thickness on a steep wall is mostly the wall's
     // own position error)
     let mut thick = vec![0f64; dem.data.len()];
     let mut seed = vec![false; dem.data.len()];
-    for &(i, s, n, z) in &cells {
+    for &(i, s, n, z) in cells {
         if s < 0.0 || s > length_m {
             continue;
         }
@@ -381,14 +569,17 @@ pub fn bodies(dem: &Grid, path: &Locator, length_m: f64, p: &DepositParams) -> (
             cells: members,
         });
     }
-    out.retain(|b| b.volume_m3 >= p.min_volume_m3);
+    // bodies down to half the least volume are kept for matching: a body just over
+    // it in one epoch and just under in the other is the same body, not one that
+    // came or went (`match_bodies` reports those reaching the least in either)
+    out.retain(|b| b.volume_m3 >= MATCH_FLOOR * p.min_volume_m3);
     let mut grid = Grid { data: vec![dem.nodata; dem.data.len()], ..dem.clone() };
     for b in &out {
         for &k in &b.cells {
             grid.data[k] = thick[k] as f32;
         }
     }
-    (out, grid, base)
+    (out, grid)
 }
 
 /// Matches bodies across epochs (both found on DEMs of one aligned grid, `from_grid`
@@ -462,6 +653,95 @@ pub fn match_bodies(from: &[Body], to: &[Body], from_grid: &Grid, to_grid: &Grid
             area_to_m2: b.area_m2,
         });
     }
+    out.retain(|d| d.volume_from_m3.max(d.volume_to_m3) >= p.min_volume_m3);
     out.sort_by(|a, b| a.station_m.total_cmp(&b.station_m));
     out
+}
+
+/// The bodies of one epoch (`from` or not) that are part of a reported deposit.
+pub fn reported(bodies: Vec<Body>, deposits: &[Deposit], from: bool) -> Vec<Body> {
+    bodies
+        .into_iter()
+        .filter(|b| deposits.iter().any(|d| if from { d.centroid_from } else { d.centroid_to } == Some(b.centroid)))
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::chainage::{Chainage, Locator};
+
+    /// A straight gully along x climbing 10 %: bed 12 m wide, walls of spread 0.4
+    /// (68°) 20 m high, on a 0.5 m grid; `talus` leans a shelf `top` m high on the
+    /// left wall between x = 40 and 60 (its face falling at 5:7 into the bed).
+    fn gully(talus: Option<f64>, stray_low: bool) -> (Grid, f64) {
+        let cell = 0.5;
+        let (w, h) = (200, 64);
+        let mut g = Grid::new(w, h, 0.0, 16.0, cell, -9999.0);
+        let mut volume = 0.0;
+        for r in 0..h {
+            for c in 0..w {
+                let (x, y) = g.centre(c, r);
+                let bed = 0.1 * x;
+                let ground = bed + ((y.abs() - 6.0) / 0.4).clamp(0.0, 20.0);
+                let mut z = ground;
+                if let Some(top) = talus
+                    && (40.0..60.0).contains(&x)
+                {
+                    let face = top - (6.0 + top * 0.4 - 2.0 - y).max(0.0) * 5.0 / 7.0;
+                    let t = (bed + top.min(face)) - ground;
+                    if t > 0.0 {
+                        z += t;
+                        volume += t * cell * cell;
+                    }
+                }
+                if stray_low && r % 9 == 0 && c % 13 == 0 && y.abs() < 5.0 {
+                    z -= 0.8;
+                }
+                g.data[r * w + c] = z as f32;
+            }
+        }
+        (g, volume)
+    }
+
+    fn found(from: &Grid, to: &Grid) -> [(Vec<Body>, Grid, Baseline); 2] {
+        let path: Vec<[f64; 3]> = (0..=100).map(|i| [i as f64, 0.0, 0.1 * i as f64]).collect();
+        let ch = Chainage::new(&path);
+        let loc = Locator::new(&ch);
+        let p = DepositParams { min_thickness_m: 0.3, min_volume_m3: 20.0, match_m: 15.0 };
+        bodies_of_pair(from, to, &loc, ch.length(), &p)
+    }
+
+    #[test]
+    fn talus_over_the_wall_band_is_measured_from_the_wall_behind_it() {
+        // an 8-m shelf reaches into the band the walls are fitted in; stray low cells
+        // lie in the bed of both epochs
+        let (a, volume) = gully(Some(8.0), true);
+        let (b, _) = gully(None, true);
+        let [(in_a, _, base_a), (in_b, _, base_b)] = found(&a, &b);
+        assert_eq!(in_a.len(), 1, "{in_a:?}");
+        let v = in_a[0].volume_m3;
+        eprintln!("talus {v:.1} m³ (true {volume:.1})");
+        // the shelf cell against the wall stays in the wall fit (0.4 m in front of it),
+        // so the toe is read up to 0.55 m in and the talus 7 % low
+        assert!((v - volume).abs() < 0.1 * volume, "talus {v:.1} m³ vs {volume:.1}");
+        assert!(in_b.is_empty(), "a bare gully has no deposit: {in_b:?}");
+        for base in [&base_a, &base_b] {
+            let worst = (5..95).map(|i| (base.toe[0][i] - 6.0).abs()).fold(0.0, f64::max);
+            eprintln!("worst left toe error {worst:.2} m");
+            for i in 5..95 {
+                // the bed is the bed, not the stray low cells; the walls are the walls
+                assert!((base.bed[i] - 0.1 * (i as f64 + 0.5)).abs() < 0.06, "bed at {i}: {}", base.bed[i]);
+                for side in 0..2 {
+                    assert!((base.toe[side][i] - 6.0).abs() < 0.7, "toe {side} at {i}: {}", base.toe[side][i]);
+                    assert!((base.slope[side][i] - 0.4).abs() < 0.08, "spread {side} at {i}: {}", base.slope[side][i]);
+                }
+            }
+        }
+        // the same epoch alone: the wall band has the talus in front of the wall, peeled
+        let [(alone, _, _), _] = found(&a, &a);
+        let v = alone[0].volume_m3;
+        eprintln!("talus alone {v:.1} m³ (true {volume:.1})");
+        assert!((v - volume).abs() < 0.15 * volume, "alone: talus {v:.1} m³ vs {volume:.1}");
+    }
 }

@@ -201,11 +201,15 @@ pub fn compare(from: &EpochData, to: &EpochData, progress: &dyn Fn(&str)) -> Res
 
     let dpar = DepositParams::from(p);
     let in_range = |b: &Body| b.station_m >= range[0] && b.station_m <= range[1];
-    let (mut bodies_from, thickness_from, base) = deposits::bodies(&from_dem.z, &loc, path.length(), &dpar);
-    let (mut bodies_to, thickness_to, _) = deposits::bodies(&to_dem.z, &loc, path.length(), &dpar);
+    let same = std::ptr::eq(from.xyz, to.xyz);
+    let to_grid = if same { &from_dem.z } else { &to_dem.z };
+    let [(mut bodies_from, thickness_from, base), (mut bodies_to, thickness_to, _)] =
+        deposits::bodies_of_pair(&from_dem.z, to_grid, &loc, path.length(), &dpar);
     bodies_from.retain(in_range);
     bodies_to.retain(in_range);
     let deposits = deposits::match_bodies(&bodies_from, &bodies_to, &from_dem.z, &to_dem.z, &dpar);
+    let bodies_from = deposits::reported(bodies_from, &deposits, true);
+    let bodies_to = deposits::reported(bodies_to, &deposits, false);
 
     let max_h = p.dod_max_height_m;
     let in_channel = |s: f64, z: f64| z - base.bed_at(s) <= max_h;
