@@ -159,9 +159,9 @@ fn line_fit(pts: &[(f64, f64)]) -> Option<(f64, f64, f64)> {
 }
 
 /// Theil–Sen line `y = a + b x` of `(x, y)` pairs: `b` the median slope of the pairs
-/// at least 0.25 apart in x, `a` the median of `y − b x`; `(a, b, 0)`. `None` below 8
+/// at least 0.25 apart in x, `a` the median of `y − b x`: `(a, b)`. `None` below 8
 /// pairs.
-fn theil_sen(pts: &[(f64, f64)]) -> Option<(f64, f64, f64)> {
+fn theil_sen(pts: &[(f64, f64)]) -> Option<(f64, f64)> {
     if pts.len() < 8 {
         return None;
     }
@@ -181,7 +181,7 @@ fn theil_sen(pts: &[(f64, f64)]) -> Option<(f64, f64, f64)> {
     let mut a: Vec<f64> = pts.iter().map(|p| p.1 - b * p.0).collect();
     let mid = a.len() / 2;
     let a = *a.select_nth_unstable_by(mid, f64::total_cmp).1;
-    Some((a, b, 0.0))
+    Some((a, b))
 }
 
 /// The channel's baseline along the path: per metre of chainage the bed and, per
@@ -378,7 +378,7 @@ fn fit_walls(by_bin: &[Vec<(f64, f64)>], bed: &[f64], tilt: &[f64]) -> ([Vec<f64
             // leverage to rotate a least-squares line past any threshold.
             let mut first = theil_sen(&pts);
             for _ in 0..WALL_PASSES {
-                let Some((t, b, _)) = first.take().or_else(|| line_fit(&pts)) else { break };
+                let Some((t, b)) = first.take().or_else(|| line_fit(&pts).map(|(t, b, _)| (t, b))) else { break };
                 (toe[side][i], slope[side][i]) = (t, b);
                 // the spread of the residuals by their median (the talus in front may
                 // be a good part of them): σ = 1.4826·MAD

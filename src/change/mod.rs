@@ -157,7 +157,9 @@ pub fn compare(from: &EpochData, to: &EpochData, progress: &dyn Fn(&str)) -> Res
     // the corrected trajectories are in world coordinates already: epochs that share
     // no chainage are refused before any alignment is tried on them
     common_chainage(from, to, &loc, path.length(), |q| q)?;
-    let alignment = if std::ptr::eq(from.xyz, to.xyz) {
+    // an epoch compared with itself: nothing to align, one DEM, one baseline
+    let same = std::ptr::eq(from.xyz, to.xyz);
+    let alignment = if same {
         Alignment::identity()
     } else {
         align::align(from.xyz, to.xyz, ALIGN_REACH_M, &station, ALIGN_REACH_LEN_M)
@@ -197,11 +199,10 @@ pub fn compare(from: &EpochData, to: &EpochData, progress: &dyn Fn(&str)) -> Res
     progress("DEMs of both epochs, deposit bodies, and the DEMs' difference");
     let dp = DemParams { cell_m: p.dem_cell_m, fill_m: p.dem_fill_m };
     let from_dem = dem::build(&PointCloud::from_xyz(from.xyz.to_vec()), &dp);
-    let to_dem = dem::build(&PointCloud::from_xyz(to_aligned.clone()), &dp);
+    let to_dem = if same { from_dem.clone() } else { dem::build(&PointCloud::from_xyz(to_aligned.clone()), &dp) };
 
     let dpar = DepositParams::from(p);
     let in_range = |b: &Body| b.station_m >= range[0] && b.station_m <= range[1];
-    let same = std::ptr::eq(from.xyz, to.xyz);
     let to_grid = if same { &from_dem.z } else { &to_dem.z };
     let [(mut bodies_from, thickness_from, base), (mut bodies_to, thickness_to, _)] =
         deposits::bodies_of_pair(&from_dem.z, to_grid, &loc, path.length(), &dpar);
