@@ -7,9 +7,8 @@
 //! drops them; by default geometry is kept).
 
 use crate::cloud::PointCloud;
-use kiddo::{ImmutableKdTree, SquaredEuclidean};
+use crate::knn;
 use rayon::prelude::*;
-use std::num::NonZero;
 
 /// Colouring parameters.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -42,36 +41,46 @@ pub fn recolour(cloud: &PointCloud, p: &ColourParams) -> (PointCloud, ColourStat
         stats.still_uncoloured = cloud.len();
         return (cloud.clone(), stats);
     }
+    let origin = cloud.xyz[coloured[0]];
     let pts: Vec<[f64; 3]> = coloured.iter().map(|&i| cloud.xyz[i]).collect();
-    let tree: ImmutableKdTree<f64, 3> = ImmutableKdTree::new_from_slice(&pts).expect("points");
-    let k = NonZero::new(p.k.max(1)).unwrap();
-    let max2 = p.max_distance_m * p.max_distance_m;
-    crate::progress::begin(cloud.len());
-    let new: Vec<[u16; 3]> = (0..cloud.len())
-        .into_par_iter()
-        .map(|i| {
-            crate::progress::tick(i);
-            if rgb[i] != [0, 0, 0] {
-                return rgb[i];
-            }
+    let tree = knn::tree(&knn::relative(&pts, &origin));
+    // the uncoloured points, queried in Morton order
+    let todo: Vec<usize> = (0..cloud.len()).filter(|&i| rgb[i] == [0, 0, 0]).collect();
+    let todo_xyz: Vec<[f64; 3]> = todo.iter().map(|&i| cloud.xyz[i]).collect();
+    let order: Vec<usize> = knn::morton_order(&todo_xyz).into_iter().map(|j| todo[j]).collect();
+    let queries: Vec<[f64; 3]> = order.iter().map(|&i| cloud.xyz[i]).collect();
+    let queries = knn::relative(&queries, &origin);
+    crate::progress::begin(queries.len());
+    let found: Vec<[u16; 3]> = queries
+        .par_chunks(knn::BLOCK)
+        .enumerate()
+        .flat_map_iter(|(b, qs)| {
             // bounded by the farthest neighbour allowed: far from any coloured point an
             // unbounded search would visit much of the tree for nothing
-            let nn = tree.query(&cloud.xyz[i]).nearest_n::<SquaredEuclidean<f64>>(k).within(max2).execute();
-            let near: Vec<_> = nn.iter().filter(|r| r.distance <= max2).collect();
-            if near.is_empty() {
-                return [0, 0, 0];
-            }
-            let mut s = [0u64; 3];
-            for r in &near {
-                let c = rgb[coloured[r.item as usize]];
-                for a in 0..3 {
-                    s[a] += c[a] as u64;
+            let mut chain = knn::Chain::new(&tree, p.k, p.max_distance_m as f32);
+            let tree_rgb = |item: u32| rgb[coloured[item as usize]];
+            qs.iter().enumerate().map(move |(j, q)| {
+                crate::progress::tick(b * knn::BLOCK + j);
+                let near = chain.nearest(q);
+                if near.is_empty() {
+                    return [0, 0, 0];
                 }
-            }
-            // never (0, 0, 0): that would read as uncoloured
-            s.map(|v| ((v / near.len() as u64) as u16).max(1))
+                let mut s = [0u64; 3];
+                for r in &near {
+                    let c = tree_rgb(r.item);
+                    for a in 0..3 {
+                        s[a] += c[a] as u64;
+                    }
+                }
+                // never (0, 0, 0): that would read as uncoloured
+                s.map(|v| ((v / near.len() as u64) as u16).max(1))
+            })
         })
         .collect();
+    let mut new = rgb.clone();
+    for (&i, c) in order.iter().zip(found) {
+        new[i] = c;
+    }
     crate::progress::end();
     stats.recoloured = new.iter().zip(rgb).filter(|(n, o)| **o == [0, 0, 0] && **n != [0, 0, 0]).count();
     stats.still_uncoloured = new.iter().filter(|c| **c == [0, 0, 0]).count();

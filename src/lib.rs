@@ -18,6 +18,7 @@ pub mod dem;
 pub mod export;
 pub mod geom;
 pub mod io;
+pub mod knn;
 pub mod params;
 pub mod pipeline;
 pub mod plot;

@@ -159,6 +159,8 @@ pub fn process_epoch(
     })?;
     let corrected_traj = corr.correct_trajectory(&traj);
     let corrected_map = corr.correct_map(&map).map_err(stage_err(&e.map))?;
+    // the uncorrected map is not needed again: its memory goes to WEVG
+    drop(map);
     let mut stage_seconds = vec![("DBADC", started.elapsed().as_secs_f64())];
     let mut lap = Instant::now();
     let mut tick = |name: &'static str| {

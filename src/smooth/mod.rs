@@ -6,15 +6,13 @@
 //! voxel (Eq. 13). One output point per input point, in the same order, with
 //! every attribute carried (Eq. 14).
 //!
-//! One k-NN query per point serves both the density and the voxel. Points are
-//! visited in Morton (Z-order) so neighbouring queries touch neighbouring memory;
-//! each point's result depends only on the input, so the output is the same
+//! One k-NN query per point serves both the density and the voxel; [`knn`] makes
+//! them in Morton order, each bounded by the one before, and the output is the same
 //! whatever the thread count. Works in 3-D (maps) and 2-D (cross sections).
 
 use crate::cloud::PointCloud;
-use kiddo::{ImmutableKdTree, SquaredEuclidean};
+use crate::knn;
 use rayon::prelude::*;
-use std::num::NonZero;
 
 /// WEVG parameters.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -31,36 +29,6 @@ impl From<&crate::params::Params> for WevgParams {
     }
 }
 
-/// Morton order of 3-D points (21 bits an axis over their bounding box).
-pub fn morton_order<const D: usize>(pts: &[[f64; D]]) -> Vec<usize> {
-    if pts.is_empty() {
-        return Vec::new();
-    }
-    let mut lo = pts[0];
-    let mut hi = pts[0];
-    for p in pts {
-        for k in 0..D {
-            lo[k] = lo[k].min(p[k]);
-            hi[k] = hi[k].max(p[k]);
-        }
-    }
-    let bits = 63 / D as u32;
-    let scale: Vec<f64> = (0..D).map(|k| ((1u64 << bits) - 1) as f64 / (hi[k] - lo[k]).max(1e-9)).collect();
-    let code = |p: &[f64; D]| -> u64 {
-        let mut c = 0u64;
-        let q: Vec<u64> = (0..D).map(|k| ((p[k] - lo[k]) * scale[k]) as u64).collect();
-        for b in (0..bits).rev() {
-            for v in &q {
-                c = (c << 1) | ((v >> b) & 1);
-            }
-        }
-        c
-    };
-    let mut keyed: Vec<(u64, usize)> = pts.par_iter().enumerate().map(|(i, p)| (code(p), i)).collect();
-    keyed.par_sort_unstable();
-    keyed.into_iter().map(|(_, i)| i).collect()
-}
-
 /// Smoothing runs of this many points or more count their work for a progress bar.
 const COUNTED_POINTS: usize = 100_000;
 
@@ -72,14 +40,10 @@ pub fn wevg_points<const D: usize>(pts: &[[f64; D]], p: &WevgParams) -> Vec<[f64
     if n <= want {
         return pts.to_vec();
     }
-    let order = morton_order(pts);
+    let order = knn::morton_order(pts);
     let sorted: Vec<[f64; D]> = order.iter().map(|&i| pts[i]).collect();
-    // the search runs in f32 relative to the first point (a kilometre-wide survey keeps
-    // 0.1 mm there), which halves the tree; the centroids are computed in f64
-    let o = sorted[0];
-    let rel: Vec<[f32; D]> = sorted.iter().map(|q| std::array::from_fn(|a| (q[a] - o[a]) as f32)).collect();
-    let tree: ImmutableKdTree<f32, D> = ImmutableKdTree::new_from_slice(&rel).expect("points");
-    let k = NonZero::new(want).unwrap();
+    let rel = knn::relative(&sorted, &sorted[0]);
+    let tree = knn::tree(&rel);
     // pass 1: neighbours (in sorted indices, one flat block) and density
     let mut neigh = vec![0u32; n * voxel];
     let mut rho = vec![0f64; n];
@@ -88,18 +52,21 @@ pub fn wevg_points<const D: usize>(pts: &[[f64; D]], p: &WevgParams) -> Vec<[f64
     if counted {
         crate::progress::begin(2 * n);
     }
-    neigh.par_chunks_mut(voxel).zip(rho.par_iter_mut()).zip(rel.par_iter()).enumerate().for_each(
-        |(i, ((nb, r), q))| {
-            crate::progress::tick(i);
-            let nn = tree.query(q).nearest_n::<SquaredEuclidean<f32>>(k).execute();
+    let blocks = neigh.par_chunks_mut(voxel * knn::BLOCK).zip(rho.par_chunks_mut(knn::BLOCK));
+    blocks.zip(rel.par_chunks(knn::BLOCK)).enumerate().for_each(|(b, ((nbs, rs), qs))| {
+        let mut chain = knn::Chain::new(&tree, want, f32::INFINITY);
+        for (j, ((nb, r), q)) in nbs.chunks_mut(voxel).zip(rs.iter_mut()).zip(qs).enumerate() {
+            crate::progress::tick(b * knn::BLOCK + j);
+            let nn = chain.nearest(q);
             let rbar = nn.iter().skip(1).take(p.density_k).map(|r| (r.distance as f64).sqrt()).sum::<f64>()
                 / p.density_k as f64;
             *r = 3.0 / (4.0 * std::f64::consts::PI * rbar.max(1e-6).powi(3));
             for (slot, hit) in nb.iter_mut().zip(&nn) {
                 *slot = hit.item;
             }
-        },
-    );
+        }
+    });
+    drop((tree, rel));
     // pass 2: density-weighted centroid of each elastic voxel, relative to the point
     let smoothed: Vec<[f64; D]> = (0..n)
         .into_par_iter()
@@ -126,6 +93,7 @@ pub fn wevg_points<const D: usize>(pts: &[[f64; D]], p: &WevgParams) -> Vec<[f64
     if counted {
         crate::progress::end();
     }
+    drop((neigh, rho));
     let mut out = vec![[0.0; D]; n];
     for (s, &i) in order.iter().enumerate() {
         out[i] = smoothed[s];
@@ -135,9 +103,9 @@ pub fn wevg_points<const D: usize>(pts: &[[f64; D]], p: &WevgParams) -> Vec<[f64
 
 /// WEVG of a point cloud: same points, same attributes, smoothed coordinates.
 pub fn wevg(cloud: &PointCloud, p: &WevgParams) -> PointCloud {
-    let mut out = cloud.clone();
-    out.xyz = wevg_points(&cloud.xyz, p);
-    out
+    // smoothed first, so that the copy of the attributes is not made at WEVG's peak
+    let xyz = wevg_points(&cloud.xyz, p);
+    PointCloud { xyz, ..cloud.clone() }
 }
 
 #[cfg(test)]
