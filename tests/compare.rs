@@ -271,7 +271,6 @@ fn compare_against_truth() {
         let u = f(&k.replace("_m3", "_uncertainty_m3"));
         assert!((f(k) - truth).abs() <= u, "{k}: {} ± {u} vs {truth}", f(k));
     }
-    assert!((f("net_m3") - t.net_m3).abs() < (0.1 * t.net_m3.abs()).max(30.0), "net {} vs {}", f("net_m3"), t.net_m3);
 
     // deposits: the figures (volumes within 15 %, the collapse's change within
     // 10 % of its volume and its migration within 1 m)
@@ -330,8 +329,8 @@ fn compare_against_truth() {
     }
 }
 
-/// The common chainage within 5 m of the truth, and the DoD's erosion and deposition
-/// within 15 % of it.
+/// The common chainage within 5 m of the truth, the DoD's erosion and deposition
+/// within 15 % of it, and its net within 10 % (or 30 m³).
 fn budget_against_truth(case: &str, s: &Value, t: &ascdams::synth::ComparisonTruth) {
     let f = |k: &str| s[k].as_f64().unwrap_or_else(|| panic!("summary.json has no number {k}"));
     let range = [s["station_range_m"][0].as_f64().unwrap(), s["station_range_m"][1].as_f64().unwrap()];
@@ -353,6 +352,8 @@ fn budget_against_truth(case: &str, s: &Value, t: &ascdams::synth::ComparisonTru
     for (k, truth) in [("erosion_m3", t.erosion_m3), ("deposition_m3", t.deposition_m3)] {
         assert!((f(k) - truth).abs() < 0.15 * truth, "{case} {k}: {} vs {truth}", f(k));
     }
+    let net = f("net_m3");
+    assert!((net - t.net_m3).abs() < (0.1 * t.net_m3.abs()).max(30.0), "{case} net {net} vs {}", t.net_m3);
 }
 
 /// Every true deposit over 100 m³ is found near its centroid in the epochs it exists
@@ -457,10 +458,10 @@ fn another_seed_against_truth() {
     let t = &g.truth.comparisons["2023-02__2023-11"];
     let f = |k: &str| s[k].as_f64().unwrap();
     budget_against_truth("seed 3", &s, t);
-    // the net misses the 10 % here (the deposition is read 6 % low), but its
-    // stated uncertainty holds it
+    // and the truth inside the net's stated uncertainty
     assert!((f("net_m3") - t.net_m3).abs() <= f("net_uncertainty_m3"), "net {} vs {}", f("net_m3"), t.net_m3);
-    // today's accuracy on this gully: volumes within 25 % (the partly eroded talus is
-    // read 13–19 % low, the new deposit 18 % high); the collapse as on the default pair
+    // today's accuracy on this gully: volumes within 25 % (the partly eroded talus,
+    // which stands 10 m up the wall in both epochs, is read 12–18 % low, the new
+    // deposit 12 % high); the collapse as on the default pair
     deposits_against_truth(&s, t, 0.25);
 }

@@ -11,6 +11,9 @@
 //! Then each 50-m reach gets its own translation, fitted on the pairs within the
 //! rigid fit's stable band: the correction errors of two walks vary along them, by
 //! less than that band; a larger difference is change and is left to be measured.
+//! Within the band the pairs are weighted by Tukey's biweight (1 − (r/band)²)²: an
+//! aggraded bed's edge, half inside the band, pulled a least-squares reach shift
+//! 0.05 m towards the aggradation and hid 11 % of its volume (seed 3).
 
 use crate::geom::median;
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
@@ -256,8 +259,10 @@ pub fn align(
                 let (mut a, mut b) = (nalgebra::Matrix3::zeros(), Vector3::zeros());
                 let mut n = 0;
                 for (_, r, nv) in pairs.iter().filter(|p| p.0 == k && p.1.abs() <= stable_band) {
-                    a += nv * nv.transpose();
-                    b -= nv * *r;
+                    // Tukey's biweight: the pairs near the band's edge count for little
+                    let w = (1.0 - (r / stable_band).powi(2)).powi(2);
+                    a += w * nv * nv.transpose();
+                    b -= w * nv * *r;
                     n += 1;
                 }
                 used[k] = n;
