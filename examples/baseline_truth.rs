@@ -4,6 +4,8 @@
 //! wall lines per metre against the gully's (the true toe converted to the path's
 //! offset as if path and gully ran parallel). `DUMP_S=S [SIDE=-1]` also lists that
 //! metre's cells (offset, DEM height, true bare height, baseline height).
+//! `TO=CMP_DIR` fits the walls on both epochs as `compare` does (the later one from
+//! the comparison's `map_to_aligned.laz`); `BEDS=1` then lists both epochs' beds.
 use ascdams::chainage::{Chainage, Locator};
 use ascdams::change::deposits::{baselines, placed_cells};
 use ascdams::cloud::PointCloud;
@@ -23,7 +25,34 @@ fn main() {
     let ch = Chainage::new(&path);
     let loc = Locator::new(&ch);
     let cells = placed_cells(&dem.z, &loc);
-    let base = baselines(&cells, &cells, ch.length()).0;
+    // with TO=DIR (a comparison's folder), the walls are fitted on both epochs, the
+    // later one from its aligned map, as `compare` fits them
+    let base = match std::env::var("TO") {
+        Ok(cmp) => {
+            let to = read_las(&std::path::Path::new(&cmp).join("map_to_aligned.laz")).unwrap().cloud;
+            let to_dem = build(&PointCloud::from_xyz(to.xyz), &DemParams { cell_m: 0.5, fill_m: 1.0 });
+            let to_cells = placed_cells(&to_dem.z, &loc);
+            let (base, to_base) = baselines(&cells, &to_cells, ch.length());
+            if std::env::var("BEDS").is_ok() {
+                for i in (s0 as usize)..=(s1 as usize) {
+                    println!("bed {i}: from {:.2} to {:.2} (tilt {:.3})", base.bed[i], to_base.bed[i], base.tilt[i]);
+                }
+            }
+            if let Ok(d) = std::env::var("DUMP_S") {
+                let d: f64 = d.parse().unwrap();
+                let bed = base.bed[d as usize];
+                let mut v: Vec<(f64, f64)> = to_cells
+                    .iter()
+                    .filter(|c| c.1 >= d && c.1 < d + 1.0 && c.2 < 0.0 && c.3 - bed > 5.0)
+                    .map(|c| (c.2, c.3 - bed))
+                    .collect();
+                v.sort_by(|a, b| a.0.total_cmp(&b.0));
+                println!("later epoch, n<0, over 5 m: {v:.2?}");
+            }
+            base
+        }
+        Err(_) => baselines(&cells, &cells, ch.length()).0,
+    };
     let mut bins: std::collections::BTreeMap<(usize, i64), (f64, f64, usize)> = Default::default();
     for &(k, s, n, _z) in &cells {
         if s < s0 || s > s1 {

@@ -43,6 +43,8 @@ const WALL_MAX_SPREAD: f64 = 1.2;
 const WALL_MIN_TOE_M: f64 = 0.5;
 /// Most refits of a wall line.
 const WALL_PASSES: usize = 6;
+/// Fewest cells in the upper half of the wall band for a line of its own.
+const WALL_UPPER_CELLS: usize = 8;
 /// Cells grown onto a body from its seeds down to this thickness normal to the
 /// baseline (m).
 const GROW_THICKNESS_M: f64 = 0.1;
@@ -336,6 +338,62 @@ fn fit_tilt(by_bin: &[Vec<(f64, f64)>], bed: &[f64], start: &[f64]) -> Vec<f64> 
 }
 
 /// The wall lines per metre of chainage and side over a given bed: `(toe, slope)`.
+/// A line `|n| = toe + b·h` through the cells of a wall band, refitted without the
+/// cells off it: where talus covers the wall's foot, the outermost cell of a height
+/// slice is the talus, nearer the path than the wall; those are peeled off (as the
+/// bed's upper cells are) until none lies more than WALL_PEEL_M, or 3 σ, off the line.
+/// The first line is Theil–Sen: a talus slice at the band's foot has the leverage to
+/// rotate a least-squares line past any threshold.
+fn peeled_line(mut pts: Vec<(f64, f64)>) -> Option<(f64, f64)> {
+    let mut first = theil_sen(&pts);
+    let mut line = None;
+    for _ in 0..WALL_PASSES {
+        let Some((t, b)) = first.take().or_else(|| line_fit(&pts).map(|(t, b, _)| (t, b))) else { break };
+        line = Some((t, b));
+        let tol = (3.0 * robust_sigma(&pts, t, b)).max(WALL_PEEL_M);
+        let before = pts.len();
+        pts.retain(|p| (p.1 - t - b * p.0).abs() <= tol);
+        if pts.len() == before {
+            break;
+        }
+    }
+    line
+}
+
+/// 1.4826 × the median absolute residual of cells about a wall line (the talus in
+/// front may be a good part of them, so not their RMS).
+fn robust_sigma(pts: &[(f64, f64)], t: f64, b: f64) -> f64 {
+    let mut r: Vec<f64> = pts.iter().map(|p| (p.1 - t - b * p.0).abs()).collect();
+    r.sort_by(f64::total_cmp);
+    1.4826 * r[r.len() / 2]
+}
+
+/// The wall line of a band's cells (`(h, |n|)`). A deposit may stand higher than the
+/// band's foot in both epochs (a talus cone 10 m up the wall at its downstream end):
+/// then the lower band is a deposit's face, nearer the path than the wall, over
+/// several slices, and it tilts even the robust line. So the upper half of the band
+/// is fitted alone too; where a quarter or more of the lower half's cells stand in
+/// front of that line (by more than WALL_PEEL_M or 3 σ), they are a deposit's face and
+/// the wall is fitted without them.
+fn wall_line(pts: Vec<(f64, f64)>) -> Option<(f64, f64)> {
+    let mid = 0.5 * (WALL_BAND_M.0 + WALL_BAND_M.1);
+    let (upper, lower): (Vec<_>, Vec<_>) = pts.iter().partition(|p| p.0 >= mid);
+    let spans = |v: &[(f64, f64)]| {
+        let (lo, hi) = v.iter().fold((f64::MAX, f64::MIN), |a, p| (a.0.min(p.0), a.1.max(p.0)));
+        hi - lo
+    };
+    if upper.len() >= WALL_UPPER_CELLS && spans(&upper) >= 0.5 * (WALL_BAND_M.1 - mid) && !lower.is_empty() {
+        if let Some((t, b)) = peeled_line(upper.clone()) {
+            let tol = (3.0 * robust_sigma(&upper, t, b)).max(WALL_PEEL_M);
+            let in_front = |p: &(f64, f64)| p.1 - t - b * p.0 < -tol;
+            if 4 * lower.iter().filter(|p| in_front(p)).count() >= lower.len() {
+                return peeled_line(pts.into_iter().filter(|p| !in_front(p)).collect());
+            }
+        }
+    }
+    peeled_line(pts)
+}
+
 fn fit_walls(by_bin: &[Vec<(f64, f64)>], bed: &[f64], tilt: &[f64]) -> ([Vec<f64>; 2], [Vec<f64>; 2]) {
     let bins = by_bin.len();
     let mut toe = [vec![f64::NAN; bins], vec![f64::NAN; bins]];
@@ -366,33 +424,12 @@ fn fit_walls(by_bin: &[Vec<(f64, f64)>], bed: &[f64], tilt: &[f64]) -> ([Vec<f64
         .collect();
     for i in 0..bins {
         for side in 0..2 {
-            let mut pts: Vec<(f64, f64)> = band[i.saturating_sub(WALL_WINDOW_M)..(i + WALL_WINDOW_M + 1).min(bins)]
+            let pts: Vec<(f64, f64)> = band[i.saturating_sub(WALL_WINDOW_M)..(i + WALL_WINDOW_M + 1).min(bins)]
                 .iter()
                 .flat_map(|b| b[side].iter().copied())
                 .collect();
-            // a line |n| = toe + b·h, refitted without the cells off it: where talus
-            // covers the wall's foot, the outermost cell of a height slice is the talus,
-            // nearer the path than the wall; those are peeled off (as the bed's upper
-            // cells are) until none lies more than WALL_PEEL_M, or 3 σ, off the line.
-            // The first line is Theil–Sen: a talus slice at the band's foot has the
-            // leverage to rotate a least-squares line past any threshold.
-            let mut first = theil_sen(&pts);
-            for _ in 0..WALL_PASSES {
-                let Some((t, b)) = first.take().or_else(|| line_fit(&pts).map(|(t, b, _)| (t, b))) else { break };
+            if let Some((t, b)) = wall_line(pts) {
                 (toe[side][i], slope[side][i]) = (t, b);
-                // the spread of the residuals by their median (the talus in front may
-                // be a good part of them): σ = 1.4826·MAD
-                let mut r: Vec<f64> = pts.iter().map(|p| (p.1 - t - b * p.0).abs()).collect();
-                r.sort_by(f64::total_cmp);
-                let sigma = 1.4826 * r[r.len() / 2];
-                let before = pts.len();
-                pts.retain(|p| {
-                    let r = p.1 - t - b * p.0;
-                    r >= -(3.0 * sigma).max(WALL_PEEL_M) && r <= (3.0 * sigma).max(WALL_PEEL_M)
-                });
-                if pts.len() == before {
-                    break;
-                }
             }
         }
     }
