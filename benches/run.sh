@@ -1,14 +1,16 @@
 #!/usr/bin/env bash
 # The benchmarks in one command, side by side with the peer tools on the same data:
 #
-#   benches/run.sh                 # 1 M and 5 M points
-#   SIZES="1000000 5000000 20000000" benches/run.sh
+#   benches/run.sh                 # 1 M, 5 M and 20 M points (about 25 min here)
+#   SIZES="1000000 5000000" benches/run.sh
 #
 # For each size: a synthetic pair (`ascdams synth --points N`; the later epoch has
 # 60 % as many points), then, each with its time and peak memory (/usr/bin/time):
 #   - LAZ read: ascdams (examples/read_map) against laspy + lazrs;
 #   - WEVG: ascdams (examples/wevg_bench) against a scipy cKDTree reference of the
-#     same algorithm (benches/wevg_scipy.py, 2 workers) on the corrected map;
+#     same algorithm (benches/wevg_scipy.py, 2 workers) on the corrected map; the
+#     reference needs about 1.3 kB a point (6.6 GB at 5 M), so it is left out above
+#     SCIPY_MAX points (10 M; 20 M would need 26 GB of this machine's 24);
 #   - `process` of the first epoch and `compare` of the pair, as wholes, with their
 #     stages;
 #   - M3C2: ascdams's stage inside `compare` against py4dgeo on the same core points,
@@ -16,7 +18,8 @@
 # Prints a table at the end. Work files go to ${WORK:-/tmp/ascdams-bench}.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-SIZES=${SIZES:-"1000000 5000000"}
+SIZES=${SIZES:-"1000000 5000000 20000000"}
+SCIPY_MAX=${SCIPY_MAX:-10000000}
 WORK=${WORK:-/tmp/ascdams-bench}
 mkdir -p "$WORK"
 
@@ -62,8 +65,12 @@ for n in $SIZES; do
   corrected="$o/epochs/2023-02/map_corrected.laz"
   timed "$EX/wevg_bench" "$corrected"
   row "$n" "WEVG k=8 2N=16, ascdams" "$SECS" "$PEAK_MB" "$(grep -o '[0-9.]* M points/s' "$WORK/last.log")"
-  timed python3 benches/wevg_scipy.py "$corrected"
-  row "$n" "WEVG, scipy cKDTree reference (2 workers)" "$SECS" "$PEAK_MB" "$(grep -o '[0-9.]* M points/s' "$WORK/last.log")"
+  if [ "$n" -le "$SCIPY_MAX" ]; then
+    timed python3 benches/wevg_scipy.py "$corrected"
+    row "$n" "WEVG, scipy cKDTree reference (2 workers)" "$SECS" "$PEAK_MB" "$(grep -o '[0-9.]* M points/s' "$WORK/last.log")"
+  else
+    row "$n" "WEVG, scipy cKDTree reference (2 workers)" "—" "—" "not run: over SCIPY_MAX=$SCIPY_MAX (about 1.3 kB a point)"
+  fi
 
   echo "== $n points: compare" >&2
   timed "$BIN" compare "$s/catalogue.toml" --from 2023-02 --to 2023-11 --out "$o" --force
