@@ -337,7 +337,6 @@ fn fit_tilt(by_bin: &[Vec<(f64, f64)>], bed: &[f64], start: &[f64]) -> Vec<f64> 
     tilt.iter().map(|t| if t.is_finite() { *t } else { 0.0 }).collect()
 }
 
-/// The wall lines per metre of chainage and side over a given bed: `(toe, slope)`.
 /// A line `|n| = toe + b·h` through the cells of a wall band, refitted without the
 /// cells off it: where talus covers the wall's foot, the outermost cell of a height
 /// slice is the talus, nearer the path than the wall; those are peeled off (as the
@@ -394,6 +393,7 @@ fn wall_line(pts: Vec<(f64, f64)>) -> Option<(f64, f64)> {
     peeled_line(pts)
 }
 
+/// The wall lines per metre of chainage and side over a given bed: `(toe, slope)`.
 fn fit_walls(by_bin: &[Vec<(f64, f64)>], bed: &[f64], tilt: &[f64]) -> ([Vec<f64>; 2], [Vec<f64>; 2]) {
     let bins = by_bin.len();
     let mut toe = [vec![f64::NAN; bins], vec![f64::NAN; bins]];

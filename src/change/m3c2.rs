@@ -92,21 +92,54 @@ impl Cloud {
             })
             .collect()
     }
+
+    /// Mean, σ and count of the points' positions along `n` inside the cylinder of
+    /// `radius` and half length `half` about the core point `c`.
+    ///
+    /// The cylinder is searched as a row of balls along its axis, each taking the
+    /// points of its own slab `[t − w/2, t + w/2)` of the axis, `w` the cylinder's
+    /// diameter; a ball of radius `w/√2` holds its slab's part of the cylinder.
+    /// One ball round the whole cylinder (radius 3.04 m for 0.5 × 3 m) visits about
+    /// 25 times the points inside it.
+    fn cylinder(&self, c: [f64; 3], n: [f64; 3], radius: f64, half: f64) -> (f64, f64, u32) {
+        let w = 2.0 * radius;
+        if !(w > 0.0 && half >= 0.0) {
+            return moments(0.0, 0.0, 0);
+        }
+        let slabs = (half / w).ceil() as i64;
+        let (mut s, mut s2, mut k) = (0.0, 0.0, 0u32);
+        for j in -slabs..=slabs {
+            let t = j as f64 * w;
+            let centre = [c[0] + t * n[0], c[1] + t * n[1], c[2] + t * n[2]];
+            let cq = self.local(c);
+            let lq = self.local(centre);
+            let hits = self
+                .tree
+                .query(&lq)
+                .within::<SquaredEuclidean<f32>>((0.5 * w * w * (1.0 + 1e-4)) as f32)
+                .unsorted()
+                .execute();
+            for hit in hits {
+                let q = self.rel[hit.item as usize];
+                let p = [q[0] as f64 - cq[0] as f64, q[1] as f64 - cq[1] as f64, q[2] as f64 - cq[2] as f64];
+                let a = p[0] * n[0] + p[1] * n[1] + p[2] * n[2];
+                if a < t - 0.5 * w || a >= t + 0.5 * w {
+                    continue;
+                }
+                let r2 = p[0] * p[0] + p[1] * p[1] + p[2] * p[2] - a * a;
+                if a.abs() <= half && r2 <= radius * radius {
+                    s += a;
+                    s2 += a * a;
+                    k += 1;
+                }
+            }
+        }
+        moments(s, s2, k)
+    }
 }
 
-/// Mean, σ and count of the points' positions along `n` inside the cylinder
-/// (points relative to the core point).
-fn cylinder(pts: &[[f64; 3]], n: [f64; 3], radius: f64, half: f64) -> (f64, f64, u32) {
-    let (mut s, mut s2, mut k) = (0.0, 0.0, 0u32);
-    for p in pts {
-        let a = p[0] * n[0] + p[1] * n[1] + p[2] * n[2];
-        let r2 = p[0] * p[0] + p[1] * p[1] + p[2] * p[2] - a * a;
-        if a.abs() <= half && r2 <= radius * radius {
-            s += a;
-            s2 += a * a;
-            k += 1;
-        }
-    }
+/// Mean and σ from a sum, a sum of squares and a count.
+fn moments(s: f64, s2: f64, k: u32) -> (f64, f64, u32) {
     if k == 0 {
         return (f64::NAN, f64::NAN, 0);
     }
@@ -125,7 +158,6 @@ pub fn m3c2(
 ) -> Vec<CoreChange> {
     let origin = cores.first().copied().unwrap_or([0.0; 3]);
     let (a, b) = (Cloud::new(from, origin), Cloud::new(to, origin));
-    let reach = p.cylinder_radius_m.hypot(p.max_distance_m);
     crate::progress::begin(cores.len());
     let out = cores
         .par_iter()
@@ -139,8 +171,8 @@ pub fn m3c2(
             if n[0] * towards[0] + n[1] * towards[1] + n[2] * towards[2] < 0.0 {
                 n = n.map(|v| -v);
             }
-            let (m1, s1, n1) = cylinder(&a.ball(c, reach), n, p.cylinder_radius_m, p.max_distance_m);
-            let (m2, s2, n2) = cylinder(&b.ball(c, reach), n, p.cylinder_radius_m, p.max_distance_m);
+            let (m1, s1, n1) = a.cylinder(c, n, p.cylinder_radius_m, p.max_distance_m);
+            let (m2, s2, n2) = b.cylinder(c, n, p.cylinder_radius_m, p.max_distance_m);
             let lod = if n1 > 0 && n2 > 0 {
                 1.96 * ((s1 * s1 / n1 as f64 + s2 * s2 / n2 as f64).sqrt() + p.registration_m)
             } else {
