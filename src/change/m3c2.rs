@@ -107,11 +107,11 @@ impl Cloud {
             return moments(0.0, 0.0, 0);
         }
         let slabs = (half / w).ceil() as i64;
+        let cq = self.local(c);
         let (mut s, mut s2, mut k) = (0.0, 0.0, 0u32);
         for j in -slabs..=slabs {
             let t = j as f64 * w;
             let centre = [c[0] + t * n[0], c[1] + t * n[1], c[2] + t * n[2]];
-            let cq = self.local(c);
             let lq = self.local(centre);
             let hits = self
                 .tree
