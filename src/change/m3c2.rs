@@ -12,7 +12,8 @@
 //! error of the alignment.
 
 use crate::change::align::pca_normal;
-use kiddo::{ImmutableKdTree, SquaredEuclidean};
+use crate::knn;
+use kiddo::SquaredEuclidean;
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -63,13 +64,13 @@ pub fn core_points(pts: &[[f64; 3]], spacing: f64) -> Vec<[f64; 3]> {
 struct Cloud {
     origin: [f64; 3],
     rel: Vec<[f32; 3]>,
-    tree: ImmutableKdTree<f32, 3>,
+    tree: knn::Tree<3>,
 }
 
 impl Cloud {
     fn new(pts: &[[f64; 3]], origin: [f64; 3]) -> Cloud {
-        let rel: Vec<[f32; 3]> = pts.iter().map(|p| std::array::from_fn(|a| (p[a] - origin[a]) as f32)).collect();
-        let tree = ImmutableKdTree::new_from_slice(&rel).expect("points");
+        let rel = knn::relative(pts, &origin);
+        let tree = knn::tree(&rel);
         Cloud { origin, rel, tree }
     }
 
