@@ -16,6 +16,8 @@
 #   - M3C2: ascdams's stage inside `compare` against py4dgeo on the same core points,
 #     normals and aligned epochs (benches/m3c2_py4dgeo.py).
 # Prints a table at the end. Work files go to ${WORK:-/tmp/ascdams-bench}.
+# Each stage on its own, with criterion's statistics: `cargo bench --bench stages`
+# (benches/stages.rs).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 SIZES=${SIZES:-"1000000 5000000 20000000"}
@@ -74,8 +76,14 @@ for n in $SIZES; do
 
   echo "== $n points: compare" >&2
   timed "$BIN" compare "$s/catalogue.toml" --from 2023-02 --to 2023-11 --out "$o" --force
-  m3c2=$(grep -o 'M3C2) on core points: [0-9.]* s' "$WORK/last.log" | grep -o '[0-9.]* s$')
-  row "$n" "compare" "$SECS" "$PEAK_MB" "M3C2 stage $m3c2"
+  # compare's own stage lines ("  aligning … on stable ground: 4.7 s"), shortened
+  cstages=$(sed -n -e 's/^  reading epochs[^:]*: \([0-9.]*\) s$/reading \1 s/p' \
+    -e 's/^  aligning[^:]*: \([0-9.]*\) s$/alignment \1 s/p' \
+    -e 's/^  cutting matched[^:]*: \([0-9.]*\) s$/sections \1 s/p' \
+    -e 's/^  DEMs of both[^:]*: \([0-9.]*\) s$/DEMs + deposits + DoD \1 s/p' \
+    -e 's/^  3-D change[^:]*: \([0-9.]*\) s$/M3C2 \1 s/p' \
+    -e "s/^  writing the comparison's products: \([0-9.]*\) s$/writing \1 s/p" "$WORK/last.log" | paste -sd ',' | sed 's/,/, /g')
+  row "$n" "compare" "$SECS" "$PEAK_MB" "stages: $cstages"
   timed python3 benches/m3c2_py4dgeo.py "$corrected" "$o/comparisons/2023-02__2023-11"
   p4=$(python3 -c "import json,sys; t=open(sys.argv[1]).read(); d=json.loads(t[t.index('{'):t.rindex('}')+1]); print(f\"{d['py4dgeo_seconds']} s on {d['core_points']} core points; median abs. difference {d['median_abs_difference_m']*1000:.1f} mm\")" "$WORK/last.log")
   row "$n" "M3C2, py4dgeo (same cores, normals, epochs)" "$SECS" "$PEAK_MB" "$p4"

@@ -31,9 +31,9 @@ use sections::SectionChange;
 use serde::Serialize;
 
 /// Pairs farther apart than this are not the same surface in the alignment (m).
-const ALIGN_REACH_M: f64 = 1.0;
+pub const ALIGN_REACH_M: f64 = 1.0;
 /// Length of the reaches that get their own translation after the rigid fit (m).
-const ALIGN_REACH_LEN_M: f64 = 50.0;
+pub const ALIGN_REACH_LEN_M: f64 = 50.0;
 /// A later keyframe farther than this from the reference path (m) is off the
 /// reference's gully: it does not count towards the common chainage.
 const COMMON_OFFSET_M: f64 = 50.0;
@@ -147,6 +147,33 @@ fn common_chainage(
     Ok(range)
 }
 
+/// M3C2 between the reference and the aligned later map on core points of the
+/// reference over the chainage `range`, their normals turned towards the path.
+pub fn wall_cores(
+    from: &[[f64; 3]],
+    to_aligned: &[[f64; 3]],
+    path: &Chainage,
+    loc: &Locator,
+    range: [f64; 2],
+    p: &Params,
+    registration_m: f64,
+) -> Vec<CoreChange> {
+    let mp = M3c2Params {
+        core_spacing_m: p.m3c2_core_spacing_m,
+        normal_radius_m: p.m3c2_normal_radius_m,
+        cylinder_radius_m: p.m3c2_cylinder_radius_m,
+        max_distance_m: p.m3c2_max_distance_m,
+        registration_m: registration_m.max(0.0),
+    };
+    let mut cores = m3c2::core_points(from, mp.core_spacing_m);
+    cores.retain(|c| {
+        let s = loc.locate(c[0], c[1]).0;
+        s >= range[0] && s <= range[1]
+    });
+    let facing = |c: [f64; 3]| path.at(loc.locate(c[0], c[1]).0);
+    m3c2::m3c2(from, to_aligned, &cores, &facing, &mp)
+}
+
 /// Compares `to` with the reference `from`.
 pub fn compare(from: &EpochData, to: &EpochData, progress: &dyn Fn(&str)) -> Result<Change, ChangeError> {
     let p = from.params;
@@ -217,20 +244,7 @@ pub fn compare(from: &EpochData, to: &EpochData, progress: &dyn Fn(&str)) -> Res
     let dod = dod::difference(&from_dem, &to_dem, &loc, range, alignment.rms_residual_after_m, &in_channel);
 
     progress("3-D change (M3C2) on core points");
-    let mp = M3c2Params {
-        core_spacing_m: p.m3c2_core_spacing_m,
-        normal_radius_m: p.m3c2_normal_radius_m,
-        cylinder_radius_m: p.m3c2_cylinder_radius_m,
-        max_distance_m: p.m3c2_max_distance_m,
-        registration_m: alignment.rms_residual_after_m.max(0.0),
-    };
-    let mut cores = m3c2::core_points(from.xyz, mp.core_spacing_m);
-    cores.retain(|c| {
-        let s = loc.locate(c[0], c[1]).0;
-        s >= range[0] && s <= range[1]
-    });
-    let facing = |c: [f64; 3]| path.at(loc.locate(c[0], c[1]).0);
-    let core_changes = m3c2::m3c2(from.xyz, &to_aligned, &cores, &facing, &mp);
+    let core_changes = wall_cores(from.xyz, &to_aligned, &path, &loc, range, p, alignment.rms_residual_after_m);
     let core_stations_m: Vec<f64> = core_changes.iter().map(|c| loc.locate(c.xyz[0], c.xyz[1]).0).collect();
     let wall = wall_change(&core_changes, &core_stations_m);
 
@@ -253,7 +267,7 @@ pub fn compare(from: &EpochData, to: &EpochData, progress: &dyn Fn(&str)) -> Res
         deposits,
         cores: core_changes,
         core_stations_m,
-        core_spacing_m: mp.core_spacing_m,
+        core_spacing_m: p.m3c2_core_spacing_m,
         wall,
         to_aligned,
     })

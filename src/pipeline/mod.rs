@@ -17,15 +17,18 @@ pub mod tables;
 
 use crate::catalogue::{Catalogue, Epoch};
 use crate::chainage::Chainage;
+use crate::cloud::PointCloud;
 use crate::colour::{self, ColourParams, ColourStats};
 use crate::correct::{self, CorrectError, Correction, channel::Gray};
 use crate::dem::{self, DemParams};
+use crate::io::barometer::{Barometer, read_barometer};
 use crate::io::las::{LasWriteOptions, write_las};
 use crate::io::raster::{Grid, write_ascii_grid, write_geotiff};
 use crate::io::raster::{read_dom, same_crs};
 use crate::io::table::{write_csv, write_parquet};
-use crate::io::trajectory::{read_trajectory, write_trajectory_csv};
-use crate::io::{self, IoError, atomic, barometer::read_barometer};
+use crate::io::trajectory::{Trajectory, read_trajectory, write_trajectory_csv};
+use crate::io::{self, IoError, atomic};
+use crate::params::Params;
 use crate::sections::{self, Section, SectionParams};
 use crate::smooth::{self, WevgParams};
 use std::path::{Path, PathBuf};
@@ -100,6 +103,68 @@ pub fn epoch_key(cat: &Catalogue, e: &Epoch) -> Result<reuse::Key, IoError> {
     reuse::Key::new(&inputs, params)
 }
 
+/// An epoch's inputs, read and checked: what its stages start from.
+pub struct EpochInputs {
+    pub trajectory: Trajectory,
+    pub barometer: Option<Barometer>,
+    /// The orthophoto as the grey image DBADC fits the channel on.
+    pub dom: Gray,
+    pub map: PointCloud,
+}
+
+/// Reads an epoch's trajectory, barometer, orthophoto and map, refusing an
+/// orthophoto in another CRS than the site's and an empty map.
+pub fn read_inputs(cat: &Catalogue, e: &Epoch) -> Result<EpochInputs, PipelineError> {
+    let io_err = |source| PipelineError::Io { epoch: e.id.clone(), source };
+    let trajectory = read_trajectory(&e.trajectory).map_err(io_err)?;
+    let barometer = e.barometer.as_deref().map(read_barometer).transpose().map_err(io_err)?;
+    let dom = read_dom(&e.dom).map_err(io_err)?;
+    if !same_crs(dom.info.crs_wkt.as_deref().unwrap_or(""), &cat.site.crs_wkt) {
+        return Err(PipelineError::DomCrs { epoch: e.id.clone(), file: e.dom.clone(), crs: cat.site.crs.clone() });
+    }
+    let dom = Gray::from_bands(dom.info.width, dom.info.height, dom.info.geotransform, &dom.bands);
+    let map = io::read_map(&e.map).map_err(io_err)?;
+    if map.is_empty() {
+        return Err(io_err(IoError::Content { path: e.map.clone(), detail: "the map has no points".into() }));
+    }
+    Ok(EpochInputs { trajectory, barometer, dom, map })
+}
+
+impl EpochInputs {
+    /// Fits the DBADC correction; an error names the input file at fault.
+    pub fn correct(&self, cat: &Catalogue, e: &Epoch) -> Result<Correction, PipelineError> {
+        let inputs = correct::Inputs {
+            dom: &self.dom,
+            trajectory: &self.trajectory,
+            barometer: self.barometer.as_ref(),
+            start: e.start,
+            end: e.end,
+            params: &e.params,
+        };
+        correct::fit_correction(&inputs).map_err(|err| {
+            let file = match &err {
+                CorrectError::TooFewKeyframes { .. }
+                | CorrectError::FlatTrajectory { .. }
+                | CorrectError::NoTrajectoryTimes => &e.trajectory,
+                CorrectError::BarometerNoOverlap { .. } | CorrectError::BarometerUncovered { .. } => {
+                    e.barometer.as_ref().unwrap_or(&e.trajectory)
+                }
+                CorrectError::NoVerticalReference => &cat.path,
+                _ => &e.dom,
+            };
+            PipelineError::Correct { epoch: e.id.clone(), file: file.clone(), source: err }
+        })
+    }
+}
+
+/// The stations an epoch is cut at along its corrected trajectory, and the named
+/// stations that lie beyond it.
+pub fn section_stations(corr: &Correction, params: &Params) -> (Vec<sections::Station>, Vec<f64>) {
+    let sp = SectionParams::from(params);
+    let half_chord = (sp.units_a as f64 * params.unit_spacing_m * corr.sim.f_h).max(0.5);
+    sections::stations(&Chainage::new(&corr.smooth_corrected), &sp, half_chord)
+}
+
 /// Processes one epoch and writes its products under `out/epochs/<id>/`, unless
 /// they are there already from the same inputs and parameters (and not `force`):
 /// then `None`.
@@ -118,48 +183,19 @@ pub fn process_epoch(
     if !force && reuse::fresh(&dir, &key) {
         return Ok(None);
     }
-    let stage_err = |file: &Path| {
-        let (epoch, file) = (e.id.clone(), file.to_path_buf());
-        move |source| PipelineError::Correct { epoch, file, source }
-    };
     progress(&format!("epoch {}: reading inputs", e.id));
-    let traj = read_trajectory(&e.trajectory).map_err(io_err)?;
-    let baro = e.barometer.as_deref().map(read_barometer).transpose().map_err(io_err)?;
-    let dom = read_dom(&e.dom).map_err(io_err)?;
-    if !same_crs(dom.info.crs_wkt.as_deref().unwrap_or(""), &cat.site.crs_wkt) {
-        return Err(PipelineError::DomCrs { epoch: e.id.clone(), file: e.dom.clone(), crs: cat.site.crs.clone() });
-    }
-    let gray = Gray::from_bands(dom.info.width, dom.info.height, dom.info.geotransform, &dom.bands);
-    let map = io::read_map(&e.map).map_err(io_err)?;
-    if map.is_empty() {
-        return Err(io_err(IoError::Content { path: e.map.clone(), detail: "the map has no points".into() }));
-    }
-
-    progress(&format!("epoch {}: DBADC correction ({} keyframes, {} points)", e.id, traj.len(), map.len()));
-    let inputs = correct::Inputs {
-        dom: &gray,
-        trajectory: &traj,
-        barometer: baro.as_ref(),
-        start: e.start,
-        end: e.end,
-        params: &e.params,
-    };
-    let corr = correct::fit_correction(&inputs).map_err(|err| {
-        let file = match &err {
-            CorrectError::TooFewKeyframes { .. }
-            | CorrectError::FlatTrajectory { .. }
-            | CorrectError::NoTrajectoryTimes => &e.trajectory,
-            CorrectError::BarometerNoOverlap { .. } | CorrectError::BarometerUncovered { .. } => {
-                e.barometer.as_ref().unwrap_or(&e.trajectory)
-            }
-            CorrectError::NoVerticalReference => &cat.path,
-            _ => &e.dom,
-        };
-        stage_err(file)(err)
+    let inputs = read_inputs(cat, e)?;
+    let (keyframes, points) = (inputs.trajectory.len(), inputs.map.len());
+    progress(&format!("epoch {}: DBADC correction ({keyframes} keyframes, {points} points)", e.id));
+    let corr = inputs.correct(cat, e)?;
+    let corrected_traj = corr.correct_trajectory(&inputs.trajectory);
+    let corrected_map = corr.correct_map(&inputs.map).map_err(|source| PipelineError::Correct {
+        epoch: e.id.clone(),
+        file: e.map.clone(),
+        source,
     })?;
-    let corrected_traj = corr.correct_trajectory(&traj);
-    let corrected_map = corr.correct_map(&map).map_err(stage_err(&e.map))?;
     // the uncorrected map is not needed again: its memory goes to WEVG
+    let EpochInputs { dom: gray, trajectory: traj, map, .. } = inputs;
     drop(map);
     let mut stage_seconds = vec![("DBADC", started.elapsed().as_secs_f64())];
     let mut lap = Instant::now();
@@ -183,8 +219,7 @@ pub fn process_epoch(
     tick("colouring");
     let path = Chainage::new(&corr.smooth_corrected);
     let sp = SectionParams::from(&e.params);
-    let half_chord = (sp.units_a as f64 * e.params.unit_spacing_m * corr.sim.f_h).max(0.5);
-    let (stations, beyond) = sections::stations(&path, &sp, half_chord);
+    let (stations, beyond) = section_stations(&corr, &e.params);
     if !beyond.is_empty() {
         progress(&format!(
             "epoch {}: named stations {beyond:?} lie beyond the trajectory's {:.1} m and are not cut",
