@@ -18,6 +18,10 @@ fn main() {
             let b = shape.bbox();
             // cells inside the shape's box (grown by 2 m): found vs true thickness
             let (mut found, mut truev, mut missed, mut extra) = (0.0, 0.0, 0.0, 0.0);
+            // true volume whose mid-thickness lies above the wall band's foot (7 m over
+            // the bed), where deposits are not sought
+            let mut high = 0.0;
+            let epoch = if from { ascdams::synth::gully::Epoch::From } else { ascdams::synth::gully::Epoch::To };
             for r in 0..t.height {
                 for c in 0..t.width {
                     let (x, y) = t.centre(c, r);
@@ -29,6 +33,13 @@ fn main() {
                     let tt = shape.thickness(x, y);
                     found += mine * a;
                     truev += tt * a;
+                    if tt > 0.0 {
+                        let (sg, _) = g.locate(x, y);
+                        let top = g.floor_z(x, y, epoch).unwrap_or(f64::NAN);
+                        if top - tt / 2.0 - g.bed_z(sg) > 7.0 {
+                            high += tt * a;
+                        }
+                    }
                     if mine == 0.0 {
                         missed += tt * a;
                     }
@@ -38,7 +49,7 @@ fn main() {
                 }
             }
             println!(
-                "{file} {:10}: found {found:7.1} m³ over its box, true {truev:7.1}; missed where none found {missed:6.1}, extra where none is {extra:6.1}",
+                "{file} {:10}: found {found:7.1} m³ over its box, true {truev:7.1} ({high:.1} of it over 7 m); missed where none found {missed:6.1}, extra where none is {extra:6.1}",
                 d.name
             );
         }

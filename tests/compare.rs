@@ -460,8 +460,8 @@ fn another_seed_against_truth() {
     budget_against_truth("seed 3", &s, t);
     // and the truth inside the net's stated uncertainty
     assert!((f("net_m3") - t.net_m3).abs() <= f("net_uncertainty_m3"), "net {} vs {}", f("net_m3"), t.net_m3);
-    // today's accuracy on this gully: volumes within 25 % (the partly eroded talus,
-    // which stands 10 m up the wall in both epochs, is read 12–18 % low, the new
-    // deposit 12 % high); the collapse as on the default pair
-    deposits_against_truth(&s, t, 0.25);
+    // volumes within the 15 %, as on the default pair; the partly eroded talus
+    // is the closest: it drapes the wall 10 m up in both epochs (4–5 % of it above the
+    // wall band's foot, where deposits are not sought), read 10 % and 14.5 % low
+    deposits_against_truth(&s, t, 0.15);
 }

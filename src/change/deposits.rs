@@ -10,7 +10,9 @@
 //! fall) refitted on the bed cells near it. Each **wall** is the line
 //! `|n| = toe + b·h` fitted to the wall 7–14 m above the bed over ±3 m of chainage
 //! (per half metre of height the outermost cell, Theil–Sen, then the cells in front
-//! of it, talus reaching into the band, peeled off), taken down to the bed. The
+//! of it, talus reaching into the band, peeled off; in a metre where a cell of the
+//! band's lower half stands in front of the upper half's line, that cell and those
+//! below it are a deposit's and left out), taken down to the bed. The
 //! walls are fitted on both epochs' cells together, each epoch keeping its own bed
 //! (`baselines`). The baseline is the bed between the toes and the wall line beyond.
 //! Bodies grow from seed cells thicker than `min_thickness_m`
@@ -367,27 +369,35 @@ fn robust_sigma(pts: &[(f64, f64)], t: f64, b: f64) -> f64 {
     1.4826 * r[r.len() / 2]
 }
 
-/// The wall line of a band's cells (`(h, |n|)`). A deposit may stand higher than the
-/// band's foot in both epochs (a talus cone 10 m up the wall at its downstream end):
-/// then the lower band is a deposit's face, nearer the path than the wall, over
-/// several slices, and it tilts even the robust line. So the upper half of the band
-/// is fitted alone too; where a quarter or more of the lower half's cells stand in
-/// front of that line (by more than WALL_PEEL_M or 3 σ), they are a deposit's face and
-/// the wall is fitted without them.
-fn wall_line(pts: Vec<(f64, f64)>) -> Option<(f64, f64)> {
+/// The wall line of a band's cells (`(h, |n|)`, one group a metre of chainage). A
+/// deposit may stand higher than the band's foot in both epochs (a talus cone 10 m
+/// up the wall at its downstream end): then the band below its top is the deposit's
+/// face or a veneer on the wall, nearer the path than the wall, often by less than
+/// the peeling tolerance, and it tilts even the robust line. So the upper half of the
+/// band is fitted alone too. In each metre, the highest lower-half cell that stands
+/// in front of that line (by more than WALL_PEEL_M or 3 σ) marks the deposit's top:
+/// that cell and those below it are the deposit's, and the wall is fitted without
+/// them.
+fn wall_line(groups: &[&[(f64, f64)]]) -> Option<(f64, f64)> {
+    let pts: Vec<(f64, f64)> = groups.iter().flat_map(|g| g.iter().copied()).collect();
     let mid = 0.5 * (WALL_BAND_M.0 + WALL_BAND_M.1);
-    let (upper, lower): (Vec<_>, Vec<_>) = pts.iter().partition(|p| p.0 >= mid);
-    let spans = |v: &[(f64, f64)]| {
-        let (lo, hi) = v.iter().fold((f64::MAX, f64::MIN), |a, p| (a.0.min(p.0), a.1.max(p.0)));
-        hi - lo
-    };
-    if upper.len() >= WALL_UPPER_CELLS && spans(&upper) >= 0.5 * (WALL_BAND_M.1 - mid) && !lower.is_empty() {
-        if let Some((t, b)) = peeled_line(upper.clone()) {
-            let tol = (3.0 * robust_sigma(&upper, t, b)).max(WALL_PEEL_M);
-            let in_front = |p: &(f64, f64)| p.1 - t - b * p.0 < -tol;
-            if 4 * lower.iter().filter(|p| in_front(p)).count() >= lower.len() {
-                return peeled_line(pts.into_iter().filter(|p| !in_front(p)).collect());
-            }
+    let upper: Vec<(f64, f64)> = pts.iter().copied().filter(|p| p.0 >= mid).collect();
+    let (lo, hi) = upper.iter().fold((f64::MAX, f64::MIN), |a, p| (a.0.min(p.0), a.1.max(p.0)));
+    if upper.len() >= WALL_UPPER_CELLS
+        && hi - lo >= 0.5 * (WALL_BAND_M.1 - mid)
+        && let Some((t, b)) = peeled_line(upper.clone())
+    {
+        let tol = (3.0 * robust_sigma(&upper, t, b)).max(WALL_PEEL_M);
+        let in_front = |p: &(f64, f64)| p.0 < mid && p.1 - t - b * p.0 < -tol;
+        let kept: Vec<(f64, f64)> = groups
+            .iter()
+            .flat_map(|g| {
+                let top = g.iter().filter(|p| in_front(p)).map(|p| p.0).fold(f64::NEG_INFINITY, f64::max);
+                g.iter().copied().filter(move |p| p.0 > top)
+            })
+            .collect();
+        if kept.len() < pts.len() {
+            return peeled_line(kept);
         }
     }
     peeled_line(pts)
@@ -424,11 +434,11 @@ fn fit_walls(by_bin: &[Vec<(f64, f64)>], bed: &[f64], tilt: &[f64]) -> ([Vec<f64
         .collect();
     for i in 0..bins {
         for side in 0..2 {
-            let pts: Vec<(f64, f64)> = band[i.saturating_sub(WALL_WINDOW_M)..(i + WALL_WINDOW_M + 1).min(bins)]
+            let groups: Vec<&[(f64, f64)]> = band[i.saturating_sub(WALL_WINDOW_M)..(i + WALL_WINDOW_M + 1).min(bins)]
                 .iter()
-                .flat_map(|b| b[side].iter().copied())
+                .map(|b| b[side].as_slice())
                 .collect();
-            if let Some((t, b)) = wall_line(pts) {
+            if let Some((t, b)) = wall_line(&groups) {
                 (toe[side][i], slope[side][i]) = (t, b);
             }
         }
@@ -759,9 +769,10 @@ mod tests {
         assert_eq!(in_a.len(), 1, "{in_a:?}");
         let v = in_a[0].volume_m3;
         eprintln!("talus {v:.1} m³ (true {volume:.1})");
-        // the shelf cell against the wall stays in the wall fit (0.4 m in front of it),
-        // so the toe is read up to 0.55 m in and the talus 7 % low
-        assert!((v - volume).abs() < 0.1 * volume, "talus {v:.1} m³ vs {volume:.1}");
+        // the shelf's cells in the band below its top are left out of the wall fit
+        // (the one against the wall is only 0.4 m in front of it), so the toe is the
+        // wall's within 0.02 m and the talus within 1 %
+        assert!((v - volume).abs() < 0.03 * volume, "talus {v:.1} m³ vs {volume:.1}");
         assert!(in_b.is_empty(), "a bare gully has no deposit: {in_b:?}");
         for base in [&base_a, &base_b] {
             let worst = (5..95).map(|i| (base.toe[0][i] - 6.0).abs()).fold(0.0, f64::max);
@@ -770,7 +781,7 @@ mod tests {
                 // the bed is the bed, not the stray low cells; the walls are the walls
                 assert!((base.bed[i] - 0.1 * (i as f64 + 0.5)).abs() < 0.06, "bed at {i}: {}", base.bed[i]);
                 for side in 0..2 {
-                    assert!((base.toe[side][i] - 6.0).abs() < 0.7, "toe {side} at {i}: {}", base.toe[side][i]);
+                    assert!((base.toe[side][i] - 6.0).abs() < 0.15, "toe {side} at {i}: {}", base.toe[side][i]);
                     assert!((base.slope[side][i] - 0.4).abs() < 0.08, "spread {side} at {i}: {}", base.slope[side][i]);
                 }
             }
@@ -779,6 +790,6 @@ mod tests {
         let [(alone, _, _), _] = found(&a, &a);
         let v = alone[0].volume_m3;
         eprintln!("talus alone {v:.1} m³ (true {volume:.1})");
-        assert!((v - volume).abs() < 0.15 * volume, "alone: talus {v:.1} m³ vs {volume:.1}");
+        assert!((v - volume).abs() < 0.03 * volume, "alone: talus {v:.1} m³ vs {volume:.1}");
     }
 }
