@@ -3,9 +3,10 @@
 //! Prints the mean error (true bare surface − baseline) by zone and height, then the
 //! wall lines per metre against the gully's (the true toe converted to the path's
 //! offset as if path and gully ran parallel). `DUMP_S=S [SIDE=-1]` also lists that
-//! metre's cells (offset, DEM height, true bare height, baseline height).
+//! metre's cells (offset, DEM height, true surface and bare heights, baseline height).
 //! `TO=CMP_DIR` fits the walls on both epochs as `compare` does (the later one from
-//! the comparison's `map_to_aligned.laz`); `BEDS=1` then lists both epochs' beds.
+//! the comparison's `map_to_aligned.laz`); `BEDS=1` then lists both epochs' beds as
+//! each is fitted alone (`compare` then moves the later one by its bed cells' change).
 use ascdams::chainage::{Chainage, Locator};
 use ascdams::change::deposits::{baselines, placed_cells};
 use ascdams::cloud::PointCloud;
@@ -76,7 +77,7 @@ fn main() {
     }
     if let Ok(d) = std::env::var("DUMP_S") {
         let d: f64 = d.parse().unwrap();
-        let mut v: Vec<(f64, f64, f64)> = cells
+        let mut v: Vec<(f64, f64, f64, f64)> = cells
             .iter()
             .filter(|c| {
                 c.1 >= d && c.1 < d + 1.0 && c.2 * std::env::var("SIDE").map_or(1.0, |v| v.parse().unwrap()) > 0.0
@@ -85,15 +86,15 @@ fn main() {
                 let (x, y) = dem.z.centre(k % dem.z.width, k / dem.z.width);
                 let fz = g.floor_z(x, y, ascdams::synth::gully::Epoch::From).unwrap_or(f64::NAN);
                 let tb = fz - g.deposit_thickness(x, y, g.locate(x, y).0, false, ascdams::synth::gully::Epoch::From);
-                (n, z - base.bed[d as usize], tb - base.bed[d as usize])
+                let bed = base.bed[d as usize];
+                (n, z - bed, fz - bed, tb - bed)
             })
             .collect();
         v.sort_by(|a, b| a.0.total_cmp(&b.0));
-        for (n, h, tb) in v {
+        for (n, h, surface, tb) in v {
             let (b, _) = base.at(d + 0.5, n);
             println!(
-                "n {n:6.2}  dem h {h:6.2}  true surface h {:6.2}  true base h {tb:6.2}  baseline h {:6.2}",
-                h,
+                "n {n:6.2}  dem h {h:6.2}  true surface h {surface:6.2}  true base h {tb:6.2}  baseline h {:6.2}",
                 b - base.bed[d as usize]
             );
         }
@@ -104,7 +105,8 @@ fn main() {
     }
     println!("   s   side  toe  slope | true toe slope  (bed: fit / true)");
     for i in (s0 as usize)..=(s1 as usize) {
-        let p = ch.at(i as f64);
+        // the metre's middle, where its bed is
+        let p = ch.at(i as f64 + 0.5);
         let (sg, ng) = g.locate(p[0], p[1]);
         for side in 0..2 {
             let sgn = if side == 0 { 1.0 } else { -1.0 };

@@ -14,7 +14,9 @@
 //! band's lower half stands in front of the upper half's line, that cell and those
 //! below it are a deposit's and left out), taken down to the bed. The
 //! walls are fitted on both epochs' cells together, each epoch keeping its own bed
-//! (`baselines`). The baseline is the bed between the toes and the wall line beyond.
+//! (`baselines`): the later one is the reference's moved by its bed cells' change
+//! between the DEMs, cell for cell (`later_bed`). The baseline is the bed between
+//! the toes and the wall line beyond.
 //! Bodies grow from seed cells thicker than `min_thickness_m`
 //! measured normal to the baseline (on a steep wall a vertical thickness is mostly
 //! the wall line's own error) into the connected cells above the baseline; those
@@ -261,6 +263,22 @@ pub fn placed_cells(dem: &Grid, path: &Locator) -> Vec<(usize, f64, f64, f64)> {
         .collect()
 }
 
+/// The densest level of sorted values from their tenth percentile: the mean of the
+/// values within BED_PEEL_M of it, moved until it stays (a mean shift).
+fn densest_level(sorted: &[f64]) -> f64 {
+    let mut a = sorted[sorted.len() / 10];
+    for _ in 0..20 {
+        let near: Vec<f64> = sorted.iter().copied().filter(|v| (v - a).abs() <= BED_PEEL_M).collect();
+        let next = near.iter().sum::<f64>() / near.len() as f64;
+        let done = (next - a).abs() < 1e-4;
+        a = next;
+        if done {
+            break;
+        }
+    }
+    a
+}
+
 /// The bed per metre of chainage under a given cross fall: the level `a` of
 /// `z = a + tilt·n`, the densest level of the low cells. It starts from the tenth
 /// percentile of the cells within BED_BAND_M of the lowest (a few stray low cells
@@ -275,18 +293,7 @@ fn fit_bed(by_bin: &[Vec<(f64, f64)>], tilt: &[f64]) -> Vec<f64> {
         }
         let mut z: Vec<f64> = b.iter().map(|c| c.1 - tilt[i] * c.0).collect();
         z.sort_by(f64::total_cmp);
-        let low = &z[..z.partition_point(|v| *v <= z[0] + BED_BAND_M)];
-        let mut a = low[low.len() / 10];
-        for _ in 0..20 {
-            let near: Vec<f64> = low.iter().copied().filter(|v| (v - a).abs() <= BED_PEEL_M).collect();
-            let next = near.iter().sum::<f64>() / near.len() as f64;
-            let done = (next - a).abs() < 1e-4;
-            a = next;
-            if done {
-                break;
-            }
-        }
-        bed[i] = a;
+        bed[i] = densest_level(&z[..z.partition_point(|v| *v <= z[0] + BED_BAND_M)]);
     }
     let mut bed = running_median(&bed, BED_SMOOTH_M);
     fill_nearest(&mut bed);
@@ -533,9 +540,54 @@ pub fn bodies_of_pair(
     let same = std::ptr::eq(from, to);
     let to_cells = if same { Vec::new() } else { placed_cells(to, path) };
     let (bf, bt) = baselines(&from_cells, if same { &from_cells } else { &to_cells }, length_m);
+    let bt = if same { bt } else { bf.on_bed(later_bed(from, to, &from_cells, &bf, &bt)) };
     let (a, ga) = bodies(from, &from_cells, &bf, path, length_m, p);
     let (b, gb) = if same { (a.clone(), ga.clone()) } else { bodies(to, &to_cells, &bt, path, length_m, p) };
     [(a, ga, bf), (b, gb, bt)]
+}
+
+/// The later epoch's bed per metre: the reference's, moved by the change of its bed
+/// cells between the two DEMs, cell for cell (the densest level of the lowest
+/// changes, as `fit_bed` takes levels; a deposit that came over part of the bed does
+/// not lift it, a bed that rose as a whole does). Levels fitted in each epoch alone
+/// differ where the surveys sampled a steep metre differently (one seen from below,
+/// the other from above a step); the same cells' change does not. Where a metre has
+/// too few bed cells seen in both, the later epoch's own fitted bed (`own`).
+fn later_bed(from: &Grid, to: &Grid, from_cells: &[(usize, f64, f64, f64)], bf: &Baseline, own: &Baseline) -> Vec<f64> {
+    let bins = bf.bed.len();
+    let cell = to.cell_m;
+    let mut by_bin: Vec<Vec<f64>> = vec![Vec::new(); bins];
+    for &(k, s, n, z) in from_cells {
+        if s < 0.0 {
+            continue;
+        }
+        let i = (s as usize).min(bins - 1);
+        let side = if n >= 0.0 { 0 } else { 1 };
+        if n.abs() > bf.toe[side][i] || (z - bf.bed_at_n(s, n)).abs() > BED_PEEL_M {
+            continue;
+        }
+        let (x, y) = from.centre(k % from.width, k / from.width);
+        let (c, r) = (((x - to.x0) / cell).floor(), ((to.y0 - y) / cell).floor());
+        if c < 0.0 || r < 0.0 || c as usize >= to.width || r as usize >= to.height {
+            continue;
+        }
+        let v = to.data[r as usize * to.width + c as usize];
+        if !to.is_nodata(v) {
+            by_bin[i].push(v as f64 - z);
+        }
+    }
+    let mut change: Vec<f64> = by_bin
+        .iter_mut()
+        .map(|d| {
+            if d.len() < 10 {
+                return f64::NAN;
+            }
+            d.sort_by(f64::total_cmp);
+            densest_level(d)
+        })
+        .collect();
+    change = running_median(&change, BED_SMOOTH_M);
+    (0..bins).map(|i| if change[i].is_finite() { bf.bed[i] + change[i] } else { own.bed[i] }).collect()
 }
 
 /// Deposit bodies of one epoch's DEM (its `cells` placed along `path`) over `base`,
