@@ -844,4 +844,45 @@ mod tests {
         eprintln!("talus alone {v:.1} m³ (true {volume:.1})");
         assert!((v - volume).abs() < 0.03 * volume, "alone: talus {v:.1} m³ vs {volume:.1}");
     }
+
+    #[test]
+    fn the_later_bed_moves_with_its_cells_not_with_its_sampling() {
+        // a 30 % ramp, and a later survey that sees only the downstream half of each
+        // metre: a level fitted on its own cells would read 0.075 m low
+        let (mut a, _) = gully(None, false);
+        for r in 0..a.height {
+            for c in 0..a.width {
+                a.data[r * a.width + c] += (0.2 * a.centre(c, r).0) as f32;
+            }
+        }
+        let mut b = a.clone();
+        for r in 0..b.height {
+            for c in 0..b.width {
+                if b.centre(c, r).0.fract() > 0.5 {
+                    b.data[r * b.width + c] = b.nodata;
+                }
+            }
+        }
+        let [(in_a, _, base_a), (in_b, _, base_b)] = found(&a, &b);
+        assert!(in_a.is_empty() && in_b.is_empty(), "{in_a:?} {in_b:?}");
+        for i in 5..95 {
+            let d = base_b.bed[i] - base_a.bed[i];
+            assert!(d.abs() < 0.02, "later bed at {i}: {d:+.3} m off the reference's");
+        }
+        // a talus that came over part of the bed does not lift the later bed, and is
+        // measured from it
+        let (mut t, volume) = gully(Some(5.0), false);
+        for r in 0..t.height {
+            for c in 0..t.width {
+                t.data[r * t.width + c] += (0.2 * t.centre(c, r).0) as f32;
+            }
+        }
+        let [(_, _, base_a), (in_t, _, base_t)] = found(&a, &t);
+        assert_eq!(in_t.len(), 1, "{in_t:?}");
+        assert!((in_t[0].volume_m3 - volume).abs() < 0.05 * volume, "talus {} vs {volume}", in_t[0].volume_m3);
+        for i in 5..95 {
+            let d = base_t.bed[i] - base_a.bed[i];
+            assert!(d.abs() < 0.02, "bed under the talus at {i}: {d:+.3} m");
+        }
+    }
 }
