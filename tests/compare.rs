@@ -462,6 +462,6 @@ fn another_seed_against_truth() {
     assert!((f("net_m3") - t.net_m3).abs() <= f("net_uncertainty_m3"), "net {} vs {}", f("net_m3"), t.net_m3);
     // volumes within the 15 %, as on the default pair; the partly eroded talus
     // is the closest: it drapes the wall 10 m up in both epochs (4–5 % of it above the
-    // wall band's foot, where deposits are not sought), read 10 % and 14.5 % low
+    // wall band's foot, where deposits are not sought), read 10 % and 14.3 % low
     deposits_against_truth(&s, t, 0.15);
 }
