@@ -64,14 +64,10 @@ fn process_stages(c: &mut Criterion) {
     let corrected = corr.correct_map(&inputs.map).expect("corrected map");
     let wp = WevgParams::from(&e.params);
     let smoothed = smooth::wevg(&corrected, &wp);
-    let cp = ColourParams {
-        k: e.params.colour_k,
-        max_distance_m: e.params.colour_max_distance_m,
-        drop_uncoloured: e.params.drop_uncoloured,
-    };
+    let cp = ColourParams::from(&e.params);
     let (stations, _) = pipeline::section_stations(&corr, &e.params);
     let sp = SectionParams::from(&e.params);
-    let dp = DemParams { cell_m: e.params.dem_cell_m, fill_m: e.params.dem_fill_m };
+    let dp = DemParams::from(&e.params);
 
     let mut g = c.benchmark_group(format!("process/{} points", inputs.map.len()));
     g.throughput(Throughput::Elements(inputs.map.len() as u64));
@@ -95,10 +91,8 @@ fn process_stages(c: &mut Criterion) {
 fn compare_stages(c: &mut Criterion) {
     let (cat, out) = data(points());
     let load = |id: &str| {
-        let dir = pipeline::epoch_dir(&out, id);
-        let map = ascdams::io::read_map(&dir.join("map_corrected.laz")).expect("corrected map");
-        let path = pipeline::tables::read_path(&dir.join("trajectory_smoothed.csv")).expect("path");
-        (map.xyz, path)
+        let l = pipeline::compare::load(&out, id).expect("processed epoch");
+        (l.xyz, l.path)
     };
     let ((a, pa), (b, pb)) = (load(FROM), load(TO));
     let params = &epoch(&cat, FROM).params;

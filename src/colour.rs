@@ -18,6 +18,12 @@ pub struct ColourParams {
     pub drop_uncoloured: bool,
 }
 
+impl From<&crate::params::Params> for ColourParams {
+    fn from(p: &crate::params::Params) -> Self {
+        ColourParams { k: p.colour_k, max_distance_m: p.colour_max_distance_m, drop_uncoloured: p.drop_uncoloured }
+    }
+}
+
 /// What colouring did.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ColourStats {

@@ -224,7 +224,7 @@ pub fn compare(from: &EpochData, to: &EpochData, progress: &dyn Fn(&str)) -> Res
     };
 
     progress("DEMs of both epochs, deposit bodies, and the DEMs' difference");
-    let dp = DemParams { cell_m: p.dem_cell_m, fill_m: p.dem_fill_m };
+    let dp = DemParams::from(p);
     let from_dem = dem::build(&PointCloud::from_xyz(from.xyz.to_vec()), &dp);
     let to_dem = if same { from_dem.clone() } else { dem::build(&PointCloud::from_xyz(to_aligned.clone()), &dp) };
 

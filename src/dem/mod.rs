@@ -28,6 +28,12 @@ pub struct DemParams {
     pub fill_m: f64,
 }
 
+impl From<&crate::params::Params> for DemParams {
+    fn from(p: &crate::params::Params) -> Self {
+        DemParams { cell_m: p.dem_cell_m, fill_m: p.dem_fill_m }
+    }
+}
+
 /// A DEM's statistics over its data cells (as `r.univar` and `gdalinfo -stats` give them).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct DemStats {

@@ -137,12 +137,15 @@ pub fn comparison_dir(out: &Path, from: &str, to: &str) -> PathBuf {
     out.join("comparisons").join(format!("{from}__{to}"))
 }
 
-struct Loaded {
-    xyz: Vec<[f64; 3]>,
-    path: Vec<[f64; 3]>,
+/// A processed epoch as `compare` reads it back: the corrected map's points and
+/// the corrected, smoothed trajectory.
+pub struct Loaded {
+    pub xyz: Vec<[f64; 3]>,
+    pub path: Vec<[f64; 3]>,
 }
 
-fn load(out: &Path, id: &str) -> Result<Loaded, PipelineError> {
+/// Reads a processed epoch's products under `out` (an error if it is not processed).
+pub fn load(out: &Path, id: &str) -> Result<Loaded, PipelineError> {
     let dir = epoch_dir(out, id);
     let need = |name: &str| {
         let f = dir.join(name);

@@ -208,14 +208,7 @@ pub fn process_epoch(
     let smoothed = smooth::wevg(&corrected_map, &WevgParams::from(&e.params));
     tick("WEVG");
     progress(&format!("epoch {}: colouring", e.id));
-    let (smoothed, colour_stats) = colour::recolour(
-        &smoothed,
-        &ColourParams {
-            k: e.params.colour_k,
-            max_distance_m: e.params.colour_max_distance_m,
-            drop_uncoloured: e.params.drop_uncoloured,
-        },
-    );
+    let (smoothed, colour_stats) = colour::recolour(&smoothed, &ColourParams::from(&e.params));
     tick("colouring");
     let path = Chainage::new(&corr.smooth_corrected);
     let sp = SectionParams::from(&e.params);
@@ -234,7 +227,7 @@ pub fn process_epoch(
     // from the corrected points: the cell's own floor fit averages their noise, and
     // WEVG's elastic voxels, which straddle a low notch's floor and roof, would lift
     // the floor under an overhang
-    let dem_grid = dem::grid(&corrected_map, &DemParams { cell_m: e.params.dem_cell_m, fill_m: e.params.dem_fill_m });
+    let dem_grid = dem::grid(&corrected_map, &DemParams::from(&e.params));
     tick("DEM");
 
     progress(&format!("epoch {}: writing products", e.id));
