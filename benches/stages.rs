@@ -12,7 +12,7 @@
 
 use ascdams::catalogue::{Catalogue, Epoch};
 use ascdams::chainage::{Chainage, Locator};
-use ascdams::change::{self, ALIGN_REACH_LEN_M, ALIGN_REACH_M, EpochData, align};
+use ascdams::change::{self, EpochData, align};
 use ascdams::colour::{self, ColourParams};
 use ascdams::dem::{self, DemParams};
 use ascdams::pipeline::{self, compare::compare_epochs};
@@ -106,7 +106,7 @@ fn compare_stages(c: &mut Criterion) {
     let mut g = c.benchmark_group(format!("compare/{} + {} points", a.len(), b.len()));
     g.throughput(Throughput::Elements((a.len() + b.len()) as u64));
     g.bench_function("alignment", |bch| {
-        bch.iter(|| align::align(black_box(&a), &b, ALIGN_REACH_M, &station, ALIGN_REACH_LEN_M))
+        bch.iter(|| align::align(black_box(&a), &b, &station))
     });
     g.bench_function("M3C2", |bch| {
         let residual = whole.alignment.rms_residual_after_m;

@@ -189,6 +189,12 @@ struct SynthArgs {
     /// No drift in either epoch (scale 1, yaw 0): the correction must change nothing.
     #[arg(long)]
     undrifted: bool,
+    /// The SLAM drift's form: `walk` (heading drift in time with varying speed and
+    /// pauses, a horizontal scale that wanders along the walk: no one similarity
+    /// undoes it) or `similarity` (one scale and yaw, heading drift linear in arc
+    /// length: exactly what DBADC fits).
+    #[arg(long, value_enum, default_value_t = ascdams::synth::DriftModel::Walk)]
+    drift_model: ascdams::synth::DriftModel,
     /// Orthophoto pixel size (m).
     #[arg(long, default_value_t = 1.0)]
     dom_pixel_m: f64,
@@ -204,7 +210,8 @@ struct SynthArgs {
 }
 
 fn synth_options(a: &SynthArgs) -> SynthOptions {
-    let mut o = SynthOptions { seed: a.seed, ..SynthOptions::default() }.with_points(a.points);
+    let mut o =
+        SynthOptions { seed: a.seed, ..SynthOptions::default() }.with_points(a.points).with_drift_model(a.drift_model);
     if a.undrifted {
         o = o.undrifted();
     }

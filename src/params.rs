@@ -77,6 +77,10 @@ pub struct Params {
     /// the channel floor and lower banks, where debris flows act; the upper walls are
     /// scanned sparsely at grazing angles and their change is the 3-D change's.
     pub dod_max_height_m: f64,
+    /// Change: a reach of chainage passes the registration check when the median
+    /// |distance| between the aligned epochs there is at most this (m): a few times
+    /// the scanner's noise, below the smallest change worth reporting.
+    pub registration_tolerance_m: f64,
     /// Change, M3C2: spacing of the core points (m).
     pub m3c2_core_spacing_m: f64,
     /// Change, M3C2: radius of the normal estimation (m): a few times the point spacing,
@@ -112,6 +116,7 @@ impl Default for Params {
             deposit_min_volume_m3: 50.0,
             deposit_match_m: 15.0,
             dod_max_height_m: 12.0,
+            registration_tolerance_m: 0.15,
             m3c2_core_spacing_m: 1.0,
             m3c2_normal_radius_m: 1.0,
             m3c2_cylinder_radius_m: 0.5,
@@ -149,6 +154,7 @@ impl Params {
             ("deposit_min_thickness_m", self.deposit_min_thickness_m),
             ("deposit_match_m", self.deposit_match_m),
             ("dod_max_height_m", self.dod_max_height_m),
+            ("registration_tolerance_m", self.registration_tolerance_m),
             ("m3c2_core_spacing_m", self.m3c2_core_spacing_m),
             ("m3c2_normal_radius_m", self.m3c2_normal_radius_m),
             ("m3c2_cylinder_radius_m", self.m3c2_cylinder_radius_m),

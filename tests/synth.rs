@@ -97,7 +97,12 @@ fn the_true_correction_maps_the_slam_trajectory_onto_the_true_one() {
         let drift = &truth.options.epochs[i].drift;
         assert_eq!(&truth.options.epochs[i].id, id);
         assert_eq!((drift.f_h, drift.yaw_deg), (t.f_h, t.yaw_deg));
-        let corrected = drift.correct(&slam.xyz, t.trajectory_start);
+        assert!(drift.in_time && drift.scale_wander > 0.0, "synth's default drift is the walk model");
+        let profile = ascdams::synth::survey::DriftProfile {
+            yaw_rad: t.keyframe_yaw_deg.iter().map(|a| a.to_radians()).collect(),
+            f_h: t.keyframe_f_h.clone(),
+        };
+        let corrected = profile.correct(&slam.xyz, t.trajectory_start, t.f_e);
         assert_eq!(corrected.len(), true_traj.len());
         let worst = corrected
             .iter()

@@ -1,37 +1,74 @@
-//! Epoch alignment: the later epoch registered onto the reference on stable ground.
+//! Epoch registration: the later epoch brought onto the reference along the chainage.
 //!
-//! Each epoch was corrected on its own, so decimetres of correction error remain
-//! between them; unremoved, they read as change. A rigid transform (rotation and
-//! translation) is fitted by point-to-plane ICP (Chen & Medioni) from a sample of
-//! the later epoch to the reference, whose normals come from a PCA of 12
-//! neighbours. It is robust to the real changes: a pair counts only when its
-//! residual lies within 3 robust standard deviations (1.4826 × MAD) of the
-//! residuals' median, so deposits that moved, eroded banks and aggraded beds are
-//! left out as the outliers they are, and what is fitted is the stable ground.
-//! Then each 50-m reach gets its own translation, fitted on the pairs within the
-//! rigid fit's stable band: the correction errors of two walks vary along them, by
-//! less than that band; a larger difference is change and is left to be measured.
-//! Within the band the pairs are weighted by Tukey's biweight (1 − (r/band)²)²: an
-//! aggraded bed's edge, half inside the band, pulled a least-squares reach shift
-//! 0.05 m towards the aggradation and hid 11 % of its volume (seed 3).
+//! Each epoch was corrected on its own. Where SLAM's drift is not one similarity
+//! (the heading drifts with time while the walker's speed varies, the scale
+//! wanders), two corrected epochs differ by a deformation that grows and turns
+//! along the walk: metres at the far end of a kilometre, and not one rigid
+//! motion. So the later epoch is registered reach by reach, coarse to fine:
+//!
+//! 1. **Coarse**: in every reach (a window of ±[`REACH_HALF_M`] of the reference's
+//!    chainage, one every [`REACH_STEP_M`]), both epochs' height maps (mean z of
+//!    1-m and 2-m cells) are matched by an exhaustive search over horizontal shifts
+//!    of up to [`SEARCH_M`] and yaws of up to [`SEARCH_DEG`]; the vertical shift is
+//!    the median height difference. Walls make the height map steep across the
+//!    channel and the bed's relief, boulders and bends pin it along the channel.
+//!    The search is then repeated finer round the median of the neighbouring
+//!    reaches, so a reach whose relief leaves a direction free follows its
+//!    neighbours instead of a chance minimum.
+//! 2. **Fine**: point-to-plane ICP (Chen & Medioni) per reach, rotation and
+//!    translation about the reach's centre, from the coarse estimate, with a robust
+//!    band that shrinks from a metre to three robust standard deviations of the
+//!    residuals (1.4826 × their median |r|) and Tukey's biweight inside it: deposits
+//!    that moved, eroded banks and aggraded beds fall outside it as the outliers
+//!    they are.
+//! 3. **Blend**: a point takes the transforms of the two reaches its chainage lies
+//!    between, weighted linearly: one smooth deformation along the chainage,
+//!    rotation included.
+//!
+//! [`check`] then measures how well that worked without trusting the fit's own
+//! inliers: the |distance| of every (sampled) surface point of the aligned epoch
+//! to the reference's surface, reach by reach.
 
 use crate::geom::median;
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
-use nalgebra::{Matrix6, Rotation3, Vector3, Vector6};
+use nalgebra::{Matrix3, Matrix6, Rotation3, Vector3, Vector6};
 use rayon::prelude::*;
 use serde::Serialize;
+use std::collections::HashMap;
 use std::num::NonZero;
 
-/// Most reference points the normals are estimated on.
+/// Most reference points the surface (and its normals) is built on.
 const MAX_REFERENCE: usize = 600_000;
-/// Most later-epoch points the fit uses.
-const MAX_MOVING: usize = 150_000;
+/// Most later-epoch points the fine fit uses.
+const MAX_MOVING: usize = 240_000;
+/// Most later-epoch points the coarse height maps are made from.
+const MAX_MOVING_GRID: usize = 800_000;
 const NORMAL_K: usize = 12;
-const MAX_ITERATIONS: usize = 40;
-/// Fewest stable pairs a reach's translation is fitted from.
+/// Fine-fit iterations per reach, at most.
+const MAX_ITERATIONS: usize = 30;
+/// Fewest stable pairs a reach's transform is fitted from.
 const MIN_REACH_PAIRS: usize = 300;
+/// Reach centres are this far apart along the chainage (m).
+pub const REACH_STEP_M: f64 = 20.0;
+/// A reach's window reaches this far either side of its centre (m).
+pub const REACH_HALF_M: f64 = 30.0;
+/// The coarse search's horizontal reach (m) and yaw (degrees) either way.
+pub const SEARCH_M: f64 = 12.0;
+pub const SEARCH_DEG: f64 = 3.0;
+/// A surface whose normal is steeper than this from the vertical (|n_z| below it)
+/// is a wall, bank or lip: stable ground. Flatter ones (the bed, terraces, deposit
+/// tops) are where material settles and beds aggrade, and a uniform aggradation over
+/// a reach is indistinguishable from a vertical shift on them alone: the fit weighs
+/// them by [`FLAT_WEIGHT`], and the check leaves them out.
+pub const FLAT_NZ: f64 = 0.85;
+const FLAT_WEIGHT: f64 = 0.1;
+/// The fine fit's robust band at its start (m) and at its narrowest.
+const BAND_START_M: f64 = 1.0;
+const BAND_FLOOR_M: f64 = 0.05;
 
-/// The fitted alignment `p ↦ R (p − c) + c + t` (c: the reference sample's centroid).
+/// The fitted registration: per reach, a rigid transform about the reach's centre,
+/// blended along the chainage. The top-level rigid fields summarise it as the one
+/// rigid transform nearest to it (for the report; points move by [`Alignment::apply_at`]).
 #[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub struct Alignment {
     pub rotation: [[f64; 3]; 3],
@@ -40,27 +77,64 @@ pub struct Alignment {
     /// Rotation about the vertical (degrees, counter-clockwise) and its tilt (degrees).
     pub yaw_deg: f64,
     pub tilt_deg: f64,
+    /// Fine-fit iterations, summed over the reaches.
     pub iterations: usize,
-    /// Pairs on stable ground in the last iteration, of those within reach.
+    /// Pairs inside the final robust bands, of those found, summed over the reaches.
     pub stable_pairs: usize,
     pub pairs: usize,
-    /// Median |point-to-plane distance| on stable ground before and after (m).
+    /// Median |point-to-plane distance| of the pairs within 2 m before the
+    /// registration, and of the final inliers after (m).
     pub median_residual_before_m: f64,
     pub median_residual_after_m: f64,
-    /// RMS point-to-plane distance on stable ground after (m): the registration error
+    /// RMS point-to-plane distance of the final inliers (m): the registration error
     /// (with the scanner's noise in it) the level of detection uses.
     pub rms_residual_after_m: f64,
-    /// Translations of each reach after the rigid fit (the epochs' correction errors
-    /// vary along the walk), interpolated linearly in chainage between reach centres.
-    pub reaches: Vec<ReachShift>,
+    /// The reaches, in chainage order.
+    pub reaches: Vec<Reach>,
 }
 
-/// The translation of one reach (at `station_m`, its centre).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
-pub struct ReachShift {
+/// The transform of one reach: `p ↦ R (p − centre) + centre + translation`.
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
+pub struct Reach {
     pub station_m: f64,
-    pub shift: [f64; 3],
+    pub centre: [f64; 3],
+    pub rotation: [[f64; 3]; 3],
+    pub translation: [f64; 3],
+    pub yaw_deg: f64,
+    pub tilt_deg: f64,
+    /// What the coarse search found: horizontal and vertical shift (m), yaw (degrees),
+    /// and its cost (trimmed mean |height difference|, m).
+    pub coarse_shift: [f64; 3],
+    pub coarse_yaw_deg: f64,
+    pub coarse_cost_m: f64,
     pub stable_pairs: usize,
+    /// RMS residual of the reach's inliers (m) and the band that kept them.
+    pub rms_m: f64,
+    pub band_m: f64,
+    /// One-sigma uncertainty of the translation in its least determined direction
+    /// (m), and that direction (unit): a straight reach of plain walls leaves the
+    /// along-channel shift loose.
+    pub weak_sigma_m: f64,
+    pub weak_direction: [f64; 3],
+}
+
+impl Reach {
+    fn apply(&self, p: [f64; 3]) -> [f64; 3] {
+        rigid(&self.rotation, self.centre, self.translation, p)
+    }
+}
+
+fn rigid(r: &[[f64; 3]; 3], c: [f64; 3], t: [f64; 3], p: [f64; 3]) -> [f64; 3] {
+    let d = [p[0] - c[0], p[1] - c[1], p[2] - c[2]];
+    std::array::from_fn(|i| r[i][0] * d[0] + r[i][1] * d[1] + r[i][2] * d[2] + c[i] + t[i])
+}
+
+fn to_array(m: &Matrix3<f64>) -> [[f64; 3]; 3] {
+    std::array::from_fn(|i| std::array::from_fn(|j| m[(i, j)]))
+}
+
+fn yaw_tilt(m: &Matrix3<f64>) -> (f64, f64) {
+    (m[(1, 0)].atan2(m[(0, 0)]).to_degrees(), m[(2, 2)].clamp(-1.0, 1.0).acos().to_degrees())
 }
 
 impl Alignment {
@@ -82,34 +156,106 @@ impl Alignment {
         }
     }
 
-    /// The reach translation at chainage `s`.
-    pub fn shift_at(&self, s: f64) -> [f64; 3] {
+    /// Moves a later-epoch point at the reference's chainage `s` onto the reference:
+    /// the two reaches round `s`, blended linearly (the rigid summary where no
+    /// reach was fitted).
+    pub fn apply_at(&self, p: [f64; 3], s: f64) -> [f64; 3] {
         let r = &self.reaches;
         match r.len() {
-            0 => [0.0; 3],
-            1 => r[0].shift,
+            0 => self.apply(p),
+            1 => r[0].apply(p),
             n => {
                 let i = r.partition_point(|x| x.station_m <= s).clamp(1, n - 1);
-                let (a, b) = (r[i - 1], r[i]);
+                let (a, b) = (&r[i - 1], &r[i]);
                 let f = ((s - a.station_m) / (b.station_m - a.station_m)).clamp(0.0, 1.0);
-                std::array::from_fn(|k| a.shift[k] + f * (b.shift[k] - a.shift[k]))
+                let (pa, pb) = (a.apply(p), b.apply(p));
+                std::array::from_fn(|k| pa[k] + f * (pb[k] - pa[k]))
             }
         }
     }
 
-    /// Moves a later-epoch point at chainage `s` onto the reference: the rigid fit,
-    /// then its reach's translation.
-    pub fn apply_at(&self, p: [f64; 3], s: f64) -> [f64; 3] {
-        let q = self.apply(p);
-        let d = self.shift_at(s);
-        [q[0] + d[0], q[1] + d[1], q[2] + d[2]]
+    /// Moves a later-epoch point onto the reference, its chainage found by `station`
+    /// where it lands (twice: a point several metres off moves to its reach).
+    pub fn apply_located(&self, p: [f64; 3], station: &dyn Fn([f64; 3]) -> f64) -> [f64; 3] {
+        let q = self.apply_at(p, station(p));
+        self.apply_at(p, station(q))
     }
 
-    /// Moves a later-epoch point onto the reference by the rigid fit alone.
+    /// Moves a later-epoch point by the rigid summary alone.
     pub fn apply(&self, p: [f64; 3]) -> [f64; 3] {
-        let r = &self.rotation;
-        let d = [p[0] - self.centre[0], p[1] - self.centre[1], p[2] - self.centre[2]];
-        std::array::from_fn(|i| r[i][0] * d[0] + r[i][1] * d[1] + r[i][2] * d[2] + self.centre[i] + self.translation[i])
+        rigid(&self.rotation, self.centre, self.translation, p)
+    }
+
+    /// The largest one-sigma translation uncertainty of the reaches round `s` (m).
+    pub fn weak_sigma_at(&self, s: f64) -> f64 {
+        let r = &self.reaches;
+        if r.is_empty() {
+            return 0.0;
+        }
+        let i = r.partition_point(|x| x.station_m <= s);
+        let lo = i.saturating_sub(1);
+        let hi = i.min(r.len() - 1);
+        r[lo].weak_sigma_m.max(r[hi].weak_sigma_m)
+    }
+}
+
+/// The reference surface: a sample of its points, relative to their centroid, with
+/// PCA normals and a k-d tree.
+pub struct Surface {
+    centre: [f64; 3],
+    pts: Vec<[f64; 3]>,
+    normals: Vec<[f64; 3]>,
+    tree: ImmutableKdTree<f64, 3>,
+}
+
+impl Surface {
+    /// The surface of `reference` (`None` for fewer than a dozen points).
+    pub fn new(reference: &[[f64; 3]]) -> Option<Surface> {
+        let refs = stride_sample(reference, MAX_REFERENCE);
+        if refs.len() < NORMAL_K {
+            return None;
+        }
+        let n = refs.len() as f64;
+        let centre: [f64; 3] = std::array::from_fn(|a| refs.iter().map(|p| p[a]).sum::<f64>() / n);
+        let pts: Vec<[f64; 3]> = refs.iter().map(|p| [p[0] - centre[0], p[1] - centre[1], p[2] - centre[2]]).collect();
+        let tree: ImmutableKdTree<f64, 3> = ImmutableKdTree::new_from_slice(&pts).expect("points");
+        let normals = normals(&pts, &tree);
+        Some(Surface { centre, pts, normals, tree })
+    }
+
+    fn rel(&self, p: [f64; 3]) -> Vector3<f64> {
+        Vector3::new(p[0] - self.centre[0], p[1] - self.centre[1], p[2] - self.centre[2])
+    }
+
+    /// A point's pair (relative coordinates): its residual along the nearest
+    /// reference point's normal, that normal, and the squared distance to that point;
+    /// none beyond `max_m`.
+    fn pair(&self, q: &Vector3<f64>, max_m: f64) -> Option<(f64, Vector3<f64>, f64)> {
+        let nn = self.tree.query(&[q.x, q.y, q.z]).nearest_one::<SquaredEuclidean<f64>>().execute();
+        if nn.distance > max_m * max_m {
+            return None;
+        }
+        let r = self.pts[nn.item as usize];
+        let nv = Vector3::from(self.normals[nn.item as usize]);
+        Some(((q - Vector3::new(r[0], r[1], r[2])).dot(&nv), nv, nn.distance))
+    }
+
+    /// The |distance| of a world point to the surface: along the nearest reference
+    /// point's normal where that point lies within `near_m`, else the distance to it,
+    /// at most `cap_m`.
+    /// With it, whether that reference point's surface is steep (a wall's, stable
+    /// ground: [`FLAT_NZ`]).
+    pub fn distance(&self, p: [f64; 3], near_m: f64, cap_m: f64) -> (f64, bool) {
+        let q = self.rel(p);
+        let nn = self.tree.query(&[q.x, q.y, q.z]).nearest_one::<SquaredEuclidean<f64>>().execute();
+        let d = nn.distance.sqrt();
+        let nv = Vector3::from(self.normals[nn.item as usize]);
+        let steep = nv.z.abs() < FLAT_NZ;
+        if d > near_m {
+            return (d.min(cap_m), steep);
+        }
+        let r = self.pts[nn.item as usize];
+        ((q - Vector3::new(r[0], r[1], r[2])).dot(&nv).abs(), steep)
     }
 }
 
@@ -136,216 +282,698 @@ fn stride_sample(pts: &[[f64; 3]], max: usize) -> Vec<[f64; 3]> {
     pts.iter().step_by(step).copied().collect()
 }
 
-/// Aligns `moving` (the later epoch) onto `reference`; pairs farther apart than
-/// `reach_m` are not the same surface and are left out. After the rigid fit, each
-/// `reach_len_m` of chainage (`station` gives a point's) gets its own translation,
-/// fitted on its stable pairs the same way.
-pub fn align(
-    reference: &[[f64; 3]],
-    moving: &[[f64; 3]],
-    reach_m: f64,
-    station: &(dyn Fn([f64; 3]) -> f64 + Sync),
-    reach_len_m: f64,
-) -> Alignment {
-    let refs = stride_sample(reference, MAX_REFERENCE);
-    let mov = stride_sample(moving, MAX_MOVING);
-    if refs.len() < NORMAL_K || mov.len() < 10 {
-        return Alignment::identity();
-    }
-    let n = refs.len() as f64;
-    let centre: [f64; 3] = std::array::from_fn(|a| refs.iter().map(|p| p[a]).sum::<f64>() / n);
-    let rel = |p: &[f64; 3]| [p[0] - centre[0], p[1] - centre[1], p[2] - centre[2]];
-    let refs: Vec<[f64; 3]> = refs.iter().map(rel).collect();
-    let mov: Vec<[f64; 3]> = mov.iter().map(rel).collect();
-    let tree: ImmutableKdTree<f64, 3> = ImmutableKdTree::new_from_slice(&refs).expect("points");
-    let norms = normals(&refs, &tree);
+/// Mean height of square cells (`cell` m) of a cloud.
+struct HeightMap {
+    cell: f64,
+    cells: HashMap<(i64, i64), (f64, u32)>,
+}
 
-    let mut rot = Rotation3::identity();
-    let mut t = Vector3::zeros();
-    let reach2 = reach_m * reach_m;
-    // a moved point's pair: its residual along the nearest reference point's normal,
-    // and that normal; none beyond reach
-    let pair = |q: &Vector3<f64>| -> Option<(f64, Vector3<f64>)> {
-        let nn = tree.query(&[q.x, q.y, q.z]).nearest_one::<SquaredEuclidean<f64>>().execute();
-        if nn.distance > reach2 {
-            return None;
+impl HeightMap {
+    fn new(pts: &[[f64; 3]], cell: f64) -> HeightMap {
+        let mut cells: HashMap<(i64, i64), (f64, u32)> = HashMap::new();
+        for p in pts {
+            let e = cells.entry(((p[0] / cell).floor() as i64, (p[1] / cell).floor() as i64)).or_default();
+            e.0 += p[2];
+            e.1 += 1;
         }
-        let r = refs[nn.item as usize];
-        let nv = Vector3::from(norms[nn.item as usize]);
-        Some(((q - Vector3::new(r[0], r[1], r[2])).dot(&nv), nv))
-    };
-    let mut report = (0, 0, f64::NAN, f64::NAN, f64::NAN);
-    let mut iterations = 0;
-    let mut stable_band = f64::INFINITY;
-    for it in 0..MAX_ITERATIONS {
-        iterations = it + 1;
-        // pairs: (moved point, residual along the reference normal, normal)
-        let pairs: Vec<(Vector3<f64>, f64, Vector3<f64>)> = mov
-            .par_iter()
-            .filter_map(|p| {
-                let q = rot * Vector3::new(p[0], p[1], p[2]) + t;
-                pair(&q).map(|(r, nv)| (q, r, nv))
-            })
-            .collect();
-        if pairs.len() < 10 {
-            break;
-        }
-        let res: Vec<f64> = pairs.iter().map(|p| p.1).collect();
-        let med = median(res.clone());
-        let mad = median(res.iter().map(|r| (r - med).abs()).collect());
-        let band = (3.0 * 1.4826 * mad).max(0.01);
-        let stable: Vec<&(Vector3<f64>, f64, Vector3<f64>)> =
-            pairs.iter().filter(|p| (p.1 - med).abs() <= band).collect();
-        let abs_med = median(stable.iter().map(|p| p.1.abs()).collect());
-        let rms = (stable.iter().map(|p| p.1 * p.1).sum::<f64>() / stable.len() as f64).sqrt();
-        if it == 0 {
-            report.2 = abs_med;
-        }
-        report = (stable.len(), pairs.len(), report.2, abs_med, rms);
-        stable_band = band;
-        // linearised point-to-plane step: minimise Σ ((q × n)·ω + n·δ + r)²
-        let (mut a, mut b) = (Matrix6::zeros(), Vector6::zeros());
-        for (q, r, nv) in &stable {
-            let c = q.cross(nv);
-            let j = Vector6::new(c.x, c.y, c.z, nv.x, nv.y, nv.z);
-            a += j * j.transpose();
-            b -= j * *r;
-        }
-        let Some(x) = a.lu().solve(&b) else { break };
-        let step = Rotation3::new(Vector3::new(x[0], x[1], x[2]));
-        rot = step * rot;
-        t = step * t + Vector3::new(x[3], x[4], x[5]);
-        if x.fixed_rows::<3>(0).norm() < 1e-7 && x.fixed_rows::<3>(3).norm() < 1e-5 {
-            break;
-        }
+        HeightMap { cell, cells }
     }
-    let m = rot.matrix();
-    let mut al = Alignment {
-        rotation: std::array::from_fn(|i| std::array::from_fn(|j| m[(i, j)])),
-        centre,
-        translation: [t.x, t.y, t.z],
-        yaw_deg: m[(1, 0)].atan2(m[(0, 0)]).to_degrees(),
-        tilt_deg: m[(2, 2)].clamp(-1.0, 1.0).acos().to_degrees(),
-        iterations,
-        stable_pairs: report.0,
-        pairs: report.1,
-        median_residual_before_m: report.2,
-        median_residual_after_m: report.3,
-        rms_residual_after_m: report.4,
-        reaches: Vec::new(),
-    };
-    // the reaches, in world coordinates of the rigidly moved sample
-    let world = |q: &Vector3<f64>| [q.x + centre[0], q.y + centre[1], q.z + centre[2]];
-    let moved: Vec<Vector3<f64>> = mov.iter().map(|p| rot * Vector3::new(p[0], p[1], p[2]) + t).collect();
-    let stations: Vec<f64> = moved.par_iter().map(|q| station(world(q))).collect();
-    let (lo, hi) = stations.iter().fold((f64::MAX, f64::MIN), |a, &s| (a.0.min(s), a.1.max(s)));
-    if hi > lo {
-        let count = (((hi - lo) / reach_len_m).ceil() as usize).max(1);
-        let mut shifts = vec![Vector3::zeros(); count];
-        let mut used = vec![0usize; count];
-        let reach_of = |s: f64| (((s - lo) / reach_len_m) as usize).min(count - 1);
-        for _ in 0..3 {
-            let pairs: Vec<(usize, f64, Vector3<f64>)> = moved
-                .par_iter()
-                .zip(&stations)
-                .filter_map(|(q, &s)| {
-                    let k = reach_of(s);
-                    pair(&(q + shifts[k])).map(|(r, nv)| (k, r, nv))
-                })
-                .collect();
-            for k in 0..count {
-                // stable ground as the rigid fit saw it: a reach's own median would be
-                // pulled by a change that covers much of it (an aggraded bed)
-                let (mut a, mut b) = (nalgebra::Matrix3::zeros(), Vector3::zeros());
-                let mut n = 0;
-                for (_, r, nv) in pairs.iter().filter(|p| p.0 == k && p.1.abs() <= stable_band) {
-                    // Tukey's biweight: the pairs near the band's edge count for little
-                    let w = (1.0 - (r / stable_band).powi(2)).powi(2);
-                    a += w * nv * nv.transpose();
-                    b -= w * nv * *r;
-                    n += 1;
-                }
-                used[k] = n;
-                if n < MIN_REACH_PAIRS {
-                    continue;
-                }
-                // damped, so a reach without walls in some direction keeps its shift there
-                let damp = 1e-3 * a.trace();
-                if let Some(x) = (a + nalgebra::Matrix3::identity() * damp).lu().solve(&b) {
-                    shifts[k] += x;
+
+    fn mean(&self, key: (i64, i64)) -> Option<f64> {
+        self.cells.get(&key).filter(|c| c.1 >= 2).map(|c| c.0 / c.1 as f64)
+    }
+}
+
+/// A dense patch of a height map, for the search's lookups (NaN: no data).
+struct Patch {
+    i0: i64,
+    j0: i64,
+    w: usize,
+    h: usize,
+    cell: f64,
+    z: Vec<f64>,
+}
+
+impl Patch {
+    fn of(m: &HeightMap, lo: [f64; 2], hi: [f64; 2]) -> Patch {
+        let (i0, j0) = ((lo[0] / m.cell).floor() as i64, (lo[1] / m.cell).floor() as i64);
+        let (i1, j1) = ((hi[0] / m.cell).ceil() as i64, (hi[1] / m.cell).ceil() as i64);
+        let (w, h) = ((i1 - i0 + 1).max(1) as usize, (j1 - j0 + 1).max(1) as usize);
+        let mut z = vec![f64::NAN; w * h];
+        for j in 0..h {
+            for i in 0..w {
+                if let Some(v) = m.mean((i0 + i as i64, j0 + j as i64)) {
+                    z[j * w + i] = v;
                 }
             }
         }
-        let known: Vec<usize> = (0..count).filter(|&k| used[k] >= MIN_REACH_PAIRS).collect();
-        al.reaches = known
-            .iter()
-            .map(|&k| ReachShift {
-                station_m: lo + (k as f64 + 0.5) * reach_len_m,
-                shift: [shifts[k].x, shifts[k].y, shifts[k].z],
-                stable_pairs: used[k],
-            })
-            .collect();
-        // the residual after the reaches
-        let res: Vec<f64> = moved
-            .par_iter()
-            .zip(&stations)
-            .filter_map(|(q, &s)| {
-                let d = al.shift_at(s);
-                pair(&(q + Vector3::new(d[0], d[1], d[2]))).map(|(r, _)| r)
-            })
-            .collect();
-        let stable: Vec<f64> = res.into_iter().filter(|r| r.abs() <= stable_band).collect();
-        al.stable_pairs = stable.len();
-        al.median_residual_after_m = median(stable.iter().map(|r| r.abs()).collect());
-        al.rms_residual_after_m = (stable.iter().map(|r| r * r).sum::<f64>() / stable.len().max(1) as f64).sqrt();
+        Patch { i0, j0, w, h, cell: m.cell, z }
     }
+
+    /// Bilinear height at a world position (NaN where a corner has no data).
+    fn at(&self, x: f64, y: f64) -> f64 {
+        let (u, v) = (x / self.cell - 0.5 - self.i0 as f64, y / self.cell - 0.5 - self.j0 as f64);
+        let (iu, iv) = (u.floor(), v.floor());
+        if iu < 0.0 || iv < 0.0 || iu as usize + 1 >= self.w || iv as usize + 1 >= self.h {
+            return f64::NAN;
+        }
+        let (i, j, fu, fv) = (iu as usize, iv as usize, u - iu, v - iv);
+        let z = |a: usize, b: usize| self.z[b * self.w + a];
+        let (z00, z10, z01, z11) = (z(i, j), z(i + 1, j), z(i, j + 1), z(i + 1, j + 1));
+        (z00 * (1.0 - fu) + z10 * fu) * (1.0 - fv) + (z01 * (1.0 - fu) + z11 * fu) * fv
+    }
+}
+
+/// A candidate of the coarse search: yaw (rad) about the reach's centre and
+/// horizontal shift, with the vertical shift and the cost it gives.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Coarse {
+    yaw: f64,
+    t: [f64; 2],
+    dz: f64,
+    cost: f64,
+}
+
+/// The reference cells of one reach: (x, y, z) of their centres, and whether each
+/// is steep (a wall's: the vertical shift is taken on those).
+struct ReachCells {
+    station_m: f64,
+    centre: [f64; 3],
+    cells: Vec<[f64; 3]>,
+    steep: Vec<bool>,
+}
+
+/// How well `c` lays the later epoch's height patch on the reference cells: the
+/// vertical shift is the median difference, the cost the mean |difference| about it
+/// (each at most 2 m), with a penalty for cells the patch does not cover.
+fn coarse_cost(rc: &ReachCells, patch: &Patch, yaw: f64, t: [f64; 2]) -> Option<(f64, f64)> {
+    let (cells, o) = (&rc.cells, rc.centre);
+    let (c, s) = (yaw.cos(), yaw.sin());
+    let mut d: Vec<f64> = Vec::with_capacity(cells.len());
+    let mut d_steep: Vec<f64> = Vec::with_capacity(cells.len());
+    for (p, &steep) in cells.iter().zip(&rc.steep) {
+        // the later epoch's position that lands on p: R(−yaw)(p − o − t) + o
+        let (x, y) = (p[0] - o[0] - t[0], p[1] - o[1] - t[1]);
+        let z = patch.at(c * x + s * y + o[0], -s * x + c * y + o[1]);
+        if z.is_finite() {
+            d.push(p[2] - z);
+            if steep {
+                d_steep.push(p[2] - z);
+            }
+        }
+    }
+    if d.len() * 3 < cells.len() || d.len() < 20 {
+        return None;
+    }
+    let pick = if d_steep.len() >= 20 { &mut d_steep } else { &mut d.clone() };
+    let mid = pick.len() / 2;
+    let dz = *pick.select_nth_unstable_by(mid, f64::total_cmp).1;
+    let cover = d.len() as f64 / cells.len() as f64;
+    let cost = d.iter().map(|v| (v - dz).abs().min(2.0)).sum::<f64>() / d.len() as f64 + 2.0 * (1.0 - cover);
+    Some((dz, cost))
+}
+
+/// The best candidate on a grid of yaws and shifts round `about`.
+fn search(cells: &ReachCells, patch: &Patch, about: Coarse, span: (f64, f64), step: (f64, f64), prior: f64) -> Coarse {
+    let ny = (span.0 / step.0).round() as i64;
+    let nt = (span.1 / step.1).round() as i64;
+    let mut best = Coarse { cost: f64::INFINITY, ..about };
+    for a in -ny..=ny {
+        let yaw = about.yaw + a as f64 * step.0;
+        for i in -nt..=nt {
+            for j in -nt..=nt {
+                let t = [about.t[0] + i as f64 * step.1, about.t[1] + j as f64 * step.1];
+                if let Some((dz, cost)) = coarse_cost(cells, patch, yaw, t) {
+                    // a faint pull towards the centre of the search breaks ties in a
+                    // direction the relief leaves free
+                    let cost = cost + prior * ((t[0] - about.t[0]).powi(2) + (t[1] - about.t[1]).powi(2));
+                    if cost < best.cost {
+                        best = Coarse { yaw, t, dz, cost };
+                    }
+                }
+            }
+        }
+    }
+    best
+}
+
+/// The component-wise median of candidates.
+fn median_coarse(c: &[Coarse]) -> Coarse {
+    Coarse {
+        yaw: median(c.iter().map(|c| c.yaw).collect()),
+        t: [median(c.iter().map(|c| c.t[0]).collect()), median(c.iter().map(|c| c.t[1]).collect())],
+        dz: median(c.iter().map(|c| c.dz).collect()),
+        cost: median(c.iter().map(|c| c.cost).collect()),
+    }
+}
+
+/// Point-to-plane ICP of `pts` (relative to the surface's centroid) about `o`
+/// (relative), from `rot`/`t`. Returns the reach's fit.
+fn fine_fit(
+    surface: &Surface,
+    pts: &[Vector3<f64>],
+    o: Vector3<f64>,
+    mut rot: Rotation3<f64>,
+    mut t: Vector3<f64>,
+) -> Option<(Rotation3<f64>, Vector3<f64>, FitStats)> {
+    let mut band = BAND_START_M;
+    let mut prev_band = f64::INFINITY;
+    let mut stats = FitStats::default();
+    for it in 0..MAX_ITERATIONS {
+        stats.iterations = it + 1;
+        let pairs: Vec<(Vector3<f64>, f64, Vector3<f64>)> = pts
+            .par_iter()
+            .filter_map(|p| {
+                let q = rot * (p - o) + o + t;
+                surface.pair(&q, (2.5 * band).max(0.5)).map(|(r, nv, _)| (q, r, nv))
+            })
+            .collect();
+        if pairs.len() < MIN_REACH_PAIRS {
+            return None;
+        }
+        let steep: Vec<f64> = pairs.iter().filter(|p| p.2.z.abs() < FLAT_NZ).map(|p| p.1.abs()).collect();
+        let med_abs = if steep.len() >= MIN_REACH_PAIRS / 3 {
+            median(steep)
+        } else {
+            median(pairs.iter().map(|p| p.1.abs()).collect())
+        };
+        band = (3.0 * 1.4826 * med_abs).clamp(BAND_FLOOR_M, band);
+        let (mut a, mut b) = (Matrix6::zeros(), Vector6::zeros());
+        let (mut n, mut wsum, mut r2) = (0usize, 0.0, 0.0);
+        for (q, r, nv) in &pairs {
+            if r.abs() > band {
+                continue;
+            }
+            let class = if nv.z.abs() < FLAT_NZ { 1.0 } else { FLAT_WEIGHT };
+            let w = class * (1.0 - (r / band).powi(2)).powi(2);
+            let c = (q - o).cross(nv);
+            let j = Vector6::new(c.x, c.y, c.z, nv.x, nv.y, nv.z);
+            a += w * j * j.transpose();
+            b -= w * j * *r;
+            n += 1;
+            wsum += w;
+            r2 += w * r * r;
+        }
+        if n < MIN_REACH_PAIRS {
+            return None;
+        }
+        stats.pairs = pairs.len();
+        stats.stable = n;
+        stats.band = band;
+        stats.rms = (r2 / wsum.max(1e-12)).sqrt();
+        // damped: a direction the reach's relief leaves free keeps its coarse value
+        let damp = 1e-4 * a.trace();
+        let a_d = a + Matrix6::identity() * damp;
+        let Some(x) = a_d.lu().solve(&b) else { return None };
+        // the translation's covariance: the residual variance through the normal
+        // matrix (rotation's coupling included)
+        if let Some(inv) = a_d.try_inverse() {
+            let var = r2 / wsum.max(1e-12);
+            let ct: Matrix3<f64> = inv.fixed_view::<3, 3>(3, 3).into_owned() * var * (wsum / n as f64);
+            let e = ct.symmetric_eigen();
+            let k = (0..3).max_by(|&i, &j| e.eigenvalues[i].total_cmp(&e.eigenvalues[j])).unwrap();
+            stats.weak_sigma = e.eigenvalues[k].max(0.0).sqrt();
+            let v = e.eigenvectors.column(k);
+            stats.weak_direction = [v[0], v[1], v[2]];
+        }
+        let step = Rotation3::new(Vector3::new(x[0], x[1], x[2]));
+        rot = step * rot;
+        t = step * t + Vector3::new(x[3], x[4], x[5]);
+        let settled = band >= prev_band;
+        prev_band = band;
+        if settled && x.fixed_rows::<3>(0).norm() < 1e-6 && x.fixed_rows::<3>(3).norm() < 1e-4 {
+            break;
+        }
+    }
+    Some((rot, t, stats))
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+struct FitStats {
+    iterations: usize,
+    pairs: usize,
+    stable: usize,
+    band: f64,
+    rms: f64,
+    weak_sigma: f64,
+    weak_direction: [f64; 3],
+}
+
+/// Registers `moving` (the later epoch) onto `reference`, reach by reach along the
+/// reference's chainage (`station` gives a point's).
+pub fn align(reference: &[[f64; 3]], moving: &[[f64; 3]], station: &(dyn Fn([f64; 3]) -> f64 + Sync)) -> Alignment {
+    let Some(surface) = Surface::new(reference) else { return Alignment::identity() };
+    let mov = stride_sample(moving, MAX_MOVING);
+    if mov.len() < 10 {
+        return Alignment::identity();
+    }
+    align_on(&surface, reference, moving, &mov, station)
+}
+
+fn align_on(
+    surface: &Surface,
+    reference: &[[f64; 3]],
+    moving: &[[f64; 3]],
+    mov: &[[f64; 3]],
+    station: &(dyn Fn([f64; 3]) -> f64 + Sync),
+) -> Alignment {
+    let before = {
+        let res: Vec<f64> = mov.par_iter().filter_map(|p| surface.pair(&surface.rel(*p), 2.0).map(|x| x.0.abs())).collect();
+        median(res)
+    };
+    // 1. coarse: height maps of both epochs at 2 m and 1 m
+    let ref_grid = stride_sample(reference, MAX_MOVING_GRID);
+    let mov_grid = stride_sample(moving, MAX_MOVING_GRID);
+    let ((ref2, ref1), (mov2, mov1)) = rayon::join(
+        || (HeightMap::new(&ref_grid, 2.0), HeightMap::new(&ref_grid, 1.0)),
+        || (HeightMap::new(&mov_grid, 2.0), HeightMap::new(&mov_grid, 1.0)),
+    );
+    // each cell: its station, centre and whether it is steeper than 45° (from its
+    // neighbours' heights)
+    let cell_stations = |m: &HeightMap| -> Vec<(f64, [f64; 3], bool)> {
+        let mut keys: Vec<(&(i64, i64), &(f64, u32))> = m.cells.iter().filter(|c| c.1.1 >= 2).collect();
+        keys.sort_unstable_by_key(|k| *k.0);
+        keys.par_iter()
+            .map(|(k, v)| {
+                let z = v.0 / v.1 as f64;
+                let p = [(k.0 as f64 + 0.5) * m.cell, (k.1 as f64 + 0.5) * m.cell, z];
+                let grad = [(1, 0), (-1, 0), (0, 1), (0, -1)]
+                    .iter()
+                    .filter_map(|d| m.mean((k.0 + d.0, k.1 + d.1)))
+                    .map(|n| (n - z).abs() / m.cell)
+                    .fold(0.0, f64::max);
+                (station(p), p, grad > 1.0)
+            })
+            .collect()
+    };
+    let (cells2, cells1) = (cell_stations(&ref2), cell_stations(&ref1));
+    // the reaches: where the later epoch has points (its stations as it lies)
+    let mov_st: Vec<f64> = mov.par_iter().map(|p| station(*p)).collect();
+    let mut sorted = mov_st.clone();
+    sorted.sort_by(f64::total_cmp);
+    let (lo, hi) = (sorted[sorted.len() / 100], sorted[sorted.len() - 1 - sorted.len() / 100]);
+    let count = (((hi - lo) / REACH_STEP_M).floor() as usize + 1).max(1);
+    let centres: Vec<f64> = (0..count).map(|k| lo + (k as f64 + 0.5) * ((hi - lo) / count as f64)).collect();
+    let cells_of = |all: &[(f64, [f64; 3], bool)], s: f64| -> ReachCells {
+        let inside: Vec<&(f64, [f64; 3], bool)> = all.iter().filter(|c| (c.0 - s).abs() <= REACH_HALF_M).collect();
+        let cells: Vec<[f64; 3]> = inside.iter().map(|c| c.1).collect();
+        let steep: Vec<bool> = inside.iter().map(|c| c.2).collect();
+        let n = cells.len().max(1) as f64;
+        let centre = std::array::from_fn(|a| cells.iter().map(|p| p[a]).sum::<f64>() / n);
+        ReachCells { station_m: s, centre, cells, steep }
+    };
+    let patch_of = |m: &HeightMap, rc: &ReachCells, margin: f64| {
+        let (mut lo, mut hi) = ([f64::MAX; 2], [f64::MIN; 2]);
+        for p in &rc.cells {
+            for a in 0..2 {
+                lo[a] = lo[a].min(p[a] - margin);
+                hi[a] = hi[a].max(p[a] + margin);
+            }
+        }
+        Patch::of(m, lo, hi)
+    };
+    let zero = Coarse { yaw: 0.0, t: [0.0; 2], dz: 0.0, cost: f64::INFINITY };
+    let margin = SEARCH_M + REACH_HALF_M * SEARCH_DEG.to_radians() + 4.0;
+    // pass 1: each reach on its own, ±SEARCH_M at 2 m, then ±2 m at 0.5 m on 1-m cells
+    let first: Vec<Option<Coarse>> = centres
+        .par_iter()
+        .map(|&s| {
+            let rc2 = cells_of(&cells2, s);
+            if rc2.cells.len() < 40 {
+                return None;
+            }
+            let p2 = patch_of(&mov2, &rc2, margin);
+            let c = search(&rc2, &p2, zero, (SEARCH_DEG.to_radians(), SEARCH_M), (1.5f64.to_radians(), 2.0), 0.0);
+            let rc1 = cells_of(&cells1, s);
+            let p1 = patch_of(&mov1, &rc1, margin);
+            let c = search(&rc1, &p1, c, (1.5f64.to_radians(), 2.0), (0.75f64.to_radians(), 0.5), 0.0);
+            c.cost.is_finite().then_some(c)
+        })
+        .collect();
+    // pass 2: round the median of the neighbouring reaches, finer, with a faint pull
+    let coarse: Vec<Option<(Coarse, ReachCells)>> = (0..count)
+        .into_par_iter()
+        .map(|k| {
+            let near: Vec<Coarse> = (k.saturating_sub(2)..(k + 3).min(count)).filter_map(|i| first[i]).collect();
+            if near.is_empty() {
+                return None;
+            }
+            let prior = median_coarse(&near);
+            let rc1 = cells_of(&cells1, centres[k]);
+            if rc1.cells.len() < 80 {
+                return None;
+            }
+            let p1 = patch_of(&mov1, &rc1, margin);
+            let c = search(&rc1, &p1, prior, (1.0f64.to_radians(), 2.0), (0.5f64.to_radians(), 0.25), 0.005);
+            c.cost.is_finite().then_some((c, rc1))
+        })
+        .collect();
+
+    // 2. fine: ICP per reach from its coarse estimate
+    let rel_mov: Vec<Vector3<f64>> = mov.iter().map(|p| surface.rel(*p)).collect();
+    let mut by_station: Vec<usize> = (0..mov.len()).collect();
+    by_station.sort_by(|&a, &b| mov_st[a].total_cmp(&mov_st[b]).then(a.cmp(&b)));
+    let fits: Vec<Option<(Reach, usize, usize)>> = coarse
+        .par_iter()
+        .map(|c| {
+            let (c, rc) = c.as_ref()?;
+            let o = surface.rel(rc.centre);
+            let rot0 = Rotation3::from_axis_angle(&Vector3::z_axis(), c.yaw);
+            let t0 = Vector3::new(c.t[0], c.t[1], c.dz);
+            // the reach's points: the later epoch's where the coarse estimate puts them
+            // (candidates by their own chainage, within the shift of it)
+            let slack = REACH_HALF_M + c.t[0].hypot(c.t[1]) + 2.0;
+            let a = by_station.partition_point(|&i| mov_st[i] < rc.station_m - slack);
+            let b = by_station.partition_point(|&i| mov_st[i] <= rc.station_m + slack);
+            let mut idx: Vec<usize> = by_station[a..b].to_vec();
+            idx.sort_unstable();
+            let pts: Vec<Vector3<f64>> = idx
+                .iter()
+                .map(|&i| rel_mov[i])
+                .filter(|p| {
+                    let q = rot0 * (*p - o) + o + t0;
+                    let w = [q.x + surface.centre[0], q.y + surface.centre[1], q.z + surface.centre[2]];
+                    (station(w) - rc.station_m).abs() <= REACH_HALF_M
+                })
+                .collect();
+            let (rot, t, st) = fine_fit(surface, &pts, o, rot0, t0)?;
+            let m = *rot.matrix();
+            let (yaw_deg, tilt_deg) = yaw_tilt(&m);
+            let reach = Reach {
+                station_m: rc.station_m,
+                centre: rc.centre,
+                rotation: to_array(&m),
+                translation: [t.x, t.y, t.z],
+                yaw_deg,
+                tilt_deg,
+                coarse_shift: [c.t[0], c.t[1], c.dz],
+                coarse_yaw_deg: c.yaw.to_degrees(),
+                coarse_cost_m: c.cost,
+                stable_pairs: st.stable,
+                rms_m: st.rms,
+                band_m: st.band,
+                weak_sigma_m: st.weak_sigma,
+                weak_direction: st.weak_direction,
+            };
+            Some((reach, st.iterations, st.pairs))
+        })
+        .collect();
+    let mut al = Alignment::identity();
+    al.median_residual_before_m = before;
+    for (r, it, pairs) in fits.into_iter().flatten() {
+        al.iterations += it;
+        al.pairs += pairs;
+        al.stable_pairs += r.stable_pairs;
+        al.reaches.push(r);
+    }
+    if al.reaches.is_empty() {
+        return al;
+    }
+    summarise(&mut al);
+    // the residual after: each point by the blended deformation, inliers of a
+    // robust band over all of them
+    let res: Vec<f64> = mov
+        .par_iter()
+        .filter_map(|p| {
+            let q = al.apply_located(*p, station);
+            surface.pair(&surface.rel(q), 0.5).map(|x| x.0)
+        })
+        .collect();
+    let med_abs = median(res.iter().map(|r| r.abs()).collect());
+    let band = (3.0 * 1.4826 * med_abs).max(BAND_FLOOR_M);
+    let stable: Vec<f64> = res.into_iter().filter(|r| r.abs() <= band).collect();
+    al.median_residual_after_m = median(stable.iter().map(|r| r.abs()).collect());
+    al.rms_residual_after_m = (stable.iter().map(|r| r * r).sum::<f64>() / stable.len().max(1) as f64).sqrt();
     al
+}
+
+/// The top-level rigid fields: the rigid transform nearest to the reaches' motion
+/// of their own centres (Kabsch).
+fn summarise(al: &mut Alignment) {
+    let src: Vec<Vector3<f64>> = al.reaches.iter().map(|r| Vector3::from(r.centre)).collect();
+    let dst: Vec<Vector3<f64>> = al.reaches.iter().map(|r| Vector3::from(r.apply(r.centre))).collect();
+    let n = src.len() as f64;
+    let cs = src.iter().sum::<Vector3<f64>>() / n;
+    let cd = dst.iter().sum::<Vector3<f64>>() / n;
+    let mut h = Matrix3::zeros();
+    for (a, b) in src.iter().zip(&dst) {
+        h += (a - cs) * (b - cd).transpose();
+    }
+    // a line of centres leaves the rotation about it free: yaw only, from the median
+    let yaw = median(al.reaches.iter().map(|r| r.yaw_deg).collect()).to_radians();
+    let rot = if src.len() >= 3 {
+        let svd = h.svd(true, true);
+        let (u, vt) = (svd.u.unwrap(), svd.v_t.unwrap());
+        let mut d = Matrix3::identity();
+        d[(2, 2)] = (vt.transpose() * u.transpose()).determinant().signum();
+        let r = vt.transpose() * d * u.transpose();
+        if yaw_tilt(&r).1 < 2.0 { r } else { *Rotation3::from_axis_angle(&Vector3::z_axis(), yaw).matrix() }
+    } else {
+        *Rotation3::from_axis_angle(&Vector3::z_axis(), yaw).matrix()
+    };
+    let (yaw_deg, tilt_deg) = yaw_tilt(&rot);
+    al.rotation = to_array(&rot);
+    al.centre = [cs.x, cs.y, cs.z];
+    al.translation = [cd.x - cs.x, cd.y - cs.y, cd.z - cs.z];
+    al.yaw_deg = yaw_deg;
+    al.tilt_deg = tilt_deg;
+}
+
+/// The registration check of one reach of chainage.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
+pub struct ReachCheck {
+    /// Centre of the reach and its ends (m).
+    pub station_m: f64,
+    pub station_from_m: f64,
+    pub station_to_m: f64,
+    /// Median and 90th percentile of the |distance| between the epochs (m), over
+    /// every sampled point of the aligned epoch in the reach on stable surfaces (walls,
+    /// banks and lips: steeper than [`FLAT_NZ`]; beds and deposit tops, where change
+    /// settles, are left out), inliers of the fit or not.
+    pub median_m: f64,
+    pub p90_m: f64,
+    pub points: usize,
+    /// One-sigma translation uncertainty of the fit in its least determined
+    /// direction (m).
+    pub weak_sigma_m: f64,
+    /// The median is within the tolerance and the reach has points to judge by.
+    pub ok: bool,
+}
+
+/// `summary.json`'s `registration`.
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
+pub struct Registration {
+    /// False when the epochs could not be brought onto each other: fewer than half
+    /// of the compared reaches pass. Then no volumes are reported.
+    pub ok: bool,
+    /// A reach passes when its median |distance| is at most this (m).
+    pub tolerance_m: f64,
+    pub reach_length_m: f64,
+    pub reaches: Vec<ReachCheck>,
+    /// Chainage ranges `[first, last]` whose reaches fail: volumes and deposits there
+    /// are unreliable.
+    pub unreliable_ranges_m: Vec<[f64; 2]>,
+    /// Median and 90th percentile over the whole compared range (m).
+    pub median_m: f64,
+    pub p90_m: f64,
+    /// The compared chainage the check covers.
+    pub range_m: [f64; 2],
+}
+
+impl Registration {
+    /// An epoch compared with itself: registered by definition.
+    pub fn exact(range: [f64; 2], tolerance_m: f64, reach_length_m: f64) -> Registration {
+        Registration {
+            ok: true,
+            tolerance_m,
+            reach_length_m,
+            reaches: Vec::new(),
+            unreliable_ranges_m: Vec::new(),
+            median_m: 0.0,
+            p90_m: 0.0,
+            range_m: range,
+        }
+    }
+
+    /// Whether chainage `s` lies in an unreliable range.
+    pub fn unreliable_at(&self, s: f64) -> bool {
+        self.unreliable_ranges_m.iter().any(|r| s >= r[0] && s <= r[1])
+    }
+}
+
+/// Most aligned points the check measures.
+const MAX_CHECK: usize = 400_000;
+/// Fewest points a reach is judged by.
+const MIN_CHECK_POINTS: usize = 200;
+/// A point whose nearest reference point is farther than this has no counterpart:
+/// its distance is that point's, at most `CHECK_CAP_M`.
+const CHECK_NEAR_M: f64 = 1.0;
+const CHECK_CAP_M: f64 = 10.0;
+
+/// The registration check over the compared `range`: the aligned epoch's points
+/// (`aligned`, at the reference's chainage `stations`) against the reference's
+/// surface, reach by reach of `reach_m`.
+pub fn check(
+    surface: &Surface,
+    aligned: &[[f64; 3]],
+    station: &(dyn Fn([f64; 3]) -> f64 + Sync),
+    range: [f64; 2],
+    reach_m: f64,
+    tolerance_m: f64,
+    alignment: &Alignment,
+) -> Registration {
+    let pts = stride_sample(aligned, MAX_CHECK);
+    // stable surfaces: every point whose nearest reference surface is steep
+    let measured: Vec<(f64, f64)> = pts
+        .par_iter()
+        .filter_map(|p| {
+            let s = station(*p);
+            if s < range[0] || s > range[1] {
+                return None;
+            }
+            let (d, steep) = surface.distance(*p, CHECK_NEAR_M, CHECK_CAP_M);
+            steep.then_some((s, d))
+        })
+        .collect();
+    let count = (((range[1] - range[0]) / reach_m).ceil() as usize).max(1);
+    let len = (range[1] - range[0]) / count as f64;
+    let mut bins: Vec<Vec<f64>> = vec![Vec::new(); count];
+    for &(s, d) in &measured {
+        bins[(((s - range[0]) / len) as usize).min(count - 1)].push(d);
+    }
+    let pct = |v: &mut Vec<f64>, q: f64| {
+        v.sort_by(f64::total_cmp);
+        if v.is_empty() { f64::NAN } else { v[((v.len() - 1) as f64 * q).round() as usize] }
+    };
+    let reaches: Vec<ReachCheck> = bins
+        .iter_mut()
+        .enumerate()
+        .map(|(k, v)| {
+            let (a, b) = (range[0] + k as f64 * len, range[0] + (k + 1) as f64 * len);
+            let (median_m, p90_m) = (pct(v, 0.5), pct(v, 0.9));
+            let weak = alignment.weak_sigma_at(0.5 * (a + b));
+            ReachCheck {
+                station_m: 0.5 * (a + b),
+                station_from_m: a,
+                station_to_m: b,
+                median_m,
+                p90_m,
+                points: v.len(),
+                weak_sigma_m: weak,
+                ok: v.len() >= MIN_CHECK_POINTS && median_m <= tolerance_m,
+            }
+        })
+        .collect();
+    let mut unreliable: Vec<[f64; 2]> = Vec::new();
+    for r in reaches.iter().filter(|r| !r.ok) {
+        match unreliable.last_mut() {
+            Some(last) if (last[1] - r.station_from_m).abs() < 1e-9 => last[1] = r.station_to_m,
+            _ => unreliable.push([r.station_from_m, r.station_to_m]),
+        }
+    }
+    let passing = reaches.iter().filter(|r| r.ok).count();
+    let mut all: Vec<f64> = measured.iter().map(|m| m.1).collect();
+    let (median_m, p90_m) = (pct(&mut all, 0.5), pct(&mut all, 0.9));
+    Registration {
+        ok: passing * 2 >= reaches.len() && passing > 0,
+        tolerance_m,
+        reach_length_m: len,
+        reaches,
+        unreliable_ranges_m: unreliable,
+        median_m,
+        p90_m,
+        range_m: range,
+    }
+}
+
+/// Registers and checks in one go, sharing the reference's surface.
+pub fn register(
+    reference: &[[f64; 3]],
+    moving: &[[f64; 3]],
+    station: &(dyn Fn([f64; 3]) -> f64 + Sync),
+) -> (Alignment, Option<Surface>) {
+    let Some(surface) = Surface::new(reference) else { return (Alignment::identity(), None) };
+    let mov = stride_sample(moving, MAX_MOVING);
+    if mov.len() < 10 {
+        return (Alignment::identity(), Some(surface));
+    }
+    let al = align_on(&surface, reference, moving, &mov, station);
+    (al, Some(surface))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    /// A folded surface (floor and two walls, like a channel) with a mound on it.
+    /// A winding channel (floor with ribs, two walls) along x, 240 m long, with a
+    /// mound on it.
     fn channel(mound: bool) -> Vec<[f64; 3]> {
         let mut pts = Vec::new();
-        for i in 0..200 {
-            for j in 0..120 {
-                let (x, v) = (i as f64 * 0.25, j as f64 * 0.25 - 15.0);
-                // ribs along the floor and a bend in the walls pin the shift along the channel
-                let floor = 0.02 * x + 0.3 * (x / 3.0).sin();
-                let wall = 6.0 + 1.5 * (x / 8.0).sin() * v.signum();
-                let z = if v.abs() < wall.abs() { floor } else { floor + (v.abs() - wall.abs()) * 2.5 };
-                let bump = if mound && (x - 25.0).hypot(v) < 4.0 { 1.5 } else { 0.0 };
+        for i in 0..960 {
+            for j in 0..100 {
+                let (x, v) = (i as f64 * 0.25, j as f64 * 0.3 - 15.0);
+                let bend = 4.0 * (x / 35.0).sin();
+                let v = v + bend;
+                let floor = 0.05 * x + 0.3 * (x / 3.0).sin();
+                let half = 6.0 + 1.5 * (x / 8.0).sin();
+                let off = (v - bend).abs();
+                let z = if off < half { floor } else { floor + (off - half) * 2.5 };
+                let bump = if mound && (x - 120.0).hypot(v - bend) < 4.0 { 1.5 } else { 0.0 };
                 pts.push([x, v, z + bump]);
             }
         }
         pts
     }
 
+    /// The later epoch: drifted by a yaw (about the start) and a shift that grow
+    /// along the channel: 0.2 % of stretch along it, a lateral offset of 3.9 m and a
+    /// local rotation of 2.2° at the far end, 0.9 m up.
+    fn drifted(p: [f64; 3]) -> [f64; 3] {
+        let f = p[0] / 240.0;
+        let yaw = (1.5 * f).to_radians();
+        let (c, s) = (yaw.cos(), yaw.sin());
+        [c * p[0] - s * p[1] + 0.3 + 0.5 * f, s * p[0] + c * p[1] - 0.2 + 3.0 * f, p[2] + 0.12 + 0.8 * f]
+    }
+
     #[test]
-    fn recovers_a_known_shift_despite_a_change() {
+    fn follows_a_drift_that_grows_along_the_channel_despite_a_change() {
         let reference = channel(false);
-        let (yaw, shift) = (0.2f64.to_radians(), [0.15, -0.2, 0.12]);
-        // the later epoch: a mound was deposited, and its frame is off by yaw and shift
-        let moving: Vec<[f64; 3]> = channel(true)
-            .iter()
-            .map(|p| {
-                let (c, s) = (yaw.cos(), yaw.sin());
-                [c * p[0] - s * p[1] + shift[0], s * p[0] + c * p[1] + shift[1], p[2] + shift[2]]
-            })
-            .collect();
-        let a = align(&reference, &moving, 2.0, &|p| p[0], 100.0);
-        assert!((a.yaw_deg + 0.2).abs() < 0.02, "{a:?}");
-        // points on stable ground go back where they were
-        for p in [[5.0, 0.0, 0.1], [40.0, -12.0, 15.8], [45.0, 10.0, 10.9], [10.0, 10.0, 3.0]] {
-            let (c, s) = (yaw.cos(), yaw.sin());
-            let m = [c * p[0] - s * p[1] + shift[0], s * p[0] + c * p[1] + shift[1], p[2] + shift[2]];
-            let back = a.apply_at(m, p[0]);
-            let err = ((back[0] - p[0]).powi(2) + (back[1] - p[1]).powi(2) + (back[2] - p[2]).powi(2)).sqrt();
-            assert!(err < 0.02, "{p:?} -> {back:?}");
+        let moving: Vec<[f64; 3]> = channel(true).iter().map(|p| drifted(*p)).collect();
+        let station = |p: [f64; 3]| p[0];
+        let (a, surface) = register(&reference, &moving, &station);
+        let surface = surface.unwrap();
+        assert!(a.reaches.len() >= 8, "{}", a.reaches.len());
+        // stable points go back where they were: across the channel and vertically to
+        // a few centimetres; along it to 0.4 m at the wall tops (this channel's walls are
+        // plain for tens of metres, and its ribbed floor is a flat surface the fit
+        // weighs little)
+        for p in [[100.0, -11.0, 0.0], [200.0, 9.0, 0.0], [60.0, 8.0, 0.0], [15.0, 0.0, 0.0]] {
+            let truth = reference.iter().min_by(|a, b| {
+                let d = |q: &[f64; 3]| (q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2);
+                d(a).total_cmp(&d(b))
+            });
+            let truth = *truth.unwrap();
+            let back = a.apply_located(drifted(truth), &station);
+            let (along, across, up) = ((back[0] - truth[0]).abs(), (back[1] - truth[1]).abs(), (back[2] - truth[2]).abs());
+            assert!(along < 0.4 && across < 0.05 && up < 0.05, "{truth:?} -> {back:?}");
         }
-        assert!(a.median_residual_after_m < 0.01 && a.median_residual_before_m > 0.05, "{a:?}");
-        assert!(a.stable_pairs < a.pairs, "the mound is left out");
+        let aligned: Vec<[f64; 3]> = moving.par_iter().map(|p| a.apply_located(*p, &station)).collect();
+        let reg = check(&surface, &aligned, &station, [10.0, 230.0], 50.0, 0.1, &a);
+        assert!(reg.ok && reg.unreliable_ranges_m.is_empty(), "{reg:?}");
+        assert!(reg.reaches.iter().all(|r| r.median_m < 0.04), "{reg:?}");
+        // unaligned, the check fails
+        let raw = check(&surface, &moving, &station, [10.0, 230.0], 50.0, 0.1, &a);
+        assert!(!raw.ok && raw.reaches.iter().filter(|r| !r.ok).count() >= 3, "{raw:?}");
+    }
+
+    #[test]
+    fn a_shift_beyond_the_search_is_not_registered() {
+        let reference = channel(false);
+        let moving: Vec<[f64; 3]> = channel(false).iter().map(|p| [p[0] + 5.0, p[1] + 30.0, p[2]]).collect();
+        let station = |p: [f64; 3]| p[0];
+        let (a, surface) = register(&reference, &moving, &station);
+        let aligned: Vec<[f64; 3]> = moving.par_iter().map(|p| a.apply_located(*p, &station)).collect();
+        let reg = check(&surface.unwrap(), &aligned, &station, [10.0, 230.0], 50.0, 0.1, &a);
+        assert!(!reg.ok, "{reg:?}");
     }
 }

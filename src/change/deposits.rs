@@ -103,6 +103,10 @@ pub struct Deposit {
     /// Footprints (m²).
     pub area_from_m2: f64,
     pub area_to_m2: f64,
+    /// The deposit lies where the registration check failed: its volumes and
+    /// migration may be misregistration, not change.
+    #[serde(default)]
+    pub unreliable: bool,
 }
 
 /// Running median of `v` (NaN = missing) over ± `h` entries.
@@ -724,6 +728,7 @@ pub fn match_bodies(from: &[Body], to: &[Body], from_grid: &Grid, to_grid: &Grid
             migration_m: Some(d),
             area_from_m2: a.area_m2,
             area_to_m2: b.area_m2,
+            unreliable: false,
         });
     }
     for (_, a) in from.iter().enumerate().filter(|(i, _)| !used_a[*i]) {
@@ -737,6 +742,7 @@ pub fn match_bodies(from: &[Body], to: &[Body], from_grid: &Grid, to_grid: &Grid
             migration_m: None,
             area_from_m2: a.area_m2,
             area_to_m2: 0.0,
+            unreliable: false,
         });
     }
     for (_, b) in to.iter().enumerate().filter(|(j, _)| !used_b[*j]) {
@@ -750,6 +756,7 @@ pub fn match_bodies(from: &[Body], to: &[Body], from_grid: &Grid, to_grid: &Grid
             migration_m: None,
             area_from_m2: 0.0,
             area_to_m2: b.area_m2,
+            unreliable: false,
         });
     }
     out.retain(|d| d.volume_from_m3.max(d.volume_to_m3) >= p.min_volume_m3);

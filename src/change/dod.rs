@@ -113,7 +113,7 @@ pub fn difference(
     to: &Dem,
     path: &Locator,
     range: [f64; 2],
-    registration_h_m: f64,
+    registration_h_m: &dyn Fn(f64) -> f64,
     in_channel: &dyn Fn(f64, f64) -> bool,
 ) -> Dod {
     let (a, b) = (&from.z, &to.z);
@@ -164,19 +164,36 @@ pub fn difference(
             let tan2 = slope_tan2(a, ia);
             let s2 = sig(from.sigma_m[ia], ms_a).powi(2)
                 + sig(to.sigma_m[ib], ms_b).powi(2)
-                + 2.0 * registration_h_m.powi(2) * tan2;
+                + 2.0 * registration_h_m(s).powi(2) * tan2;
             let t = T_95 * s2.sqrt();
             let dz = zb as f64 - za as f64;
             let k = r * width + c;
             grid.data[k] = dz as f32;
             lod[k] = t as f32;
             compared += 1;
-            if dz.abs() <= t {
-                let e = reach_sum.entry((s / REACH_M).floor() as i64).or_default();
-                e.0 += dz;
-                e.1 += 1;
-            }
             cells.push((k, dz, t, s2, s));
+        }
+    }
+    // the difference's own noise, 1.4826 × MAD over the compared cells (most of which
+    // did not change): a cell's σ from its own points misses what is common to a
+    // whole epoch's map (which unit a point joined, the scan's pose), so no cell's
+    // level of detection is below what the repeat noise itself passes
+    let med = median(cells.iter().map(|c| c.1).collect());
+    let sigma_e = 1.4826 * median(cells.iter().map(|c| (c.1 - med).abs()).collect());
+    if sigma_e.is_finite() {
+        for c in cells.iter_mut() {
+            if c.3 < sigma_e * sigma_e {
+                c.3 = sigma_e * sigma_e;
+                c.2 = T_95 * sigma_e;
+                lod[c.0] = c.2 as f32;
+            }
+        }
+    }
+    for &(_, dz, t, _, s) in &cells {
+        if dz.abs() <= t {
+            let e = reach_sum.entry((s / REACH_M).floor() as i64).or_default();
+            e.0 += dz;
+            e.1 += 1;
         }
     }
     let means: Vec<f64> = reach_sum.values().filter(|v| v.1 >= 50).map(|v| v.0 / v.1 as f64).collect();
@@ -223,8 +240,6 @@ pub fn difference(
     // σe (1.4826 × MAD over the compared cells, most of which did not change), each
     // compared cell adds E[X·1(X > L)] = σe φ(L/σe) of false volume to erosion and
     // to deposition
-    let med = median(cells.iter().map(|c| c.1).collect());
-    let sigma_e = 1.4826 * median(cells.iter().map(|c| (c.1 - med).abs()).collect());
     let phi = |x: f64| (-0.5 * x * x).exp() / (2.0 * std::f64::consts::PI).sqrt();
     let false_volume: f64 =
         if sigma_e > 0.0 { cells.iter().map(|c| area * sigma_e * phi(c.2 / sigma_e)).sum() } else { 0.0 };

@@ -23,17 +23,15 @@ use crate::cloud::PointCloud;
 use crate::dem::{self, Dem, DemParams};
 use crate::params::Params;
 use crate::sections::{Section, SectionParams};
-use align::Alignment;
+use align::{Alignment, Registration};
 use deposits::{Body, DepositParams};
 use m3c2::{CoreChange, M3c2Params};
 use rayon::prelude::*;
 use sections::SectionChange;
 use serde::Serialize;
 
-/// Pairs farther apart than this are not the same surface in the alignment (m).
-pub const ALIGN_REACH_M: f64 = 1.0;
-/// Length of the reaches that get their own translation after the rigid fit (m).
-pub const ALIGN_REACH_LEN_M: f64 = 50.0;
+/// Length of the reaches of the registration check (m).
+pub const CHECK_REACH_M: f64 = 50.0;
 /// A later keyframe farther than this from the reference path (m) is off the
 /// reference's gully: it does not count towards the common chainage.
 const COMMON_OFFSET_M: f64 = 50.0;
@@ -84,6 +82,8 @@ pub struct Change {
     pub from: String,
     pub to: String,
     pub alignment: Alignment,
+    /// How well the alignment worked, reach by reach (contract: `registration`).
+    pub registration: Registration,
     pub station_range_m: [f64; 2],
     pub from_sections: Vec<Section>,
     pub to_sections: Vec<Section>,
@@ -186,17 +186,17 @@ pub fn compare(from: &EpochData, to: &EpochData, progress: &dyn Fn(&str)) -> Res
     common_chainage(from, to, &loc, path.length(), |q| q)?;
     // an epoch compared with itself: nothing to align, one DEM, one baseline
     let same = std::ptr::eq(from.xyz, to.xyz);
-    let alignment = if same {
-        Alignment::identity()
-    } else {
-        align::align(from.xyz, to.xyz, ALIGN_REACH_M, &station, ALIGN_REACH_LEN_M)
-    };
-    let moved = |q: [f64; 3]| {
-        let r = alignment.apply(q);
-        alignment.apply_at(q, station(r))
-    };
+    let (alignment, surface) =
+        if same { (Alignment::identity(), None) } else { align::register(from.xyz, to.xyz, &station) };
+    let moved = |q: [f64; 3]| alignment.apply_located(q, &station);
     let to_aligned: Vec<[f64; 3]> = to.xyz.par_iter().map(|q| moved(*q)).collect();
     let range = common_chainage(from, to, &loc, path.length(), moved)?;
+    progress("checking the registration on every surface point, reach by reach");
+    let registration = match &surface {
+        Some(sf) => align::check(sf, &to_aligned, &station, range, CHECK_REACH_M, p.registration_tolerance_m, &alignment),
+        None => Registration::exact(range, p.registration_tolerance_m, CHECK_REACH_M),
+    };
+    drop(surface);
 
     progress("cutting matched cross sections");
     let sp = SectionParams::from(p);
@@ -235,13 +235,26 @@ pub fn compare(from: &EpochData, to: &EpochData, progress: &dyn Fn(&str)) -> Res
         deposits::bodies_of_pair(&from_dem.z, to_grid, &loc, path.length(), &dpar);
     bodies_from.retain(in_range);
     bodies_to.retain(in_range);
-    let deposits = deposits::match_bodies(&bodies_from, &bodies_to, &from_dem.z, &to_dem.z, &dpar);
+    let mut deposits = deposits::match_bodies(&bodies_from, &bodies_to, &from_dem.z, &to_dem.z, &dpar);
+    for d in &mut deposits {
+        d.unreliable = registration.unreliable_at(d.station_m);
+    }
     let bodies_from = deposits::reported(bodies_from, &deposits, true);
     let bodies_to = deposits::reported(bodies_to, &deposits, false);
 
     let max_h = p.dod_max_height_m;
     let in_channel = |s: f64, z: f64| z - base.bed_at(s) <= max_h;
-    let dod = dod::difference(&from_dem, &to_dem, &loc, range, alignment.rms_residual_after_m, &in_channel);
+    // the horizontal registration error at a station: the fit's residual, or the
+    // reach's loose direction, or what the check measured there, whichever is larger
+    let reg_at = |s: f64| {
+        let checked = registration
+            .reaches
+            .iter()
+            .find(|r| s >= r.station_from_m && s <= r.station_to_m)
+            .map_or(0.0, |r| if r.median_m.is_finite() { r.median_m } else { 0.0 });
+        alignment.rms_residual_after_m.max(alignment.weak_sigma_at(s)).max(checked)
+    };
+    let dod = dod::difference(&from_dem, &to_dem, &loc, range, &reg_at, &in_channel);
 
     progress("3-D change (M3C2) on core points");
     let core_changes = wall_cores(from.xyz, &to_aligned, &path, &loc, range, p, alignment.rms_residual_after_m);
@@ -252,6 +265,7 @@ pub fn compare(from: &EpochData, to: &EpochData, progress: &dyn Fn(&str)) -> Res
         from: from.id.into(),
         to: to.id.into(),
         alignment,
+        registration,
         station_range_m: range,
         from_sections,
         to_sections,

@@ -27,32 +27,49 @@ use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-/// `summary.json` (contract keys first).
+/// A volume that is `null` in `summary.json` where none is reported (the epochs
+/// could not be registered), NaN in memory.
+fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(<Option<f64> as serde::Deserialize>::deserialize(d)?.unwrap_or(f64::NAN))
+}
+
+/// `summary.json` (contract keys first). Where `registration.ok` is false, the
+/// volumes are `null` and no deposit is listed: they would be misregistration.
 #[derive(Debug, Clone, Serialize, serde::Deserialize)]
 pub struct Summary {
     pub from: String,
     pub to: String,
+    #[serde(deserialize_with = "nan_if_null")]
     pub erosion_m3: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub deposition_m3: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub net_m3: f64,
     pub lod_m: f64,
     pub station_range_m: [f64; 2],
     pub deposits: Vec<change::deposits::Deposit>,
+    /// How well the epochs were registered, reach by reach (contract section 3).
+    pub registration: change::align::Registration,
+    #[serde(deserialize_with = "nan_if_null")]
     pub erosion_uncertainty_m3: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub deposition_uncertainty_m3: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub net_uncertainty_m3: f64,
-    /// The DoD's budget in full (the volumes above come from it).
-    pub dod: Budget,
+    /// The DoD's budget in full (the volumes above come from it; null when the
+    /// epochs could not be registered).
+    pub dod: Option<Budget>,
     /// The DoD's budget reach by reach along the chainage.
     pub budget_along_chainage: Vec<ReachBudget>,
     /// Volumes between the matched sections, as a cross-check.
-    pub volumes_from_sections: SectionVolumes,
+    pub volumes_from_sections: Option<SectionVolumes>,
     pub alignment: Alignment,
     pub wall_change: WallChange,
     pub sections: usize,
     /// Deposits present in the later epoch and their volume: the loose material the
     /// next flow can entrain (`entrainment.tif` holds their thickness).
     pub loose_deposits_to: usize,
+    #[serde(deserialize_with = "nan_if_null")]
     pub loose_volume_to_m3: f64,
     /// The stations the report shows in cross section: the largest changes and the
     /// named ones.
@@ -87,26 +104,30 @@ fn report_sections(c: &Change) -> Vec<usize> {
 impl Summary {
     pub fn of(c: &Change) -> Summary {
         let b = c.dod.budget;
+        let ok = c.registration.ok;
+        let v = |x: f64| if ok { x } else { f64::NAN };
+        let deposits = if ok { c.deposits.clone() } else { Vec::new() };
         Summary {
             from: c.from.clone(),
             to: c.to.clone(),
-            erosion_m3: b.erosion_m3,
-            deposition_m3: b.deposition_m3,
-            net_m3: b.net_m3,
+            erosion_m3: v(b.erosion_m3),
+            deposition_m3: v(b.deposition_m3),
+            net_m3: v(b.net_m3),
             lod_m: b.lod_m,
             station_range_m: c.station_range_m,
-            deposits: c.deposits.clone(),
-            erosion_uncertainty_m3: b.erosion_uncertainty_m3,
-            deposition_uncertainty_m3: b.deposition_uncertainty_m3,
-            net_uncertainty_m3: b.net_uncertainty_m3,
-            dod: b,
-            budget_along_chainage: c.dod.along.clone(),
-            volumes_from_sections: c.section_volumes,
+            registration: c.registration.clone(),
+            erosion_uncertainty_m3: v(b.erosion_uncertainty_m3),
+            deposition_uncertainty_m3: v(b.deposition_uncertainty_m3),
+            net_uncertainty_m3: v(b.net_uncertainty_m3),
+            dod: ok.then_some(b),
+            budget_along_chainage: if ok { c.dod.along.clone() } else { Vec::new() },
+            volumes_from_sections: ok.then_some(c.section_volumes),
             alignment: c.alignment.clone(),
             wall_change: c.wall,
             sections: c.sections.len(),
-            loose_deposits_to: c.deposits.iter().filter(|d| d.centroid_to.is_some()).count(),
-            loose_volume_to_m3: c.deposits.iter().filter(|d| d.centroid_to.is_some()).map(|d| d.volume_to_m3).sum(),
+            loose_deposits_to: deposits.iter().filter(|d| d.centroid_to.is_some()).count(),
+            loose_volume_to_m3: v(deposits.iter().filter(|d| d.centroid_to.is_some()).map(|d| d.volume_to_m3).sum()),
+            deposits,
             report_stations: report_sections(c)
                 .into_iter()
                 .map(|i| {
@@ -275,7 +296,10 @@ fn report_figures(
     use crate::report::{self, figures};
     let dom = read_dom(&from_epoch.dom)?;
     let gray = Gray::from_bands(dom.info.width, dom.info.height, dom.info.geotransform, &dom.bands);
-    let to_aligned: Vec<[f64; 3]> = to_path.iter().map(|q| c.alignment.apply(*q)).collect();
+    let chain = crate::chainage::Chainage::new(from_path);
+    let loc = crate::chainage::Locator::new(&chain);
+    let station = |p: [f64; 3]| loc.locate(p[0], p[1]).0;
+    let to_aligned: Vec<[f64; 3]> = to_path.iter().map(|q| c.alignment.apply_located(*q, &station)).collect();
     figures::trajectories(&dir.join(report::FIG_TRAJECTORIES), &gray, (&c.from, from_path), (&c.to, &to_aligned))?;
     figures::long_profile(&dir.join(report::FIG_PROFILE), c)?;
     figures::dod_map(&dir.join(report::FIG_DOD), c, from_path)?;

@@ -139,6 +139,8 @@ figcaption { font-size: .92em; color: #444; }
 .hazard { background: #fff4e5; border-left: 5px solid #e67800; padding: .6em 1em; }
 .warn { background: #fde0dd; border: 2px solid #b2182b; padding: .5em; }
 .absent { color: #888; }
+.warning { color: #a40000; }
+p.warning { background: #fff0f0; border-left: 4px solid #a40000; padding: 0.5em 0.8em; }
 .note { font-size: .9em; color: #555; }
 "#;
 
@@ -304,6 +306,40 @@ fn hazard(h: &mut String, c: &ComparisonFacts) {
     let file = format!("{}/summary.json", c.rel);
     let n = Num { file: &file };
     let _ = writeln!(h, "<div class=\"hazard\">\n<h2>Hazard summary, {} to {}</h2>", esc(&s.from), esc(&s.to));
+    let reg = &s.registration;
+    if !reg.ok {
+        let _ = writeln!(
+            h,
+            "<p class=\"warning\"><strong>The two epochs could not be registered onto each other.</strong> Only {} of {} reaches of {} m brought them within {} m of each other (median |distance| between them over the compared range {} m). What they differ by here is misregistration, not change: no volume and no deposit is reported. Check that both epochs survey the same gully, and their corrections.</p>\n</div>",
+            reg.reaches.iter().filter(|r| r.ok).count(),
+            reg.reaches.len(),
+            n.v("registration.reach_length_m", reg.reach_length_m, 0),
+            n.v("registration.tolerance_m", reg.tolerance_m, 2),
+            n.v("registration.median_m", reg.median_m, 2),
+        );
+        return;
+    }
+    if !reg.unreliable_ranges_m.is_empty() {
+        let ranges: Vec<String> = reg
+            .unreliable_ranges_m
+            .iter()
+            .enumerate()
+            .map(|(i, r)| {
+                format!(
+                    "{}–{} m",
+                    n.v(&format!("registration.unreliable_ranges_m.{i}.0"), r[0], 0),
+                    n.v(&format!("registration.unreliable_ranges_m.{i}.1"), r[1], 0)
+                )
+            })
+            .collect();
+        let _ = writeln!(
+            h,
+            "<p class=\"warning\"><strong>Registration is unreliable at stations {}:</strong> there the aligned epochs lie more than {} m apart (median) on their surfaces, so volumes and deposits there may be misregistration rather than change. They are marked below and included in the totals.</p>",
+            ranges.join(", "),
+            n.v("registration.tolerance_m", reg.tolerance_m, 2)
+        );
+    }
+    let flag = |st: f64| if reg.unreliable_at(st) { " <span class=\"warning\">(registration unreliable here)</span>" } else { "" };
     let mut p = String::new();
     let present: Vec<(usize, &crate::change::deposits::Deposit)> =
         s.deposits.iter().enumerate().filter(|(_, d)| d.centroid_to.is_some()).collect();
@@ -319,9 +355,10 @@ fn hazard(h: &mut String, c: &ComparisonFacts) {
     if let Some((i, d)) = present.iter().max_by(|a, b| a.1.volume_to_m3.total_cmp(&b.1.volume_to_m3)) {
         let _ = write!(
             p,
-            "; the largest holds {} m³ at station {} m",
+            "; the largest holds {} m³ at station {} m{}",
             n.v(&format!("deposits.{i}.volume_to_m3"), d.volume_to_m3, 0),
-            n.v(&format!("deposits.{i}.station_m"), d.station_m, 0)
+            n.v(&format!("deposits.{i}.station_m"), d.station_m, 0),
+            flag(d.station_m)
         );
     }
     p.push_str(". ");
@@ -334,7 +371,7 @@ fn hazard(h: &mut String, c: &ComparisonFacts) {
     };
     let _ = write!(
         p,
-        "Since {}, {} ± {} m³ were eroded and {} ± {} m³ deposited, {word}: {} ± {} m³. ",
+        "Since {}, {} ± {} m³ were eroded and {} ± {} m³ deposited, {word}: {} ± {} m³{}. ",
         esc(&s.from),
         n.v("erosion_m3", s.erosion_m3, 0),
         n.v("erosion_uncertainty_m3", s.erosion_uncertainty_m3, 0),
@@ -342,22 +379,29 @@ fn hazard(h: &mut String, c: &ComparisonFacts) {
         n.v("deposition_uncertainty_m3", s.deposition_uncertainty_m3, 0),
         n.v("net_m3", s.net_m3, 0),
         n.v("net_uncertainty_m3", s.net_uncertainty_m3, 0),
+        if reg.unreliable_ranges_m.is_empty() { "" } else { " (unreliable reaches included)" }
     );
+    let reach_flag = |r: &crate::change::dod::ReachBudget| {
+        let unsure = reg.unreliable_ranges_m.iter().any(|u| r.station_from_m < u[1] && r.station_to_m > u[0]);
+        if unsure { " <span class=\"warning\">(registration unreliable here)</span>" } else { "" }
+    };
     if let Some((i, r)) = largest(s, |r| r.erosion_m3) {
         let _ = write!(
             p,
-            "The most erosion was between stations {} and {} m ({} m³)",
+            "The most erosion was between stations {} and {} m ({} m³{})",
             n.v(&format!("budget_along_chainage.{i}.station_from_m"), r.station_from_m, 0),
             n.v(&format!("budget_along_chainage.{i}.station_to_m"), r.station_to_m, 0),
-            n.v(&format!("budget_along_chainage.{i}.erosion_m3"), r.erosion_m3, 0)
+            n.v(&format!("budget_along_chainage.{i}.erosion_m3"), r.erosion_m3, 0),
+            reach_flag(r)
         );
         if let Some((j, r)) = largest(s, |r| r.deposition_m3) {
             let _ = write!(
                 p,
-                ", the most deposition between {} and {} m ({} m³)",
+                ", the most deposition between {} and {} m ({} m³{})",
                 n.v(&format!("budget_along_chainage.{j}.station_from_m"), r.station_from_m, 0),
                 n.v(&format!("budget_along_chainage.{j}.station_to_m"), r.station_to_m, 0),
-                n.v(&format!("budget_along_chainage.{j}.deposition_m3"), r.deposition_m3, 0)
+                n.v(&format!("budget_along_chainage.{j}.deposition_m3"), r.deposition_m3, 0),
+                reach_flag(r)
             );
         }
         p.push_str(". ");
@@ -375,27 +419,30 @@ fn hazard(h: &mut String, c: &ComparisonFacts) {
                 };
                 let _ = write!(
                     p,
-                    "The deposit at station {} m {kind}: {} m, from {} to {} m³. ",
+                    "The deposit at station {} m {kind}: {} m, from {} to {} m³{}. ",
                     n.v(&k("station_m"), d.station_m, 0),
                     n.v(&k("migration_m"), m, 1),
                     n.v(&k("volume_from_m3"), d.volume_from_m3, 0),
-                    n.v(&k("volume_to_m3"), d.volume_to_m3, 0)
+                    n.v(&k("volume_to_m3"), d.volume_to_m3, 0),
+                    flag(d.station_m)
                 );
             }
             (None, Some(_), _) => {
                 let _ = write!(
                     p,
-                    "A new deposit of {} m³ lies at station {} m. ",
+                    "A new deposit of {} m³ lies at station {} m{}. ",
                     n.v(&k("volume_to_m3"), d.volume_to_m3, 0),
-                    n.v(&k("station_m"), d.station_m, 0)
+                    n.v(&k("station_m"), d.station_m, 0),
+                    flag(d.station_m)
                 );
             }
             (Some(_), None, _) => {
                 let _ = write!(
                     p,
-                    "The deposit of {} m³ at station {} m is gone. ",
+                    "The deposit of {} m³ at station {} m is gone{}. ",
                     n.v(&k("volume_from_m3"), d.volume_from_m3, 0),
-                    n.v(&k("station_m"), d.station_m, 0)
+                    n.v(&k("station_m"), d.station_m, 0),
+                    flag(d.station_m)
                 );
             }
             _ => {}
@@ -417,6 +464,38 @@ fn hazard(h: &mut String, c: &ComparisonFacts) {
     let _ = writeln!(h, "<p>{p}</p>\n</div>");
 }
 
+/// The registration check, reach by reach.
+fn registration_table(h: &mut String, s: &Summary, n: &Num) {
+    let reg = &s.registration;
+    let _ = writeln!(h, "<h3>Registration check</h3>");
+    let _ = writeln!(
+        h,
+        "<p>How far apart the aligned epochs lie on their surfaces: the |distance| from every sampled point of the later epoch to the reference's surface, over every point of each reach, not only the fit's inliers (real change raises the 90th percentile; misregistration raises the median). A reach passes when its median is at most {} m. Over the compared range: median {} m, 90th percentile {} m.</p>",
+        n.v("registration.tolerance_m", reg.tolerance_m, 2),
+        n.v("registration.median_m", reg.median_m, 3),
+        n.v("registration.p90_m", reg.p90_m, 3),
+    );
+    let _ = writeln!(
+        h,
+        "<table><tr><th>stations (m)</th><th>median (m)</th><th>90th percentile (m)</th><th>points</th><th>fit's loosest direction, 1σ (m)</th><th></th></tr>"
+    );
+    for (i, r) in reg.reaches.iter().enumerate() {
+        let k = |f: &str| format!("registration.reaches.{i}.{f}");
+        let _ = writeln!(
+            h,
+            "<tr><td>{}–{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+            n.v(&k("station_from_m"), r.station_from_m, 0),
+            n.v(&k("station_to_m"), r.station_to_m, 0),
+            n.show(&k("median_m"), Some(r.median_m), 3, "no data"),
+            n.show(&k("p90_m"), Some(r.p90_m), 3, "no data"),
+            n.v(&k("points"), r.points as f64, 0),
+            n.v(&k("weak_sigma_m"), r.weak_sigma_m, 3),
+            if r.ok { "passes" } else { "<span class=\"warning\">fails</span>" },
+        );
+    }
+    let _ = writeln!(h, "</table>");
+}
+
 fn comparison(h: &mut String, c: &ComparisonFacts) {
     let s = &c.summary;
     let file = format!("{}/summary.json", c.rel);
@@ -434,7 +513,8 @@ fn comparison(h: &mut String, c: &ComparisonFacts) {
     let a = &s.alignment;
     let _ = writeln!(
         h,
-        "<p>The later epoch was aligned onto the reference on stable ground (walls, bedrock, unchanged bed): rotation {}°, translation {} m east, {} m north, {} m up; median residual on stable ground {} m before and {} m after, RMS {} m.</p>",
+        "<p>The later epoch was registered onto the reference reach by reach along the chainage ({} reaches, each a rigid motion found by a search of both epochs' height maps and refined by robust point-to-plane ICP, blended into one smooth deformation): overall rotation {}°, translation {} m east, {} m north, {} m up; median residual of the fit's inliers {} m before and {} m after, RMS {} m.</p>",
+        a.reaches.len(),
         n.v("alignment.yaw_deg", a.yaw_deg, 3),
         n.v("alignment.translation.0", a.translation[0], 2),
         n.v("alignment.translation.1", a.translation[1], 2),
@@ -443,13 +523,21 @@ fn comparison(h: &mut String, c: &ComparisonFacts) {
         n.v("alignment.median_residual_after_m", a.median_residual_after_m, 3),
         n.v("alignment.rms_residual_after_m", a.rms_residual_after_m, 3),
     );
+    registration_table(h, s, &n);
+    if !s.registration.ok {
+        let _ = writeln!(
+            h,
+            "<p class=\"warning\"><strong>No volumes are reported:</strong> the epochs could not be registered (above).</p>"
+        );
+        return;
+    }
     let _ = writeln!(h, "<h3>Volume budget</h3>");
     let _ = writeln!(
         h,
         "<p>From the DEM of difference on the two DEMs' common grid, each cell counted only where its change exceeds its own level of detection (median {} m); overhung and gap-filled cells left out. The cross sections give a second estimate.</p>",
         n.v("lod_m", s.lod_m, 3)
     );
-    let v = &s.volumes_from_sections;
+    let Some(v) = &s.volumes_from_sections else { return };
     let _ = writeln!(
         h,
         "<table><tr><th></th><th>erosion (m³)</th><th>deposition (m³)</th><th>net (m³)</th></tr>\n<tr><td>DEM of difference (± 95 %)</td><td>{} ± {}</td><td>{} ± {}</td><td>{} ± {}</td></tr>\n<tr><td>between {} cross sections {} m apart</td><td>{}</td><td>{}</td><td>{}</td></tr></table>",
@@ -485,7 +573,7 @@ fn comparison(h: &mut String, c: &ComparisonFacts) {
     let _ = writeln!(h, "<h3>Deposits</h3>");
     let _ = writeln!(
         h,
-        "<p>Bodies of loose material above the channel's bed and walls in each epoch, matched across the epochs; migration is the horizontal movement of the centroid.</p>\n<table><tr><th>station (m)</th><th>volume {} (m³)</th><th>volume {} (m³)</th><th>change (m³)</th><th>migration (m)</th></tr>",
+        "<p>Bodies of loose material above the channel's bed and walls in each epoch, matched across the epochs; migration is the horizontal movement of the centroid.</p>\n<table><tr><th>station (m)</th><th>volume {} (m³)</th><th>volume {} (m³)</th><th>change (m³)</th><th>migration (m)</th><th>registration</th></tr>",
         esc(&s.from),
         esc(&s.to)
     );
@@ -493,12 +581,13 @@ fn comparison(h: &mut String, c: &ComparisonFacts) {
         let k = |f: &str| format!("deposits.{i}.{f}");
         let _ = writeln!(
             h,
-            "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+            "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
             n.v(&k("station_m"), d.station_m, 1),
             n.show(&k("volume_from_m3"), d.centroid_from.map(|_| d.volume_from_m3), 1, "absent"),
             n.show(&k("volume_to_m3"), d.centroid_to.map(|_| d.volume_to_m3), 1, "absent"),
             n.v(&k("volume_change_m3"), d.volume_change_m3, 1),
             n.show(&k("migration_m"), d.migration_m, 1, "—"),
+            if d.unreliable { "<span class=\"warning\">unreliable</span>" } else { "checked" },
         );
     }
     let _ = writeln!(h, "</table>");

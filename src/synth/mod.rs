@@ -25,6 +25,7 @@ use crate::io::{IoError, Result, atomic};
 use gully::{Epoch, Gully, GullySpec, Shape};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
+pub use survey::DriftModel;
 use survey::{Drift, Survey, SurveySpec};
 
 /// The map's file format.
@@ -101,13 +102,13 @@ impl Default for SynthOptions {
                     date: "2023-02-10".into(),
                     survey: SurveySpec::first(),
                     // the paper's raw SLAM: 16.8 % horizontal and ~3× vertical over-estimate
-                    drift: Drift { f_h: 0.856, f_e: 0.33, yaw_deg: 63.0, heading_drift_deg: 1.0 },
+                    drift: Drift::similarity(0.856, 0.33, 63.0, 1.0).walk(0.008, 3),
                 },
                 EpochOptions {
                     id: "2023-11".into(),
                     date: "2023-11-08".into(),
                     survey: SurveySpec::second(),
-                    drift: Drift { f_h: 1.09, f_e: 0.45, yaw_deg: -41.0, heading_drift_deg: -0.8 },
+                    drift: Drift::similarity(1.09, 0.45, -41.0, -0.8).walk(0.006, 2),
                 },
             ],
             map_format: MapFormat::Laz,
@@ -131,7 +132,20 @@ impl SynthOptions {
 
     pub fn undrifted(mut self) -> Self {
         for e in &mut self.epochs {
-            e.drift = Drift { f_h: 1.0, f_e: 1.0, yaw_deg: 0.0, heading_drift_deg: 0.0 };
+            e.drift = Drift::similarity(1.0, 1.0, 0.0, 0.0);
+        }
+        self
+    }
+
+    /// The drift in the form `model` gives (the scales, yaws and heading drifts kept).
+    pub fn with_drift_model(mut self, model: DriftModel) -> Self {
+        for (i, e) in self.epochs.iter_mut().enumerate() {
+            let d = &e.drift;
+            let base = Drift::similarity(d.f_h, d.f_e, d.yaw_deg, d.heading_drift_deg);
+            e.drift = match model {
+                DriftModel::Similarity => base,
+                DriftModel::Walk => base.walk([0.008, 0.006][i], [3, 2][i]),
+            };
         }
         self
     }
@@ -152,6 +166,12 @@ pub struct EpochTruth {
     pub f_e: f64,
     pub yaw_deg: f64,
     pub heading_drift_deg: f64,
+    /// Each keyframe's true rotation SLAM → world (degrees) and horizontal scale
+    /// factor: with the `walk` drift model they vary along the walk.
+    #[serde(default)]
+    pub keyframe_yaw_deg: Vec<f64>,
+    #[serde(default)]
+    pub keyframe_f_h: Vec<f64>,
     pub trajectory_start: [f64; 3],
     pub trajectory_end: [f64; 3],
     /// The true trajectory, `time,x,y,z`, relative to truth.json.
@@ -471,6 +491,8 @@ pub fn generate(out: &Path, opts: &SynthOptions, progress: &dyn Fn(&str)) -> Res
                 f_e: e.drift.f_e,
                 yaw_deg: e.drift.yaw_deg,
                 heading_drift_deg: e.drift.heading_drift_deg,
+                keyframe_yaw_deg: s.drift.yaw_rad.iter().map(|a| a.to_degrees()).collect(),
+                keyframe_f_h: s.drift.f_h.clone(),
                 trajectory_start: start,
                 trajectory_end: end,
                 true_trajectory: rel(out, &truth_traj),

@@ -61,6 +61,13 @@ impl SurveySpec {
 }
 
 /// The SLAM drift: the frame's unknown yaw, scale errors and a slow heading drift.
+///
+/// With `in_time`, `scale_wander` and `pauses` at their defaults (false, 0, 0) it is
+/// one similarity plus a heading drift linear in keyframe index (≈ arc length): the
+/// very form DBADC fits. The `walk` model ([`Drift::walk`]) is what real SLAM does
+/// more nearly: the heading drifts with elapsed time while the walker's speed varies
+/// and pauses, and the horizontal scale wanders along the walk, so that no single
+/// similarity undoes it.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct Drift {
     /// Horizontal scale factor that corrects the SLAM frame (true = f_h × SLAM).
@@ -70,31 +77,97 @@ pub struct Drift {
     /// Rotation from the SLAM frame to the site CRS, degrees counter-clockwise.
     pub yaw_deg: f64,
     /// Heading drift reached at the last keyframe (degrees), growing linearly with
-    /// the keyframe index: keyframe k is rotated by `yaw + drift·k/(K−1)`.
+    /// the keyframe index: keyframe k is rotated by `yaw + drift·k/(K−1)` (or with
+    /// elapsed time, with `in_time`).
     pub heading_drift_deg: f64,
+    /// The heading drifts linearly in elapsed time (pauses included) instead of in
+    /// keyframe index.
+    #[serde(default)]
+    pub in_time: bool,
+    /// Relative amplitude of the horizontal scale's wander along the walk: keyframe
+    /// k's step is scaled by `f_h·(1 + a·sin(2π s/λ₁ + φ)·cos(2π s/λ₂))`.
+    #[serde(default)]
+    pub scale_wander: f64,
+    /// Stops of the walker (1–4 min each) at random keyframes: with `in_time`, the
+    /// heading keeps drifting while the path stands still.
+    #[serde(default)]
+    pub pauses: usize,
+}
+
+/// Which form the SLAM drift of `synth` takes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum DriftModel {
+    /// One similarity and a heading drift linear in arc length (what DBADC fits exactly).
+    Similarity,
+    /// Heading drift linear in time with varying speed and pauses, and a horizontal
+    /// scale that wanders along the walk: no single similarity undoes it.
+    Walk,
+}
+
+/// Wavelengths of the scale's wander along the walk (m).
+const WANDER_M: [f64; 2] = [380.0, 1100.0];
+
+/// The drift of each keyframe: its rotation SLAM → world (rad) and its horizontal
+/// scale factor.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DriftProfile {
+    pub yaw_rad: Vec<f64>,
+    pub f_h: Vec<f64>,
 }
 
 impl Drift {
-    /// Keyframe k's rotation from SLAM to world (rad).
-    pub fn yaw_at(&self, k: usize, keyframes: usize) -> f64 {
-        let frac = if keyframes > 1 { k as f64 / (keyframes - 1) as f64 } else { 0.0 };
-        (self.yaw_deg + self.heading_drift_deg * frac).to_radians()
+    /// One similarity (scale `f_h`, vertical `f_e`, `yaw_deg`) and a heading drift
+    /// linear in keyframe index.
+    pub fn similarity(f_h: f64, f_e: f64, yaw_deg: f64, heading_drift_deg: f64) -> Drift {
+        Drift { f_h, f_e, yaw_deg, heading_drift_deg, in_time: false, scale_wander: 0.0, pauses: 0 }
     }
 
+    /// The same drift in the `walk` form: heading drift in time, `pauses` stops, and
+    /// a scale wander of `wander` (relative).
+    pub fn walk(mut self, wander: f64, pauses: usize) -> Drift {
+        self.in_time = true;
+        self.scale_wander = wander;
+        self.pauses = pauses;
+        self
+    }
+
+    /// Each keyframe's drift, from the keyframes' chainage `stations` (m) and `times` (s).
+    pub fn profile(&self, stations: &[f64], times: &[f64], phase: f64) -> DriftProfile {
+        let n = stations.len();
+        let (t0, t1) = (times.first().copied().unwrap_or(0.0), times.last().copied().unwrap_or(0.0));
+        let frac = |k: usize| {
+            if self.in_time && t1 > t0 {
+                (times[k] - t0) / (t1 - t0)
+            } else if n > 1 {
+                k as f64 / (n - 1) as f64
+            } else {
+                0.0
+            }
+        };
+        let yaw_rad = (0..n).map(|k| (self.yaw_deg + self.heading_drift_deg * frac(k)).to_radians()).collect();
+        let f_h = stations
+            .iter()
+            .map(|&s| {
+                let w = (2.0 * PI * s / WANDER_M[0] + phase).sin() * (2.0 * PI * s / WANDER_M[1] + 0.7 * phase).cos();
+                self.f_h * (1.0 + self.scale_wander * w)
+            })
+            .collect();
+        DriftProfile { yaw_rad, f_h }
+    }
+}
+
+impl DriftProfile {
     /// The true trajectory from the SLAM one: the exact inverse of the drift,
-    /// anchored at the true start.
-    pub fn correct(&self, slam: &[[f64; 3]], start: [f64; 3]) -> Vec<[f64; 3]> {
+    /// anchored at the true start (`f_e`: the vertical factor).
+    pub fn correct(&self, slam: &[[f64; 3]], start: [f64; 3], f_e: f64) -> Vec<[f64; 3]> {
         let mut out = Vec::with_capacity(slam.len());
         let mut p = start;
         out.push(p);
         for k in 1..slam.len() {
-            let a = self.yaw_at(k, slam.len());
+            let (a, f) = (self.yaw_rad[k], self.f_h[k]);
             let (dx, dy, dz) = (slam[k][0] - slam[k - 1][0], slam[k][1] - slam[k - 1][1], slam[k][2] - slam[k - 1][2]);
-            p = [
-                p[0] + self.f_h * (a.cos() * dx - a.sin() * dy),
-                p[1] + self.f_h * (a.sin() * dx + a.cos() * dy),
-                p[2] + self.f_e * dz,
-            ];
+            p = [p[0] + f * (a.cos() * dx - a.sin() * dy), p[1] + f * (a.sin() * dx + a.cos() * dy), p[2] + f_e * dz];
             out.push(p);
         }
         out
@@ -117,6 +190,8 @@ pub struct Survey {
     /// Whether a point's colour is in the camera view (else stored as 0).
     pub true_colour: Vec<[u8; 3]>,
     pub barometer: Barometer,
+    /// Each keyframe's drift.
+    pub drift: DriftProfile,
 }
 
 /// Sensor height above the bed (m).
@@ -168,28 +243,33 @@ pub fn walk(
         headings.push(t[1].atan2(t[0]));
         stations.push(s);
     }
+    // stops of the walker: at `pauses` keyframes, 1–4 minutes standing
+    let stops: Vec<(usize, f64)> = (0..drift.pauses)
+        .map(|_| (rng.random_range(1..k_count.max(2)), rng.random_range(60.0..240.0)))
+        .collect();
     let mut times = Vec::with_capacity(k_count);
     let mut t = spec.start_time_s;
     for k in 0..k_count {
         if k > 0 {
             let d = ((truth[k][0] - truth[k - 1][0]).powi(2) + (truth[k][1] - truth[k - 1][1]).powi(2)).sqrt();
             let speed = spec.speed_m_s * (1.0 + 0.25 * (2.0 * PI * stations[k] / 90.0 + phase).sin());
-            t += d / speed;
+            t += d / speed + stops.iter().filter(|s| s.0 == k).map(|s| s.1).sum::<f64>();
         }
         times.push(t);
     }
+    let profile = drift.profile(&stations, &times, phase);
 
-    // SLAM keyframes: the inverse of `Drift::correct`
+    // SLAM keyframes: the inverse of `DriftProfile::correct`
     let mut slam = Vec::with_capacity(k_count);
     let mut q = [0.0f64; 3];
     slam.push(q);
     for k in 1..k_count {
-        let a = drift.yaw_at(k, k_count);
+        let (a, f_h) = (profile.yaw_rad[k], profile.f_h[k]);
         let (dx, dy, dz) =
             (truth[k][0] - truth[k - 1][0], truth[k][1] - truth[k - 1][1], truth[k][2] - truth[k - 1][2]);
         q = [
-            q[0] + (a.cos() * dx + a.sin() * dy) / drift.f_h,
-            q[1] + (-a.sin() * dx + a.cos() * dy) / drift.f_h,
+            q[0] + (a.cos() * dx + a.sin() * dy) / f_h,
+            q[1] + (-a.sin() * dx + a.cos() * dy) / f_h,
             q[2] + dz / drift.f_e,
         ];
         slam.push(q);
@@ -288,7 +368,7 @@ pub fn walk(
     let mut true_colour = Vec::with_capacity(n);
     let colour_noise = 6u8;
     let mut crng = ChaCha8Rng::seed_from_u64(seed ^ 0xC010_0C01);
-    let anchor = Anchor::new(&truth, &slam, drift);
+    let anchor = Anchor::new(&truth, &slam, &profile);
     for (k, chunk) in chunks.into_iter().enumerate() {
         for (err, p, c, seen, i, t) in chunk {
             map.xyz.push(anchor.to_slam(p, err));
@@ -322,6 +402,7 @@ pub fn walk(
         true_points,
         true_colour,
         barometer,
+        drift: profile,
     }
 }
 
@@ -334,18 +415,21 @@ pub fn walk(
 struct Anchor<'a> {
     truth: &'a [[f64; 3]],
     slam: &'a [[f64; 3]],
+    /// Each keyframe's rotation SLAM → world (rad).
     yaws: Vec<f64>,
     tree: kiddo::ImmutableKdTree<f64, 2>,
 }
 
 impl<'a> Anchor<'a> {
-    fn new(truth: &'a [[f64; 3]], slam: &'a [[f64; 3]], drift: &Drift) -> Self {
+    fn new(truth: &'a [[f64; 3]], slam: &'a [[f64; 3]], drift: &DriftProfile) -> Self {
         let xy: Vec<[f64; 2]> = truth.iter().map(|p| [p[0], p[1]]).collect();
         let tree = kiddo::ImmutableKdTree::new_from_slice(&xy).expect("a trajectory has keyframes");
-        let yaws = (0..truth.len()).map(|k| drift.yaw_at(k, truth.len())).collect();
+        let yaws = drift.yaw_rad.clone();
         Anchor { truth, slam, yaws, tree }
     }
 
+    /// A unit is rigid: the LiDAR ranges at true scale; only its keyframe's pose
+    /// carries the drift, so the unit is rotated back by its keyframe's yaw.
     fn rigid(&self, k: usize, p: [f64; 3], err: [f64; 3]) -> [f64; 3] {
         let a = -self.yaws[k];
         let r = [p[0] + err[0] - self.truth[k][0], p[1] + err[1] - self.truth[k][1], p[2] + err[2] - self.truth[k][2]];
@@ -435,9 +519,9 @@ mod tests {
     fn the_drift_inverts_exactly() {
         let g = Gully::new(GullySpec::default());
         let spec = SurveySpec { points: 20_000, coverage: 0.3, ..SurveySpec::first() };
-        let drift = Drift { f_h: 0.856, f_e: 0.33, yaw_deg: 73.0, heading_drift_deg: 1.0 };
+        let drift = Drift::similarity(0.856, 0.33, 73.0, 1.0).walk(0.01, 2);
         let s = walk(&g, Epoch::From, &spec, &drift, 7, 5.0, 15.0);
-        let back = drift.correct(&s.slam.xyz, s.truth.xyz[0]);
+        let back = s.drift.correct(&s.slam.xyz, s.truth.xyz[0], drift.f_e);
         for (a, b) in back.iter().zip(&s.truth.xyz) {
             for k in 0..3 {
                 assert!((a[k] - b[k]).abs() < 1e-6);
