@@ -105,9 +105,7 @@ fn compare_stages(c: &mut Criterion) {
 
     let mut g = c.benchmark_group(format!("compare/{} + {} points", a.len(), b.len()));
     g.throughput(Throughput::Elements((a.len() + b.len()) as u64));
-    g.bench_function("alignment", |bch| {
-        bch.iter(|| align::align(black_box(&a), &b, &station))
-    });
+    g.bench_function("alignment", |bch| bch.iter(|| align::align(black_box(&a), &b, &station)));
     g.bench_function("M3C2", |bch| {
         let residual = whole.alignment.rms_residual_after_m;
         bch.iter(|| change::wall_cores(&a, &whole.to_aligned, &chain, &loc, whole.station_range_m, params, residual))

@@ -6,7 +6,7 @@ use ascdams::{Catalogue, check};
 use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::cell::RefCell;
-use std::io::IsTerminal;
+use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::Arc;
@@ -312,14 +312,14 @@ impl StageLog {
             if let Some(b) = bar {
                 b.finish();
             }
-            eprintln!("  {msg}: {:.1} s", t.elapsed().as_secs_f64());
+            // a closed stderr (`ascdams run … 2>&1 | head -1`) must not stop the run
+            let _ = writeln!(std::io::stderr(), "  {msg}: {:.1} s", t.elapsed().as_secs_f64());
         }
     }
 }
 
 /// Writes a line to stdout; a closed stdout (`ascdams run … | head`) is not an error.
 fn say(line: &str) {
-    use std::io::Write;
     let _ = writeln!(std::io::stdout(), "{line}");
 }
 
@@ -467,7 +467,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
                 say(&report.to_string());
                 Ok(ExitCode::SUCCESS)
             } else {
-                eprintln!("{report}");
+                let _ = writeln!(std::io::stderr(), "{report}");
                 Ok(ExitCode::from(1))
             }
         }
@@ -546,7 +546,7 @@ fn main() -> ExitCode {
     match run(cli) {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            let _ = writeln!(std::io::stderr(), "error: {e:#}");
             ExitCode::from(1)
         }
     }

@@ -8,7 +8,7 @@ mod common;
 use ascdams::correct::trajectory_errors;
 use ascdams::io::las::read_las;
 use ascdams::io::trajectory::read_trajectory;
-use ascdams::synth::{EndPointMode, Generated, SynthOptions, generate};
+use ascdams::synth::{DriftModel, EndPointMode, Generated, SynthOptions, generate};
 use common::bin;
 use std::path::Path;
 
@@ -89,12 +89,14 @@ fn run_case(case: &str, opts: SynthOptions) {
 
 #[test]
 fn corrects_the_paper_like_drift() {
-    run_case("default", SynthOptions::default().with_points(60_000));
+    run_case("default", SynthOptions::default().with_points(60_000).with_drift_model(DriftModel::Similarity));
 }
 
 #[test]
 fn corrects_a_yaw_near_minus_120_with_scales_1_12_and_0_6() {
-    let mut o = SynthOptions { seed: 3, ..SynthOptions::default() }.with_points(60_000);
+    let mut o = SynthOptions { seed: 3, ..SynthOptions::default() }
+        .with_points(60_000)
+        .with_drift_model(DriftModel::Similarity);
     o.epochs[0].drift.yaw_deg = -120.0;
     o.epochs[0].drift.f_h = 1.12;
     o.epochs[0].drift.f_e = 0.6;
@@ -103,7 +105,9 @@ fn corrects_a_yaw_near_minus_120_with_scales_1_12_and_0_6() {
 
 #[test]
 fn corrects_without_a_barometer_from_the_end_elevation() {
-    let mut o = SynthOptions { seed: 4, ..SynthOptions::default() }.with_points(60_000);
+    let mut o = SynthOptions { seed: 4, ..SynthOptions::default() }
+        .with_points(60_000)
+        .with_drift_model(DriftModel::Similarity);
     o.barometer = false;
     o.end_point = EndPointMode::Xyz;
     run_case("no-barometer", o);

@@ -7,7 +7,7 @@ mod common;
 use ascdams::io::las::read_las;
 use ascdams::io::raster::read_grid;
 use ascdams::synth::gully::Epoch;
-use ascdams::synth::{SynthOptions, generate};
+use ascdams::synth::{DriftModel, SynthOptions, generate};
 use common::bin;
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 
@@ -15,7 +15,7 @@ use kiddo::{ImmutableKdTree, SquaredEuclidean};
 fn smoothing_colouring_and_dem_against_truth() {
     let dir = tempfile::tempdir().unwrap();
     // the default density: below it, the floor under a 2.5 m notch gets too few returns
-    let mut opts = SynthOptions::default();
+    let mut opts = SynthOptions::default().with_drift_model(DriftModel::Similarity);
     opts.epochs[1].survey.points = 20_000;
     // the vertical reference from the end elevation, so what remains in the
     // corrected map is the survey's noise (what WEVG is for), not a weather bias

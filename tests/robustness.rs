@@ -138,3 +138,25 @@ fn epochs_with_no_common_chainage_are_refused_and_no_comparison_is_written() {
     assert!(nested.is_empty(), "a refused comparison wrote {:?}", nested.iter().map(|e| e.path()).collect::<Vec<_>>());
     assert!(!out.join("report.html").exists());
 }
+
+#[test]
+fn a_closed_stderr_does_not_stop_a_run() {
+    // `ascdams run … 2>&1 | head -1`: stderr's reader is gone before the first
+    // stage's line
+    let dir = tempfile::tempdir().unwrap();
+    let g = generate(&dir.path().join("in"), &SynthOptions::default().with_points(20_000), &|_| {}).unwrap();
+    let out = dir.path().join("out");
+    let mut child = bin()
+        .arg("run")
+        .arg(&g.catalogue)
+        .arg("--out")
+        .arg(&out)
+        .stderr(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    drop(child.stderr.take());
+    let status = child.wait().unwrap();
+    assert!(status.success(), "{status:?}");
+    assert!(out.join("comparisons/2023-02__2023-11/summary.json").is_file());
+}

@@ -110,9 +110,13 @@ pub struct Catalogue {
     pub comparisons: Vec<Comparison>,
 }
 
-/// `[A-Za-z0-9._-]+`
+/// `[A-Za-z0-9._-]+`, and not `.` or `..` (an epoch's products would land in the
+/// output folder itself, or above it).
 fn valid_id(id: &str) -> bool {
-    !id.is_empty() && id.chars().all(|c| c.is_ascii_alphanumeric() || matches!(c, '.' | '_' | '-'))
+    !id.is_empty()
+        && id != "."
+        && id != ".."
+        && id.chars().all(|c| c.is_ascii_alphanumeric() || matches!(c, '.' | '_' | '-'))
 }
 
 /// A slug of free text: lower-case ASCII letters and digits joined by `-`.
@@ -409,5 +413,7 @@ mod tests {
         assert!(valid_id("a.b_c-D9"));
         assert!(!valid_id("feb 2023"));
         assert!(!valid_id(""));
+        assert!(!valid_id(".") && !valid_id(".."), "an id is a folder of its own");
+        assert!(valid_id("..a") && valid_id("v1.2"));
     }
 }

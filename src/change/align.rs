@@ -45,7 +45,7 @@ const MAX_MOVING: usize = 240_000;
 const MAX_MOVING_GRID: usize = 800_000;
 const NORMAL_K: usize = 12;
 /// Fine-fit iterations per reach, at most.
-const MAX_ITERATIONS: usize = 30;
+const MAX_ITERATIONS: usize = 15;
 /// Fewest stable pairs a reach's transform is fitted from.
 const MIN_REACH_PAIRS: usize = 300;
 /// Reach centres are this far apart along the chainage (m).
@@ -501,7 +501,7 @@ fn fine_fit(
         t = step * t + Vector3::new(x[3], x[4], x[5]);
         let settled = band >= prev_band;
         prev_band = band;
-        if settled && x.fixed_rows::<3>(0).norm() < 1e-6 && x.fixed_rows::<3>(3).norm() < 1e-4 {
+        if settled && x.fixed_rows::<3>(0).norm() < 2e-5 && x.fixed_rows::<3>(3).norm() < 1e-3 {
             break;
         }
     }
@@ -538,7 +538,8 @@ fn align_on(
     station: &(dyn Fn([f64; 3]) -> f64 + Sync),
 ) -> Alignment {
     let before = {
-        let res: Vec<f64> = mov.par_iter().filter_map(|p| surface.pair(&surface.rel(*p), 2.0).map(|x| x.0.abs())).collect();
+        let res: Vec<f64> =
+            mov.par_iter().filter_map(|p| surface.pair(&surface.rel(*p), 2.0).map(|x| x.0.abs())).collect();
         median(res)
     };
     // 1. coarse: height maps of both epochs at 2 m and 1 m
@@ -624,7 +625,7 @@ fn align_on(
                 return None;
             }
             let p1 = patch_of(&mov1, &rc1, margin);
-            let c = search(&rc1, &p1, prior, (1.0f64.to_radians(), 2.0), (0.5f64.to_radians(), 0.25), 0.005);
+            let c = search(&rc1, &p1, prior, (1.0f64.to_radians(), 1.5), (0.5f64.to_radians(), 0.25), 0.005);
             c.cost.is_finite().then_some((c, rc1))
         })
         .collect();
@@ -954,7 +955,8 @@ mod tests {
             });
             let truth = *truth.unwrap();
             let back = a.apply_located(drifted(truth), &station);
-            let (along, across, up) = ((back[0] - truth[0]).abs(), (back[1] - truth[1]).abs(), (back[2] - truth[2]).abs());
+            let (along, across, up) =
+                ((back[0] - truth[0]).abs(), (back[1] - truth[1]).abs(), (back[2] - truth[2]).abs());
             assert!(along < 0.4 && across < 0.05 && up < 0.05, "{truth:?} -> {back:?}");
         }
         let aligned: Vec<[f64; 3]> = moving.par_iter().map(|p| a.apply_located(*p, &station)).collect();

@@ -193,7 +193,9 @@ pub fn compare(from: &EpochData, to: &EpochData, progress: &dyn Fn(&str)) -> Res
     let range = common_chainage(from, to, &loc, path.length(), moved)?;
     progress("checking the registration on every surface point, reach by reach");
     let registration = match &surface {
-        Some(sf) => align::check(sf, &to_aligned, &station, range, CHECK_REACH_M, p.registration_tolerance_m, &alignment),
+        Some(sf) => {
+            align::check(sf, &to_aligned, &station, range, CHECK_REACH_M, p.registration_tolerance_m, &alignment)
+        }
         None => Registration::exact(range, p.registration_tolerance_m, CHECK_REACH_M),
     };
     drop(surface);

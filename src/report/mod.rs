@@ -339,7 +339,9 @@ fn hazard(h: &mut String, c: &ComparisonFacts) {
             n.v("registration.tolerance_m", reg.tolerance_m, 2)
         );
     }
-    let flag = |st: f64| if reg.unreliable_at(st) { " <span class=\"warning\">(registration unreliable here)</span>" } else { "" };
+    let flag = |st: f64| {
+        if reg.unreliable_at(st) { " <span class=\"warning\">(registration unreliable here)</span>" } else { "" }
+    };
     let mut p = String::new();
     let present: Vec<(usize, &crate::change::deposits::Deposit)> =
         s.deposits.iter().enumerate().filter(|(_, d)| d.centroid_to.is_some()).collect();

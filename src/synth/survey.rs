@@ -244,9 +244,8 @@ pub fn walk(
         stations.push(s);
     }
     // stops of the walker: at `pauses` keyframes, 1–4 minutes standing
-    let stops: Vec<(usize, f64)> = (0..drift.pauses)
-        .map(|_| (rng.random_range(1..k_count.max(2)), rng.random_range(60.0..240.0)))
-        .collect();
+    let stops: Vec<(usize, f64)> =
+        (0..drift.pauses).map(|_| (rng.random_range(1..k_count.max(2)), rng.random_range(60.0..240.0))).collect();
     let mut times = Vec::with_capacity(k_count);
     let mut t = spec.start_time_s;
     for k in 0..k_count {
