@@ -11,8 +11,8 @@ use ascdams::synth::{SynthOptions, generate};
 use common::bin;
 use std::path::Path;
 
-fn processed(dir: &Path, seed: u64) -> std::path::PathBuf {
-    let g = generate(&dir.join("in"), &SynthOptions { seed, ..SynthOptions::default() }.with_points(80_000), &|_| {})
+fn processed(dir: &Path, seed: u64, points: usize) -> std::path::PathBuf {
+    let g = generate(&dir.join("in"), &SynthOptions { seed, ..SynthOptions::default() }.with_points(points), &|_| {})
         .unwrap();
     let out = dir.join("out");
     let o = bin().arg("process").arg(&g.catalogue).arg("--out").arg(&out).arg("--quiet").output().unwrap();
@@ -40,7 +40,9 @@ fn refused(s: &Summary, case: &str) {
 #[test]
 fn epochs_that_cannot_be_registered_report_no_volumes() {
     let dir = tempfile::tempdir().unwrap();
-    let out = processed(&dir.path().join("one"), 1);
+    // at survey density: at a tenth of it, the nearest reference point of many a
+    // point is farther than the check's metre, and its distance is that gap's
+    let out = processed(&dir.path().join("one"), 1, 300_000);
     let (a, b) = (load(&out, "2023-02").unwrap(), load(&out, "2023-11").unwrap());
 
     // the real pair: every reach passes, with a median well under the tolerance
@@ -62,7 +64,7 @@ fn epochs_that_cannot_be_registered_report_no_volumes() {
     refused(&summary((&a.xyz, &a.path), (&shift(&b.xyz), &shift(&b.path))), "30 m shift");
 
     // a survey of another gully laid over this one's trajectory
-    let other = processed(&dir.path().join("other"), 3);
+    let other = processed(&dir.path().join("other"), 3, 80_000);
     let c = load(&other, "2023-11").unwrap();
     refused(&summary((&a.xyz, &a.path), (&c.xyz, &a.path)), "another gully");
 }

@@ -84,10 +84,13 @@ pub struct Alignment {
     pub pairs: usize,
     /// Median |point-to-plane distance| of the pairs within 2 m before the
     /// registration, and of the final inliers after (m).
+    #[serde(deserialize_with = "crate::geom::nan_if_null")]
     pub median_residual_before_m: f64,
+    #[serde(deserialize_with = "crate::geom::nan_if_null")]
     pub median_residual_after_m: f64,
     /// RMS point-to-plane distance of the final inliers (m): the registration error
     /// (with the scanner's noise in it) the level of detection uses.
+    #[serde(deserialize_with = "crate::geom::nan_if_null")]
     pub rms_residual_after_m: f64,
     /// The reaches, in chainage order.
     pub reaches: Vec<Reach>,
@@ -751,7 +754,9 @@ pub struct ReachCheck {
     /// every sampled point of the aligned epoch in the reach on stable surfaces (walls,
     /// banks and lips: steeper than [`FLAT_NZ`]; beds and deposit tops, where change
     /// settles, are left out), inliers of the fit or not.
+    #[serde(deserialize_with = "crate::geom::nan_if_null")]
     pub median_m: f64,
+    #[serde(deserialize_with = "crate::geom::nan_if_null")]
     pub p90_m: f64,
     pub points: usize,
     /// One-sigma translation uncertainty of the fit in its least determined
@@ -775,7 +780,9 @@ pub struct Registration {
     /// are unreliable.
     pub unreliable_ranges_m: Vec<[f64; 2]>,
     /// Median and 90th percentile over the whole compared range (m).
+    #[serde(deserialize_with = "crate::geom::nan_if_null")]
     pub median_m: f64,
+    #[serde(deserialize_with = "crate::geom::nan_if_null")]
     pub p90_m: f64,
     /// The compared chainage the check covers.
     pub range_m: [f64; 2],

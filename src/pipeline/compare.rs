@@ -27,11 +27,7 @@ use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-/// A volume that is `null` in `summary.json` where none is reported (the epochs
-/// could not be registered), NaN in memory.
-fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
-    Ok(<Option<f64> as serde::Deserialize>::deserialize(d)?.unwrap_or(f64::NAN))
-}
+use crate::geom::nan_if_null;
 
 /// `summary.json` (contract keys first). Where `registration.ok` is false, the
 /// volumes are `null` and no deposit is listed: they would be misregistration.
@@ -45,6 +41,7 @@ pub struct Summary {
     pub deposition_m3: f64,
     #[serde(deserialize_with = "nan_if_null")]
     pub net_m3: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub lod_m: f64,
     pub station_range_m: [f64; 2],
     pub deposits: Vec<change::deposits::Deposit>,
