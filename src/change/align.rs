@@ -525,12 +525,7 @@ struct FitStats {
 /// Registers `moving` (the later epoch) onto `reference`, reach by reach along the
 /// reference's chainage (`station` gives a point's).
 pub fn align(reference: &[[f64; 3]], moving: &[[f64; 3]], station: &(dyn Fn([f64; 3]) -> f64 + Sync)) -> Alignment {
-    let Some(surface) = Surface::new(reference) else { return Alignment::identity() };
-    let mov = stride_sample(moving, MAX_MOVING);
-    if mov.len() < 10 {
-        return Alignment::identity();
-    }
-    align_on(&surface, reference, moving, &mov, station)
+    register(reference, moving, station).0
 }
 
 fn align_on(
