@@ -487,7 +487,7 @@ fn fine_fit(
         // damped: a direction the reach's relief leaves free keeps its coarse value
         let damp = 1e-4 * a.trace();
         let a_d = a + Matrix6::identity() * damp;
-        let Some(x) = a_d.lu().solve(&b) else { return None };
+        let x = a_d.lu().solve(&b)?;
         // the translation's covariance: the residual variance through the normal
         // matrix (rotation's coupling included)
         if let Some(inv) = a_d.try_inverse() {
@@ -550,7 +550,9 @@ fn align_on(
     // each cell: its station, centre and whether it is steeper than 45° (from its
     // neighbours' heights)
     let cell_stations = |m: &HeightMap| -> Vec<(f64, [f64; 3], bool)> {
-        let mut keys: Vec<(&(i64, i64), &(f64, u32))> = m.cells.iter().filter(|c| c.1.1 >= 2).collect();
+        // (cell key, (mean height, count))
+        type Cell<'a> = (&'a (i64, i64), &'a (f64, u32));
+        let mut keys: Vec<Cell> = m.cells.iter().filter(|c| c.1.1 >= 2).collect();
         keys.sort_unstable_by_key(|k| *k.0);
         keys.par_iter()
             .map(|(k, v)| {

@@ -69,6 +69,8 @@ const BED_SMOOTH_M: usize = 3;
 /// itself.
 const MAX_HEIGHT_M: f64 = WALL_BAND_M.0;
 
+mod foot;
+
 /// Deposit-finding parameters.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DepositParams {
@@ -195,7 +197,8 @@ fn theil_sen(pts: &[(f64, f64)]) -> Option<(f64, f64)> {
 }
 
 /// The channel's baseline along the path: per metre of chainage the bed and, per
-/// side, the wall toe offset and its spread `dn/dh`.
+/// side, the wall toe offset and its spread `dn/dh`, and the wall down to the bed
+/// with its foot as measured (`foot`).
 #[derive(Debug, Clone)]
 pub struct Baseline {
     /// The bed under the path (n = 0), and its cross slope (dz/dn): a section plane
@@ -205,12 +208,16 @@ pub struct Baseline {
     /// Index 0: left (n > 0), 1: right.
     pub toe: [Vec<f64>; 2],
     pub slope: [Vec<f64>; 2],
+    /// The bed the walls were measured from (the reference epoch's), and each side's
+    /// wall per metre as heights above it and offsets `|n|` (`foot::polyline`).
+    pub wall_bed: Vec<f64>,
+    pub walls: [Vec<[(f64, f64); foot::LEVELS + 1]>; 2],
 }
 
 impl Baseline {
     /// The same walls over another bed: each toe moves to where its wall line meets
     /// the new bed (a bed raised by `d` meets a wall of spread `b` a distance
-    /// `b·d / (1 − b·tilt·side)` farther out).
+    /// `b·d / (1 − b·tilt·side)` farther out); the walls themselves stay.
     pub fn on_bed(&self, bed: Vec<f64>) -> Baseline {
         let mut toe = self.toe.clone();
         for (side, sign) in [(0, 1.0), (1, -1.0)] {
@@ -223,7 +230,7 @@ impl Baseline {
                 }
             }
         }
-        Baseline { bed, tilt: self.tilt.clone(), toe, slope: self.slope.clone() }
+        Baseline { bed, toe, ..self.clone() }
     }
 
     /// The bed's elevation at chainage `s` under the path.
@@ -238,16 +245,21 @@ impl Baseline {
     }
 
     /// The baseline elevation at chainage `s`, offset `n`, and the cosine of its
-    /// slope there (1 on the bed, small on a steep wall).
+    /// slope there (1 on the bed, small on a steep wall): the higher of the bed and
+    /// the wall.
     pub fn at(&self, s: f64, n: f64) -> (f64, f64) {
         let i = (s.max(0.0) as usize).min(self.bed.len() - 1);
         let side = if n >= 0.0 { 0 } else { 1 };
-        let (toe, b) = (self.toe[side][i], self.slope[side][i]);
-        if n.abs() <= toe || b.is_nan() || b <= 0.0 {
-            (self.bed[i] + self.tilt[i] * n, 1.0)
-        } else {
-            let foot = self.bed[i] + self.tilt[i] * toe * n.signum();
-            (foot + (n.abs() - toe) / b, b / (1.0 + b * b).sqrt())
+        let bed = self.bed[i] + self.tilt[i] * n;
+        let b = self.slope[side][i];
+        if b.is_nan() || b <= 0.0 {
+            return (bed, 1.0);
+        }
+        match foot::height_at(&self.walls[side][i], b, n.abs()) {
+            Some((h, spread)) if self.wall_bed[i] + self.tilt[i] * n + h > bed => {
+                (self.wall_bed[i] + self.tilt[i] * n + h, spread / (1.0 + spread * spread).sqrt())
+            }
+            _ => (bed, 1.0),
         }
     }
 }
@@ -524,7 +536,14 @@ pub fn baselines(
     let tilt = fit_tilt(&bin_from, &bed, &tilt);
     let bed = fit_bed(&bin_from, &tilt);
     let (toe, slope) = fit_walls(&both, &bed, &tilt);
-    let from_base = Baseline { bed, tilt, toe, slope };
+    // the walls' feet: each epoch's offsets from the wall lines over the reference bed
+    let walls = [(0, 1.0), (1, -1.0)].map(|(side, sign)| {
+        let seen = |bins: &[Vec<(f64, f64)>]| foot::observed(bins, &bed, &tilt, &toe[side], &slope[side], sign);
+        let a = seen(&bin_from);
+        let feet = if std::ptr::eq(from, to) { foot::envelope(&[&a]) } else { foot::envelope(&[&a, &seen(&bin_to)]) };
+        (0..bins).map(|i| foot::polyline(toe[side][i], slope[side][i], &feet[i])).collect::<Vec<_>>()
+    });
+    let from_base = Baseline { wall_bed: bed.clone(), bed, tilt, toe, slope, walls };
     let to_bed = if std::ptr::eq(from, to) { from_base.bed.clone() } else { fit_bed(&bin_to, &from_base.tilt) };
     let to_base = from_base.on_bed(to_bed);
     (from_base, to_base)
