@@ -17,6 +17,19 @@ pub enum VerticalMode {
     Continuous,
 }
 
+/// Which path DBADC's correction units lie on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum UnitPath {
+    /// The densified keyframes as recorded (paper Eq. 9–11): a point joins the nearest.
+    #[default]
+    Keyframes,
+    /// The densified keyframes smoothed in XY (elevations as recorded): the walker's
+    /// sway no longer hands a point far off the path to a unit metres up or down the
+    /// walk. For maps whose drift follows the walk smoothly along it.
+    Smoothed,
+}
+
 /// Processing parameters of one epoch.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -28,6 +41,8 @@ pub struct Params {
     /// (the paper's "interval length": shorter is more accurate; 0.5 m keeps a unit's
     /// own drift far below the LiDAR's 3 cm noise).
     pub unit_spacing_m: f64,
+    /// DBADC: the units on the recorded keyframes (paper) or on the path smoothed in XY.
+    pub unit_path: UnitPath,
     /// DBADC: one vertical factor (paper) or a continuous barometric correction.
     pub vertical: VerticalMode,
     /// DBADC: Bradley–Roth window, metres on the ground: a few channel widths, so a
@@ -97,6 +112,7 @@ impl Default for Params {
         Params {
             lowpass_wavelength_m: 20.0,
             unit_spacing_m: 0.5,
+            unit_path: UnitPath::Keyframes,
             vertical: VerticalMode::Factor,
             bradley_window_m: 60.0,
             bradley_t: 0.15,
@@ -205,6 +221,11 @@ mod tests {
         assert_eq!(p.dem_cell_m, 0.1);
         assert_eq!(p.wevg_half_voxel, 4);
         assert_eq!(p.vertical, VerticalMode::Continuous);
+        assert_eq!(p.unit_path, UnitPath::Keyframes);
+        let u: toml::Table = toml::from_str("unit_path = \"smoothed\"").unwrap();
+        assert_eq!(Params::from_tables(&u, &toml::Table::new()).unwrap().unit_path, UnitPath::Smoothed);
+        let bad: toml::Table = toml::from_str("unit_path = \"nearest\"").unwrap();
+        assert!(Params::from_tables(&bad, &toml::Table::new()).is_err());
         assert_eq!(p.colour_k, Params::default().colour_k);
     }
 

@@ -114,6 +114,32 @@ fn corrects_without_a_barometer_from_the_end_elevation() {
 }
 
 #[test]
+fn units_on_the_smoothed_path_correct_as_well() {
+    // `unit_path = "smoothed"`: the same truth checks, without a barometer
+    let dir = tempfile::tempdir().unwrap();
+    let mut o = SynthOptions { seed: 4, ..SynthOptions::default() }
+        .with_points(60_000)
+        .with_drift_model(DriftModel::Similarity);
+    o.barometer = false;
+    o.end_point = EndPointMode::Xyz;
+    let g = generate(&dir.path().join("in"), &o, &|_| {}).unwrap();
+    edit_catalogue(&g, |t| {
+        if t.contains("[defaults]") {
+            t.replacen("[defaults]", "[defaults]\nunit_path = \"smoothed\"", 1)
+        } else {
+            t.replacen("[[epoch]]", "[defaults]\nunit_path = \"smoothed\"\n\n[[epoch]]", 1)
+        }
+    });
+    let out = dir.path().join("out");
+    let p = process(&g.catalogue, &out);
+    assert!(p.status.success(), "{}", String::from_utf8_lossy(&p.stderr));
+    let c: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("epochs/2023-02/inputs.json")).unwrap()).unwrap();
+    assert_eq!(c["params"]["params"]["unit_path"], "smoothed", "the parameter was taken: {}", c["params"]["params"]);
+    assert_corrected(&g, &out, "smoothed units");
+}
+
+#[test]
 fn an_undrifted_survey_comes_out_unchanged() {
     let dir = tempfile::tempdir().unwrap();
     let mut o = SynthOptions::default().with_points(30_000).undrifted();

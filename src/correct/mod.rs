@@ -9,7 +9,8 @@
 //! 4. [`vertical`]: `f_e` from the barometer or the end elevation (Eq. 3), or a
 //!    continuous barometric correction.
 //! 5. Units (Eq. 9–11): each map point joins the unit of its nearest densified
-//!    trajectory point in XY and moves rigidly with it. **Erratum, Eq. 10**: the
+//!    trajectory point in XY and moves rigidly with it (`unit_path = "smoothed"`: of
+//!    the trajectory smoothed in XY, a keyframe's sway its own offset from its unit). **Erratum, Eq. 10**: the
 //!    paper writes `ũ = u − A_j`, which moves points against their trajectory point;
 //!    here `ũ = u + A_j`, then the unit's rotation, so an undrifted survey comes out
 //!    unchanged and a drifted one lands on the true surface (tests against truth).
@@ -26,7 +27,7 @@ use crate::catalogue::EndPoint;
 use crate::cloud::PointCloud;
 use crate::io::barometer::Barometer;
 use crate::io::trajectory::Trajectory;
-use crate::params::{Params, VerticalMode};
+use crate::params::{Params, UnitPath, VerticalMode};
 use channel::{ChannelError, Gray};
 use fit::{Centreline, Similarity};
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
@@ -159,7 +160,16 @@ pub fn fit_correction(inp: &Inputs) -> Result<Correction, CorrectError> {
 
     let smoothed = path::lowpass(&traj.xyz, p.lowpass_wavelength_m);
     let smooth = path::densify(&smoothed, traj.time.as_deref(), p.unit_spacing_m);
-    let dense = path::densify(&traj.xyz, traj.time.as_deref(), p.unit_spacing_m);
+    // the units: the recorded keyframes densified (paper), or that path smoothed in XY
+    // with the keyframes' own elevations (a point hangs from the height the walk had
+    // there; the low-pass would cut the bed's steps)
+    let dense = match p.unit_path {
+        UnitPath::Keyframes => path::densify(&traj.xyz, traj.time.as_deref(), p.unit_spacing_m),
+        UnitPath::Smoothed => {
+            let units: Vec<[f64; 3]> = smoothed.iter().zip(&traj.xyz).map(|(s, r)| [s[0], s[1], r[2]]).collect();
+            path::densify(&units, traj.time.as_deref(), p.unit_spacing_m)
+        }
+    };
     let origin = traj.xyz[0];
     let xy: Vec<[f64; 2]> = smooth.xyz.iter().map(|q| [q[0], q[1]]).collect();
     // the dense path starts where the smoothed first keyframe is; the raw first
@@ -208,7 +218,13 @@ pub fn fit_correction(inp: &Inputs) -> Result<Correction, CorrectError> {
         .map(|(q, t)| [q[0], q[1], factor_z(t[2])])
         .collect();
     let xy_units: Vec<[f64; 2]> = dense.xyz.iter().map(|q| [q[0], q[1]]).collect();
-    let placed = fit::place(&xy_units, &dense.frac, &h.sim, start_xy);
+    // the recorded path starts at the referred start; the smoothed one where the
+    // smoothed first keyframe is
+    let unit_start = match p.unit_path {
+        UnitPath::Keyframes => start_xy,
+        UnitPath::Smoothed => base(&h.sim),
+    };
+    let placed = fit::place(&xy_units, &dense.frac, &h.sim, unit_start);
     let dense_corrected: Vec<[f64; 3]> = placed
         .iter()
         .enumerate()

@@ -1,0 +1,163 @@
+//! The change figures on surveys of another generator: `../shared/gullygen/`, written
+//! apart from the tool (its own gully, walls, drift and barometer model), beside the
+//! checkout. A fresh clone has no `../shared`: then these tests say that they are
+//! skipped and pass. Set `ASCDAMS_GULLYGEN` to the generator's folder to run them
+//! from elsewhere. They need `python3` with numpy and laspy (with lazrs).
+//!
+//! `steep` is generated at reduced density (600 k February map points, 40 % of
+//! gullygen's default) to keep CI short, `paper` at full density (its vertical
+//! scale error makes a sparse DEM's noise pass the level of detection: erosion 55 %
+//! high at 600 k, 21 % at 1.5 M); the full-size figures of every case are in the
+//! issue notes (`python3 ../shared/gullygen/score.py change CASE OUT`). The
+//! tolerances are looser than the issue's aims, and catch a wrong sign, a factor of
+//! two, a misregistered epoch or a wall read as a deposit.
+
+mod common;
+
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+
+fn generator() -> Option<PathBuf> {
+    let dir = std::env::var_os("ASCDAMS_GULLYGEN")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/gullygen"));
+    if !dir.join("gullygen.py").exists() {
+        eprintln!("skipped: no gullygen at {} (set ASCDAMS_GULLYGEN)", dir.display());
+        return None;
+    }
+    let ok = std::process::Command::new("python3")
+        .args(["-c", "import numpy, laspy, lazrs"])
+        .status()
+        .is_ok_and(|s| s.success());
+    if !ok {
+        eprintln!("skipped: python3 with numpy, laspy and lazrs is needed to run gullygen");
+        return None;
+    }
+    Some(dir)
+}
+
+fn read(p: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))).unwrap()
+}
+
+/// Generates `case` at `seed`, runs the whole pipeline on it (with `defaults` as the
+/// catalogue's `[defaults]` table), and returns the comparison's summary and
+/// gullygen's truth.
+fn run_case(gullygen: &Path, case: &str, seed: u64, points: usize, defaults: &str) -> (Value, Value) {
+    let dir = tempfile::tempdir().unwrap().keep();
+    let st = std::process::Command::new("python3")
+        .arg(gullygen.join("gullygen.py"))
+        .args(["--out", dir.to_str().unwrap(), "--case", case, "--seed", &seed.to_string()])
+        .args(["--points", &points.to_string(), "--quiet", "--no-preview"])
+        .status()
+        .unwrap();
+    assert!(st.success(), "gullygen {case} {seed} failed");
+    if !defaults.is_empty() {
+        let cat = dir.join("catalogue.toml");
+        let text = std::fs::read_to_string(&cat).unwrap();
+        let text = text.replacen("[[epoch]]", &format!("[defaults]\n{defaults}\n\n[[epoch]]"), 1);
+        std::fs::write(&cat, text).unwrap();
+    }
+    let out = dir.join("out");
+    let st = common::bin()
+        .args(["run", dir.join("catalogue.toml").to_str().unwrap(), "--out", out.to_str().unwrap(), "--quiet"])
+        .status()
+        .unwrap();
+    assert!(st.success(), "ascdams run on gullygen {case} {seed} failed");
+    let cmp = std::fs::read_dir(out.join("comparisons")).unwrap().next().unwrap().unwrap().path();
+    let s = read(&cmp.join("summary.json"));
+    let t = read(&dir.join("truth.json"));
+    std::fs::remove_dir_all(&dir).ok();
+    (s, t)
+}
+
+fn num(v: &Value, k: &str) -> f64 {
+    v[k].as_f64().unwrap_or_else(|| panic!("no number {k} in {v}"))
+}
+
+fn check(case: &str, seed: u64, s: &Value, t: &Value) {
+    let truth = &t["comparison"];
+    let reg = &s["registration"];
+    let medians: Vec<f64> = reg["reaches"].as_array().unwrap().iter().map(|r| num(r, "median_m")).collect();
+    let worst = medians.iter().copied().fold(0.0, f64::max);
+    eprintln!(
+        "gullygen {case} seed {seed}: erosion {:.0} (true {:.0}), deposition {:.0} (true {:.0}), net {:+.0} (true {:+.0}) m³; worst reach median {worst:.3} m",
+        num(s, "erosion_m3"),
+        num(truth, "erosion_m3"),
+        num(s, "deposition_m3"),
+        num(truth, "deposition_m3"),
+        num(s, "net_m3"),
+        num(truth, "net_m3"),
+    );
+    assert_eq!(reg["ok"], Value::Bool(true), "{case} {seed}: registration failed: {reg}");
+    assert!(worst < 0.15, "{case} {seed}: a reach's median |distance| after registration is {worst:.3} m");
+    for k in ["erosion_m3", "deposition_m3"] {
+        let (got, want) = (num(s, k), num(truth, k));
+        assert!((got - want).abs() < 0.3 * want, "{case} {seed} {k}: {got:.0} vs {want:.0}");
+    }
+    let (net, want) = (num(s, "net_m3"), num(truth, "net_m3"));
+    assert!((net - want).abs() < (0.35 * want.abs()).max(60.0), "{case} {seed} net: {net:.0} vs {want:.0}");
+
+    // the true deposits over 100 m³ in the compared range, each found within 15 m of
+    // chainage with its volumes within 35 %
+    let found = s["deposits"].as_array().unwrap();
+    for d in truth["deposits"].as_array().unwrap() {
+        if d["in_overlap"] == Value::Bool(false) || num(d, "volume_from_m3").max(num(d, "volume_to_m3")) <= 100.0 {
+            continue;
+        }
+        let st = num(d, "station_m");
+        let f = found
+            .iter()
+            .min_by(|a, b| (num(a, "station_m") - st).abs().total_cmp(&(num(b, "station_m") - st).abs()))
+            .unwrap_or_else(|| panic!("{case} {seed}: no deposit found"));
+        let id = d["id"].as_str().unwrap();
+        eprintln!(
+            "  {id} ({}): true {:.0} -> {:.0} m³ at {st:.0} m; found {:.0} -> {:.0} m³ at {:.0} m",
+            d["kind"],
+            num(d, "volume_from_m3"),
+            num(d, "volume_to_m3"),
+            num(f, "volume_from_m3"),
+            num(f, "volume_to_m3"),
+            num(f, "station_m")
+        );
+        assert!((num(f, "station_m") - st).abs() <= 15.0, "{case} {seed} {id}: nearest deposit is off");
+        for side in ["volume_from_m3", "volume_to_m3"] {
+            let (got, want) = (num(f, side), num(d, side));
+            if want > 100.0 {
+                assert!((got - want).abs() < 0.35 * want, "{case} {seed} {id} {side}: {got:.0} vs {want:.0}");
+            } else if want == 0.0 {
+                assert!(got < 50.0, "{case} {seed} {id} {side}: {got:.0} where there is none");
+            }
+        }
+    }
+    // no body that is no deposit over 400 m³ (the aggradation reach aside); the
+    // smaller ones the issue's aim also rules out are reported in the notes
+    let agg = truth["aggradation"]["station_m"].as_array().unwrap();
+    let (a0, a1) = (agg[0].as_f64().unwrap() - 10.0, agg[1].as_f64().unwrap() + 10.0);
+    for f in found {
+        let st = num(f, "station_m");
+        let v = num(f, "volume_from_m3").max(num(f, "volume_to_m3"));
+        let near = truth["deposits"].as_array().unwrap().iter().any(|d| (num(d, "station_m") - st).abs() <= 15.0);
+        assert!(near || (a0..=a1).contains(&st) || v <= 400.0, "{case} {seed}: a {v:.0} m³ body at {st:.0} m");
+    }
+}
+
+#[test]
+fn gullygen_steep_against_its_truth() {
+    let Some(gullygen) = generator() else { return };
+    let (s, t) = run_case(&gullygen, "steep", 7, 600_000, "");
+    check("steep", 7, &s, &t);
+}
+
+/// `paper`'s vertical scale is off by 1.9 and gullygen moves a map point with the
+/// walk line where it lies (its README's drift model): units on the recorded
+/// keyframes hand points far off the path to units metres up or down the walk,
+/// which is a vertical step across the map (erosion 59 % high at full size, 21 %
+/// with this);
+/// `unit_path = "smoothed"` is the tool's answer to that map model.
+#[test]
+fn gullygen_paper_against_its_truth() {
+    let Some(gullygen) = generator() else { return };
+    let (s, t) = run_case(&gullygen, "paper", 2, 1_500_000, "unit_path = \"smoothed\"");
+    check("paper", 2, &s, &t);
+}
