@@ -537,15 +537,19 @@ pub fn baselines(
     let bed = fit_bed(&bin_from, &tilt);
     let (toe, slope) = fit_walls(&both, &bed, &tilt);
     // the walls' feet: each epoch's offsets from the wall lines over the reference bed
-    let walls = [(0, 1.0), (1, -1.0)].map(|(side, sign)| {
-        let seen = |bins: &[Vec<(f64, f64)>]| foot::observed(bins, &bed, &tilt, &toe[side], &slope[side], sign);
-        let a = seen(&bin_from);
-        let feet = if std::ptr::eq(from, to) { foot::envelope(&[&a]) } else { foot::envelope(&[&a, &seen(&bin_to)]) };
-        (0..bins).map(|i| foot::polyline(toe[side][i], slope[side][i], &feet[i])).collect::<Vec<_>>()
-    });
+    // each epoch's own walls: where a bank retreated between the surveys, the
+    // reference's wall stands in front of the later one's and is no deposit
+    let walls_of = |bins: &[Vec<(f64, f64)>]| {
+        [(0, 1.0), (1, -1.0)].map(|(side, sign)| {
+            let feet = foot::envelope(&[&foot::observed(bins, &bed, &tilt, &toe[side], &slope[side], sign)]);
+            (0..bins.len()).map(|i| foot::polyline(toe[side][i], slope[side][i], &feet[i])).collect::<Vec<_>>()
+        })
+    };
+    let walls = walls_of(&bin_from);
+    let to_walls = if std::ptr::eq(from, to) { walls.clone() } else { walls_of(&bin_to) };
     let from_base = Baseline { wall_bed: bed.clone(), bed, tilt, toe, slope, walls };
     let to_bed = if std::ptr::eq(from, to) { from_base.bed.clone() } else { fit_bed(&bin_to, &from_base.tilt) };
-    let to_base = from_base.on_bed(to_bed);
+    let to_base = Baseline { walls: to_walls, ..from_base.on_bed(to_bed) };
     (from_base, to_base)
 }
 
@@ -563,7 +567,11 @@ pub fn bodies_of_pair(
     let same = std::ptr::eq(from, to);
     let to_cells = if same { Vec::new() } else { placed_cells(to, path) };
     let (bf, bt) = baselines(&from_cells, if same { &from_cells } else { &to_cells }, length_m);
-    let bt = if same { bt } else { bf.on_bed(later_bed(from, to, &from_cells, &bf, &bt)) };
+    let bt = if same {
+        bt
+    } else {
+        Baseline { walls: bt.walls.clone(), ..bf.on_bed(later_bed(from, to, &from_cells, &bf, &bt)) }
+    };
     let (a, ga) = bodies(from, &from_cells, &bf, path, length_m, p);
     let (b, gb) = if same { (a.clone(), ga.clone()) } else { bodies(to, &to_cells, &bt, path, length_m, p) };
     [(a, ga, bf), (b, gb, bt)]

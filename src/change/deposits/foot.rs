@@ -16,10 +16,10 @@
 //! width). The foot is therefore the *outer envelope* of the offsets along the
 //! chainage: a Whittaker smoother refitted without the offsets well inside it (as
 //! spectroscopy takes a baseline from under its peaks), stiff enough to bridge a
-//! deposit's length and loose enough to pass a change of foot over [`PERIOD_M`]. Both
-//! epochs'
-//! offsets count, the outer of the two in each metre: a deposit that moved leaves the
-//! wall bare in one of them.
+//! deposit's length and loose enough to pass a change of foot over [`PERIOD_M`].
+//! Each epoch has its own feet: where a bank retreated between the surveys, the
+//! reference's wall stands in front of the later one's, and is no deposit
+//! (`envelope` takes the outer of several epochs' offsets where that is wanted).
 
 /// Heights above the bed (m) at which the foot is followed, up to the wall band.
 pub const LEVELS_M: [f64; 12] = [0.15, 0.3, 0.6, 1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 7.0];
