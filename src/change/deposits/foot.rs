@@ -11,9 +11,9 @@
 //! [`LEVELS_M`] heights above the bed, the outermost place where the surface is lower
 //! than that height (coming in from the wall; the second outermost cell, so one stray
 //! cell does not move it), as an offset from the wall line. A deposit against the
-//! wall moves that place inwards over its length, tens of metres; the foot's shape
-//! changes over hundreds (it follows the wall's height, angle and the channel's
-//! width). The foot is therefore the *outer envelope* of the offsets along the
+//! wall moves that place inwards over its length, tens of metres, and abruptly at
+//! its ends; the foot changes shape gradually (with the wall's height, angle and the
+//! channel's width). The foot is therefore the *outer envelope* of the offsets along the
 //! chainage: a Whittaker smoother refitted without the offsets well inside it (as
 //! spectroscopy takes a baseline from under its peaks), stiff enough to bridge a
 //! deposit's length and loose enough to pass a change of foot over [`PERIOD_M`].
