@@ -12,11 +12,13 @@
 //! (per half metre of height the outermost cell, Theil–Sen, then the cells in front
 //! of it, talus reaching into the band, peeled off; in a metre where a cell of the
 //! band's lower half stands in front of the upper half's line, that cell and those
-//! below it are a deposit's and left out), taken down to the bed. The
-//! walls are fitted on both epochs' cells together, each epoch keeping its own bed
+//! below it are a deposit's and left out); below the band each wall follows its
+//! foot as measured in each epoch (`foot`: a U foot, a bed edge rising to the wall,
+//! an undercut's floor are not the line taken down to the bed). The wall lines are
+//! fitted on both epochs' cells together, each epoch keeping its own bed
 //! (`baselines`): the later one is the reference's moved by its bed cells' change
-//! between the DEMs, cell for cell (`later_bed`). The baseline is the bed between
-//! the toes and the wall line beyond.
+//! between the DEMs, cell for cell (`later_bed`). The baseline is the higher of the
+//! bed and the wall.
 //! Bodies grow from seed cells thicker than `min_thickness_m`
 //! measured normal to the baseline (on a steep wall a vertical thickness is mostly
 //! the wall line's own error) into the connected cells above the baseline; those
@@ -536,9 +538,9 @@ pub fn baselines(
     let tilt = fit_tilt(&bin_from, &bed, &tilt);
     let bed = fit_bed(&bin_from, &tilt);
     let (toe, slope) = fit_walls(&both, &bed, &tilt);
-    // the walls' feet: each epoch's offsets from the wall lines over the reference bed
-    // each epoch's own walls: where a bank retreated between the surveys, the
-    // reference's wall stands in front of the later one's and is no deposit
+    // the walls' feet, each epoch its own (offsets from the shared wall lines over the
+    // reference bed): where a bank retreated between the surveys, the reference's
+    // wall stands in front of the later one's and is no deposit
     let walls_of = |bins: &[Vec<(f64, f64)>]| {
         [(0, 1.0), (1, -1.0)].map(|(side, sign)| {
             let feet = foot::envelope(&[&foot::observed(bins, &bed, &tilt, &toe[side], &slope[side], sign)]);
