@@ -543,7 +543,7 @@ pub fn baselines(
     // wall stands in front of the later one's and is no deposit
     let walls_of = |bins: &[Vec<(f64, f64)>]| {
         [(0, 1.0), (1, -1.0)].map(|(side, sign)| {
-            let feet = foot::envelope(&[&foot::observed(bins, &bed, &tilt, &toe[side], &slope[side], sign)]);
+            let feet = foot::envelope(&foot::observed(bins, &bed, &tilt, &toe[side], &slope[side], sign));
             (0..bins.len()).map(|i| foot::polyline(toe[side][i], slope[side][i], &feet[i])).collect::<Vec<_>>()
         })
     };

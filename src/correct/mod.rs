@@ -160,16 +160,6 @@ pub fn fit_correction(inp: &Inputs) -> Result<Correction, CorrectError> {
 
     let smoothed = path::lowpass(&traj.xyz, p.lowpass_wavelength_m);
     let smooth = path::densify(&smoothed, traj.time.as_deref(), p.unit_spacing_m);
-    // the units: the recorded keyframes densified (paper), or that path smoothed in XY
-    // with the keyframes' own elevations (a point hangs from the height the walk had
-    // there; the low-pass would cut the bed's steps)
-    let dense = match p.unit_path {
-        UnitPath::Keyframes => path::densify(&traj.xyz, traj.time.as_deref(), p.unit_spacing_m),
-        UnitPath::Smoothed => {
-            let units: Vec<[f64; 3]> = smoothed.iter().zip(&traj.xyz).map(|(s, r)| [s[0], s[1], r[2]]).collect();
-            path::densify(&units, traj.time.as_deref(), p.unit_spacing_m)
-        }
-    };
     let origin = traj.xyz[0];
     let xy: Vec<[f64; 2]> = smooth.xyz.iter().map(|q| [q[0], q[1]]).collect();
     // the dense path starts where the smoothed first keyframe is; the raw first
@@ -190,6 +180,18 @@ pub fn fit_correction(inp: &Inputs) -> Result<Correction, CorrectError> {
         offset: [q_last[0] - smooth.xyz[last][0], q_last[1] - smooth.xyz[last][1]],
     });
     let h = fit::fit(&xy, &smooth.frac, base, &centre, end);
+
+    // the units: the recorded keyframes densified (paper), starting at the referred
+    // start; or that path smoothed in XY with the keyframes' own elevations (a point
+    // hangs from the height the walk had there; the low-pass would cut the bed's
+    // steps), starting where the smoothed first keyframe is
+    let (dense, unit_start) = match p.unit_path {
+        UnitPath::Keyframes => (path::densify(&traj.xyz, traj.time.as_deref(), p.unit_spacing_m), start_xy),
+        UnitPath::Smoothed => {
+            let units: Vec<[f64; 3]> = smoothed.iter().zip(&traj.xyz).map(|(s, r)| [s[0], s[1], r[2]]).collect();
+            (path::densify(&units, traj.time.as_deref(), p.unit_spacing_m), base(&h.sim))
+        }
+    };
 
     let zs = (traj.xyz[0][2], traj.xyz[traj.len() - 1][2]);
     let v = vertical::vertical(&VerticalInputs {
@@ -218,12 +220,6 @@ pub fn fit_correction(inp: &Inputs) -> Result<Correction, CorrectError> {
         .map(|(q, t)| [q[0], q[1], factor_z(t[2])])
         .collect();
     let xy_units: Vec<[f64; 2]> = dense.xyz.iter().map(|q| [q[0], q[1]]).collect();
-    // the recorded path starts at the referred start; the smoothed one where the
-    // smoothed first keyframe is
-    let unit_start = match p.unit_path {
-        UnitPath::Keyframes => start_xy,
-        UnitPath::Smoothed => base(&h.sim),
-    };
     let placed = fit::place(&xy_units, &dense.frac, &h.sim, unit_start);
     let dense_corrected: Vec<[f64; 3]> = placed
         .iter()

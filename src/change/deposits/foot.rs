@@ -19,7 +19,9 @@
 //! deposit's length and loose enough to pass a change of foot over [`PERIOD_M`].
 //! Each epoch has its own feet: where a bank retreated between the surveys, the
 //! reference's wall stands in front of the later one's, and is no deposit
-//! (`envelope` takes the outer of several epochs' offsets where that is wanted).
+//! (measured from the other epoch, a wall behind a deposit that moved is not used).
+
+use crate::geom::median;
 
 /// Heights above the bed (m) at which the foot is followed, up to the wall band.
 pub const LEVELS_M: [f64; 12] = [0.15, 0.3, 0.6, 1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 7.0];
@@ -104,25 +106,20 @@ pub fn observed(
         .collect()
 }
 
-/// The foot along the chainage from each epoch's offsets (`observed`): per level, the
-/// outer envelope of the outer of them; 0 (the wall line) where none was seen.
-pub fn envelope(epochs: &[&[Profile]]) -> Vec<Profile> {
-    let bins = epochs.iter().map(|e| e.len()).max().unwrap_or(0);
-    let mut out = vec![[0.0; LEVELS]; bins];
+/// The foot along the chainage from one epoch's offsets (`observed`): per level,
+/// their outer envelope; 0 (the wall line) where none was seen.
+pub fn envelope(offsets: &[Profile]) -> Vec<Profile> {
+    let mut out = vec![[0.0; LEVELS]; offsets.len()];
     for k in 0..LEVELS {
-        let outer: Vec<f64> = (0..bins)
-            .map(|i| {
-                epochs.iter().filter_map(|e| e.get(i).map(|p| p[k])).filter(|v| v.is_finite()).fold(f64::NAN, f64::max)
-            })
-            .collect();
-        for (i, v) in upper_envelope(&outer).0.into_iter().enumerate() {
+        let level: Vec<f64> = offsets.iter().map(|p| p[k]).collect();
+        for (i, v) in upper_envelope(&level).into_iter().enumerate() {
             out[i][k] = v.clamp(-MAX_INWARD_M, REACH_M);
         }
     }
     out
 }
 
-/// The outer envelope of `y` (NaN = missing), and the tolerance it was found with. It starts from a running median over
+/// The outer envelope of `y` (NaN = missing). It starts from a running median over
 /// ± [`MEDIAN_HALF_M`], which no deposit or undercut shorter than that moves; the
 /// offsets more than [`TOL_M`] (or 2.5 robust σ of their noise) inside it, or
 /// [`OUTER_TOL_M`] outside, are left out and a Whittaker smoother fitted to the rest;
@@ -130,22 +127,17 @@ pub fn envelope(epochs: &[&[Profile]]) -> Vec<Profile> {
 /// follows a foot that curves either way (a one-sided fit lies above a concave foot
 /// like a tangent, and trimming without end ratchets outwards). Missing everywhere
 /// (or nearly) gives 0.
-fn upper_envelope(y: &[f64]) -> (Vec<f64>, f64) {
+fn upper_envelope(y: &[f64]) -> Vec<f64> {
     let seen = y.iter().filter(|v| v.is_finite()).count();
     if seen < 3 {
         let m = y.iter().copied().filter(|v| v.is_finite()).fold(f64::NAN, f64::max);
-        return (vec![if m.is_finite() { m } else { 0.0 }; y.len()], TOL_M);
+        return vec![if m.is_finite() { m } else { 0.0 }; y.len()];
     }
     let lambda = (PERIOD_M / std::f64::consts::TAU).powi(4);
     // the offsets' noise from their differences metre to metre, which a deposit
     // changes only at its ends
-    let mut d: Vec<f64> = y.windows(2).map(|p| (p[1] - p[0]).abs()).filter(|v| v.is_finite()).collect();
-    let tol = if d.is_empty() {
-        TOL_M
-    } else {
-        let mid = d.len() / 2;
-        TOL_M.max(2.5 * 1.4826 * *d.select_nth_unstable_by(mid, f64::total_cmp).1 / std::f64::consts::SQRT_2)
-    };
+    let d = median(y.windows(2).map(|p| (p[1] - p[0]).abs()).filter(|v| v.is_finite()).collect());
+    let tol = if d.is_finite() { TOL_M.max(2.5 * 1.4826 * d / std::f64::consts::SQRT_2) } else { TOL_M };
     let yy: Vec<f64> = y.iter().map(|v| if v.is_finite() { *v } else { 0.0 }).collect();
     let mut z = super::running_median(y, MEDIAN_HALF_M);
     super::fill_nearest(&mut z);
@@ -164,7 +156,7 @@ fn upper_envelope(y: &[f64]) -> (Vec<f64>, f64) {
         }
         z = whittaker(&yy, &w, lambda);
     }
-    (z, tol)
+    z
 }
 
 /// The Whittaker smoother: `z` minimising `Σ wᵢ(yᵢ − zᵢ)² + λ Σ (Δ²z)ᵢ²`, the
@@ -277,7 +269,7 @@ mod tests {
                 foot(i) + noise - if (280..326).contains(&i) { 5.0 } else { 0.0 }
             })
             .collect();
-        let (z, _) = upper_envelope(&y);
+        let z = upper_envelope(&y);
         let (at, worst) =
             (20..580).map(|i| (i, (z[i] - foot(i)).abs())).fold((0, 0.0), |a, b| if b.1 > a.1 { b } else { a });
         assert!(worst < 0.2, "envelope off the foot by {worst:.2} m at {at}");
