@@ -65,15 +65,34 @@ impl CheckReport {
     }
 }
 
-fn map_facts(e: &Epoch) -> io::Result<MapFacts> {
+/// How far `check` reads a map.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Depth {
+    /// Every point (a PCD's bounds are known only from its points).
+    Full,
+    /// Headers, and the file's size against what they promise.
+    Headers,
+}
+
+fn map_facts(e: &Epoch, depth: Depth) -> io::Result<MapFacts> {
     match io::extension(&e.map).as_str() {
+        "pcd" if depth == Depth::Headers => {
+            let h = pcd::read_pcd_header(&e.map)?;
+            pcd::check_size(&e.map, &h)?;
+            Ok(MapFacts { points: h.points as u64, bounds: None, format: format!("PCD {:?}", h.encoding) })
+        }
         "pcd" => {
             let h = pcd::read_pcd_header(&e.map)?;
-            let cloud = io::read_map(&e.map)?;
+            let (cloud, notes) = io::read_map_noted(&e.map)?;
             Ok(MapFacts {
                 points: cloud.len() as u64,
                 bounds: cloud.bounds(),
-                format: format!("PCD {:?}, {} in header", h.encoding, h.points),
+                format: format!(
+                    "PCD {:?}, {} in header{}",
+                    h.encoding,
+                    h.points,
+                    notes.iter().map(|n| format!("; {n}")).collect::<String>()
+                ),
             })
         }
         _ => {
@@ -93,11 +112,11 @@ fn map_facts(e: &Epoch) -> io::Result<MapFacts> {
     }
 }
 
-fn check_epoch(cat: &Catalogue, e: &Epoch, problems: &mut Vec<String>) -> EpochFacts {
+fn check_epoch(cat: &Catalogue, e: &Epoch, problems: &mut Vec<String>, depth: Depth) -> EpochFacts {
     let mut facts = EpochFacts { id: e.id.clone(), ..Default::default() };
     let mut problem = |p: String| problems.push(format!("epoch {}: {p}", e.id));
 
-    match map_facts(e) {
+    match map_facts(e, depth) {
         Ok(m) if m.points == 0 => problem(format!("{}: the map has no points", e.map.display())),
         Ok(m) => facts.map = Some(m),
         Err(err) => problem(err.to_string()),
@@ -170,24 +189,28 @@ fn check_epoch(cat: &Catalogue, e: &Epoch, problems: &mut Vec<String>) -> EpochF
                 }
                 if !info.contains(e.start[0], e.start[1]) {
                     problem(format!(
-                        "{}: the orthophoto (x {:.1}..{:.1}, y {:.1}..{:.1}) does not cover the start point ({:.1}, {:.1})",
+                        "{}: the orthophoto (x {:.1}..{:.1}, y {:.1}..{:.1}) does not cover the start point ({}, {})",
                         e.dom.display(),
                         info.bounds()[0],
                         info.bounds()[2],
                         info.bounds()[1],
                         info.bounds()[3],
-                        e.start[0],
-                        e.start[1]
+                        crate::params::shown(e.start[0]),
+                        crate::params::shown(e.start[1])
                     ));
                 }
                 if let Some(end) = e.end
                     && !info.contains(end.xy[0], end.xy[1])
                 {
                     problem(format!(
-                        "{}: the orthophoto does not cover the end point ({:.1}, {:.1})",
+                        "{}: the orthophoto (x {:.1}..{:.1}, y {:.1}..{:.1}) does not cover the end point ({}, {})",
                         e.dom.display(),
-                        end.xy[0],
-                        end.xy[1]
+                        info.bounds()[0],
+                        info.bounds()[2],
+                        info.bounds()[1],
+                        info.bounds()[3],
+                        crate::params::shown(end.xy[0]),
+                        crate::params::shown(end.xy[1])
                     ));
                 }
             }
@@ -206,9 +229,19 @@ fn check_epoch(cat: &Catalogue, e: &Epoch, problems: &mut Vec<String>) -> EpochF
 
 /// Reads every input of every epoch (headers where that suffices) and reports.
 pub fn check_inputs(cat: &Catalogue) -> CheckReport {
+    check_epochs(cat, &[], Depth::Full)
+}
+
+/// What a run checks before it starts: the same as [`check_inputs`] for the epochs
+/// `ids` (all when empty), reading maps no further than their headers and sizes.
+pub fn check_headers(cat: &Catalogue, ids: &[String]) -> CheckReport {
+    check_epochs(cat, ids, Depth::Headers)
+}
+
+fn check_epochs(cat: &Catalogue, ids: &[String], depth: Depth) -> CheckReport {
     let mut report = CheckReport { site: cat.site.name.clone(), crs: cat.site.crs.clone(), ..Default::default() };
-    for e in &cat.epochs {
-        let facts = check_epoch(cat, e, &mut report.problems);
+    for e in cat.epochs.iter().filter(|e| ids.is_empty() || ids.contains(&e.id)) {
+        let facts = check_epoch(cat, e, &mut report.problems, depth);
         report.epochs.push(facts);
     }
     report

@@ -1,6 +1,7 @@
 //! The `ascdams` command line: parses arguments and calls the library.
 
 use anyhow::{Context, Result};
+use ascdams::pipeline::guard;
 use ascdams::synth::{self, EndPointMode, MapFormat, SynthOptions, TrajectoryFormat};
 use ascdams::{Catalogue, check};
 use clap::{Args, Parser, Subcommand};
@@ -477,6 +478,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
                 known_epoch(&cat, &catalogue, id)?;
             }
             let out = out.unwrap_or_else(|| cat.default_out_dir());
+            let _lock = guard::preflight(&cat, &out, &epochs)?;
             process(&cat, &epochs, &out, force, &log)?;
             Ok(ExitCode::SUCCESS)
         }
@@ -486,12 +488,15 @@ fn run(cli: Cli) -> Result<ExitCode> {
                 known_epoch(&cat, &catalogue, id)?;
             }
             let out = out.unwrap_or_else(|| cat.default_out_dir());
+            guard::check_inputs_outside_products(&cat, &out)?;
+            let _lock = guard::lock_output(&out)?;
             compare(&cat, &from, &to, &out, force, &log)?;
             Ok(ExitCode::SUCCESS)
         }
         Command::Run { catalogue, out, force, export: x } => {
             let cat = Catalogue::load(&catalogue)?;
             let out = out.unwrap_or_else(|| cat.default_out_dir());
+            let _lock = guard::preflight(&cat, &out, &[])?;
             run_all(&cat, &out, force, x.base_dem.is_some().then_some(&x), &log)?;
             say(&format!("run finished in {:.1} s", started.elapsed().as_secs_f64()));
             Ok(ExitCode::SUCCESS)
@@ -499,6 +504,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
         Command::Demo { out } => {
             let catalogue = demo_survey(Path::new("surveys/demo"), &log)?;
             let cat = Catalogue::load(&catalogue)?;
+            let _lock = guard::preflight(&cat, &out, &[])?;
             let x = ExportArgs { base_dem: None, cell_m: None, feather_m: 5.0 };
             let html = run_all(&cat, &out, false, None, &log)?;
             for c in &cat.comparisons {
@@ -511,6 +517,8 @@ fn run(cli: Cli) -> Result<ExitCode> {
             let cat = Catalogue::load(&catalogue)?;
             known_epoch(&cat, &catalogue, &epoch)?;
             let out = out.unwrap_or_else(|| cat.default_out_dir());
+            guard::check_inputs_outside_products(&cat, &out)?;
+            let _lock = guard::lock_output(&out)?;
             export(&cat, &epoch, &out, &x, &log)?;
             Ok(ExitCode::SUCCESS)
         }
@@ -541,12 +549,28 @@ fn run(cli: Cli) -> Result<ExitCode> {
     }
 }
 
+/// An error and its causes, each cause once: most of this crate's errors already
+/// print their cause within their own message.
+fn error_chain(e: &anyhow::Error) -> String {
+    let mut text = String::new();
+    for cause in e.chain() {
+        let msg = cause.to_string();
+        if !text.contains(&msg) {
+            if !text.is_empty() {
+                text.push_str(": ");
+            }
+            text.push_str(&msg);
+        }
+    }
+    text
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match run(cli) {
         Ok(code) => code,
         Err(e) => {
-            let _ = writeln!(std::io::stderr(), "error: {e:#}");
+            let _ = writeln!(std::io::stderr(), "error: {}", error_chain(&e));
             ExitCode::from(1)
         }
     }

@@ -156,58 +156,131 @@ impl Params {
         Ok(p)
     }
 
-    /// Range checks; errors name the key.
+    /// Range checks; errors name the key and its range ([`RANGES`]).
     pub fn check(&self) -> Result<(), (String, String)> {
-        let positive = [
-            ("lowpass_wavelength_m", self.lowpass_wavelength_m),
-            ("unit_spacing_m", self.unit_spacing_m),
-            ("bradley_window_m", self.bradley_window_m),
-            ("section_spacing_m", self.section_spacing_m),
-            ("section_step_m", self.section_step_m),
-            ("section_area_depth_m", self.section_area_depth_m),
-            ("dem_cell_m", self.dem_cell_m),
-            ("colour_max_distance_m", self.colour_max_distance_m),
-            ("deposit_min_thickness_m", self.deposit_min_thickness_m),
-            ("deposit_match_m", self.deposit_match_m),
-            ("dod_max_height_m", self.dod_max_height_m),
-            ("registration_tolerance_m", self.registration_tolerance_m),
-            ("m3c2_core_spacing_m", self.m3c2_core_spacing_m),
-            ("m3c2_normal_radius_m", self.m3c2_normal_radius_m),
-            ("m3c2_cylinder_radius_m", self.m3c2_cylinder_radius_m),
-            ("m3c2_max_distance_m", self.m3c2_max_distance_m),
-        ];
-        for (k, v) in positive {
-            if !(v.is_finite() && v > 0.0) {
-                return Err((k.into(), format!("must be a positive number of metres, found {v}")));
+        let value = |key: &str| -> f64 {
+            match key {
+                "lowpass_wavelength_m" => self.lowpass_wavelength_m,
+                "unit_spacing_m" => self.unit_spacing_m,
+                "bradley_window_m" => self.bradley_window_m,
+                "bradley_t" => self.bradley_t,
+                "wevg_density_k" => self.wevg_density_k as f64,
+                "wevg_half_voxel" => self.wevg_half_voxel as f64,
+                "colour_k" => self.colour_k as f64,
+                "colour_max_distance_m" => self.colour_max_distance_m,
+                "section_spacing_m" => self.section_spacing_m,
+                "section_units_a" => self.section_units_a as f64,
+                "section_step_m" => self.section_step_m,
+                "section_area_depth_m" => self.section_area_depth_m,
+                "dem_cell_m" => self.dem_cell_m,
+                "dem_fill_m" => self.dem_fill_m,
+                "deposit_min_thickness_m" => self.deposit_min_thickness_m,
+                "deposit_min_volume_m3" => self.deposit_min_volume_m3,
+                "deposit_match_m" => self.deposit_match_m,
+                "dod_max_height_m" => self.dod_max_height_m,
+                "registration_tolerance_m" => self.registration_tolerance_m,
+                "m3c2_core_spacing_m" => self.m3c2_core_spacing_m,
+                "m3c2_normal_radius_m" => self.m3c2_normal_radius_m,
+                "m3c2_cylinder_radius_m" => self.m3c2_cylinder_radius_m,
+                "m3c2_max_distance_m" => self.m3c2_max_distance_m,
+                other => unreachable!("no range for {other}"),
+            }
+        };
+        for r in RANGES {
+            let v = value(r.key);
+            let above = if r.open_below { v > r.min } else { v >= r.min };
+            if !(v.is_finite() && above && v <= r.max) {
+                let lo = if r.open_below { "(" } else { "[" };
+                return Err((
+                    r.key.into(),
+                    format!("must be in {lo}{}, {}] ({}), found {}", r.min, r.max, r.why, shown(v)),
+                ));
             }
         }
-        if !(self.deposit_min_volume_m3.is_finite() && self.deposit_min_volume_m3 >= 0.0) {
+        if self.dem_fill_m > MAX_FILL_CELLS * self.dem_cell_m {
             return Err((
-                "deposit_min_volume_m3".into(),
-                format!("must be 0 or more, found {}", self.deposit_min_volume_m3),
+                "dem_fill_m".into(),
+                format!(
+                    "must reach at most {MAX_FILL_CELLS} cells of dem_cell_m (the fill's work grows with the square of the cells it reaches), found {} m = {:.0} cells of {} m",
+                    self.dem_fill_m,
+                    self.dem_fill_m / self.dem_cell_m,
+                    self.dem_cell_m
+                ),
             ));
         }
-        if !(self.dem_fill_m.is_finite() && self.dem_fill_m >= 0.0) {
-            return Err(("dem_fill_m".into(), format!("must be 0 or more, found {}", self.dem_fill_m)));
+        if self.stations_m.len() > MAX_STATIONS {
+            return Err((
+                "stations_m".into(),
+                format!("{} named stations: at most {MAX_STATIONS}", self.stations_m.len()),
+            ));
         }
-        if !(0.0..1.0).contains(&self.bradley_t) {
-            return Err(("bradley_t".into(), format!("must be in [0, 1), found {}", self.bradley_t)));
-        }
-        for (k, v) in [
-            ("wevg_density_k", self.wevg_density_k),
-            ("wevg_half_voxel", self.wevg_half_voxel),
-            ("colour_k", self.colour_k),
-        ] {
-            if v == 0 {
-                return Err((k.into(), "must be at least 1".into()));
-            }
-        }
-        if let Some(s) = self.stations_m.iter().find(|s| !s.is_finite() || **s < 0.0) {
-            return Err(("stations_m".into(), format!("stations are chainages of 0 m or more, found {s}")));
+        if let Some(s) = self.stations_m.iter().find(|s| !s.is_finite() || **s < 0.0 || **s > MAX_CHAINAGE_M) {
+            return Err((
+                "stations_m".into(),
+                format!("stations are chainages from 0 to {MAX_CHAINAGE_M} m, found {}", shown(*s)),
+            ));
         }
         Ok(())
     }
 }
+
+/// A number as a message shows it: plain, or in exponent form when very large or
+/// small (`1e308`, not three hundred digits).
+pub fn shown(v: f64) -> String {
+    if v != 0.0 && v.is_finite() && !(1e-4..1e7).contains(&v.abs()) { format!("{v:e}") } else { format!("{v}") }
+}
+
+/// The allowed range of one numeric parameter.
+#[derive(Debug, Clone, Copy)]
+pub struct Range {
+    pub key: &'static str,
+    pub min: f64,
+    /// `min` itself is excluded.
+    pub open_below: bool,
+    pub max: f64,
+    /// Why the range is what it is (printed with a refusal).
+    pub why: &'static str,
+}
+
+const fn range(key: &'static str, min: f64, open_below: bool, max: f64, why: &'static str) -> Range {
+    Range { key, min, open_below, max, why }
+}
+
+/// Every numeric parameter's range. The bounds keep each stage's work and memory
+/// finite and known in advance, and lie well outside any setting that makes sense
+/// for a gully survey.
+pub const RANGES: &[Range] = &[
+    range("lowpass_wavelength_m", 1.0, false, 1000.0, "a low-pass longer than the gully keeps no bend to fit"),
+    range("unit_spacing_m", 0.05, false, 10.0, "correction units from 5 cm to 10 m of path"),
+    range("bradley_window_m", 1.0, false, 2000.0, "a few channel widths"),
+    range("bradley_t", 0.0, false, 0.99, "a fraction of the window's mean"),
+    range("wevg_density_k", 1.0, false, 256.0, "neighbours per point"),
+    range("wevg_half_voxel", 1.0, false, 256.0, "neighbours per point"),
+    range("colour_k", 1.0, false, 256.0, "neighbours per point"),
+    range("colour_max_distance_m", 0.0, true, 100.0, "metres to a coloured neighbour"),
+    range("section_spacing_m", 0.5, false, 1000.0, "metres between stations"),
+    range("section_units_a", 0.0, false, 1000.0, "units on each side of a station"),
+    range("section_step_m", 0.01, false, 5.0, "the profile's sample spacing"),
+    range("section_area_depth_m", 0.0, true, 200.0, "a flow depth"),
+    range("dem_cell_m", 0.02, false, 50.0, "a DEM cell from 2 cm to 50 m"),
+    range("dem_fill_m", 0.0, false, 50.0, "a gap to bridge, not a valley"),
+    range("deposit_min_thickness_m", 0.0, true, 50.0, "a deposit's thickness"),
+    range("deposit_min_volume_m3", 0.0, false, 1e9, "a deposit's volume"),
+    range("deposit_match_m", 0.0, true, 5000.0, "a distance along the gully"),
+    range("dod_max_height_m", 0.0, true, 1000.0, "a height above the bed"),
+    range("registration_tolerance_m", 0.0, true, 10.0, "a distance between surfaces"),
+    range("m3c2_core_spacing_m", 0.01, false, 100.0, "metres between core points"),
+    range("m3c2_normal_radius_m", 0.0, true, 100.0, "a neighbourhood radius"),
+    range("m3c2_cylinder_radius_m", 0.0, true, 100.0, "a neighbourhood radius"),
+    range("m3c2_max_distance_m", 0.0, true, 1000.0, "the largest change measured"),
+];
+
+/// `dem_fill_m` reaches at most this many cells.
+pub const MAX_FILL_CELLS: f64 = 40.0;
+/// Named stations at most.
+pub const MAX_STATIONS: usize = 100_000;
+/// The longest chainage a named station may have (m).
+pub const MAX_CHAINAGE_M: f64 = 1e6;
 
 #[cfg(test)]
 mod tests {
@@ -227,6 +300,20 @@ mod tests {
         let bad: toml::Table = toml::from_str("unit_path = \"nearest\"").unwrap();
         assert!(Params::from_tables(&bad, &toml::Table::new()).is_err());
         assert_eq!(p.colour_k, Params::default().colour_k);
+    }
+
+    #[test]
+    fn the_readme_documents_every_range() {
+        let readme = include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/README.md"));
+        for r in RANGES {
+            let range = format!("{}{}, {}]", if r.open_below { "(" } else { "[" }, shown(r.min), shown(r.max));
+            let row = readme.lines().find(|l| l.starts_with(&format!("| `{}` |", r.key)));
+            let row = row.unwrap_or_else(|| panic!("README has no row for {}", r.key));
+            assert!(row.contains(&format!("| {range} |")), "README's row for {} lacks {range}: {row}", r.key);
+        }
+        for (v, want) in [(1e308, "1e308"), (1e-6, "1e-6"), (0.02, "0.02"), (1000.0, "1000"), (1e9, "1e9")] {
+            assert_eq!(shown(v), want);
+        }
     }
 
     #[test]

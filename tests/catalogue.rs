@@ -131,7 +131,10 @@ fn check_reports_unreadable_and_mismatched_inputs() {
     assert_eq!(out.status.code(), Some(1));
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains("pressure.csv") && stderr.contains("no overlap"), "{stderr}");
-    assert!(stderr.contains("2023-11/trajectory.csv: line 3") && stderr.contains("oops"), "{stderr}");
+    assert!(
+        stderr.contains("2023-11/trajectory.csv: line 3") && stderr.contains("x (column 2) is not a number"),
+        "{stderr}"
+    );
     assert!(stderr.contains("dom.tif") && stderr.contains("does not cover the start point"), "{stderr}");
     assert!(stderr.contains("3 problems"), "{stderr}");
 }

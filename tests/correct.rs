@@ -223,7 +223,7 @@ fn a_barometer_on_another_clock_is_refused() {
         b.time.iter_mut().for_each(|t| *t += 86_400.0 * 30.0);
         ascdams::io::barometer::write_barometer(&p, &b).unwrap();
     });
-    assert!(e.contains("pressure.csv") && e.contains("does not overlap"), "{e}");
+    assert!(e.contains("pressure.csv") && e.contains("overlap") && e.contains("different clocks"), "{e}");
 }
 
 #[test]

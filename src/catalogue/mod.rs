@@ -119,6 +119,12 @@ fn valid_id(id: &str) -> bool {
         && id.chars().all(|c| c.is_ascii_alphanumeric() || matches!(c, '.' | '_' | '-'))
 }
 
+/// The name of the folder a comparison writes under `OUT/comparisons/` (contract
+/// section 3).
+pub fn comparison_folder(from: &str, to: &str) -> String {
+    format!("{from}__{to}")
+}
+
 /// A slug of free text: lower-case ASCII letters and digits joined by `-`.
 pub fn slug(text: &str) -> String {
     let mut s = String::new();
@@ -257,6 +263,7 @@ impl Catalogue {
 
         let mut comparisons = Vec::new();
         let mut seen = BTreeSet::new();
+        let mut folders = BTreeMap::new();
         for (i, cmp) in raw.comparison.iter().enumerate() {
             let cmp = cmp.get_ref();
             let mut ok = true;
@@ -278,6 +285,16 @@ impl Catalogue {
             if !seen.insert((cmp.from.get_ref().clone(), cmp.to.get_ref().clone())) {
                 ok = false;
                 c.at(format!("comparison[{i}]"), &cmp.from, "this pair is listed twice");
+            } else if let Some(j) = folders.insert(comparison_folder(cmp.from.get_ref(), cmp.to.get_ref()), i) {
+                ok = false;
+                c.at(
+                    format!("comparison[{i}]"),
+                    &cmp.from,
+                    format!(
+                        "writes the folder comparisons/{} as comparison[{j}] does (an id holds '__', which joins the two ids): rename an epoch",
+                        comparison_folder(cmp.from.get_ref(), cmp.to.get_ref())
+                    ),
+                );
             }
             if ok {
                 comparisons.push(Comparison { from: cmp.from.get_ref().clone(), to: cmp.to.get_ref().clone() });
@@ -294,6 +311,17 @@ impl Catalogue {
             epochs,
             comparisons,
         })
+    }
+
+    /// Another pair of this catalogue's epochs whose comparison folder is the one of
+    /// `from` → `to` (ids may hold `__`, which joins the two ids of the folder name).
+    pub fn comparison_folder_clash(&self, from: &str, to: &str) -> Option<(String, String)> {
+        let name = comparison_folder(from, to);
+        let ids: Vec<&str> = self.epochs.iter().map(|e| e.id.as_str()).collect();
+        ids.iter()
+            .flat_map(|a| ids.iter().map(move |b| (*a, *b)))
+            .find(|&(a, b)| a != b && (a, b) != (from, to) && comparison_folder(a, b) == name)
+            .map(|(a, b)| (a.to_string(), b.to_string()))
     }
 
     /// The epoch with this id.

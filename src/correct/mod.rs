@@ -48,6 +48,12 @@ pub enum CorrectError {
     TooFewKeyframes { found: usize },
     #[error("the orthophoto does not cover the start point ({x:.1}, {y:.1})")]
     StartOutsideDom { x: f64, y: f64 },
+    #[error("the orthophoto does not cover the end point ({x:.1}, {y:.1})")]
+    EndOutsideDom { x: f64, y: f64 },
+    #[error(
+        "the fit failed: the corrected path lies an RMS {residual_m:.1} m from the orthophoto's channel centreline, more than {MAX_RESIDUAL_WIDTHS} × the channel's mean width ({width_m:.1} m); check `start`, `end` and the orthophoto"
+    )]
+    FitFailed { residual_m: f64, width_m: f64 },
     #[error(
         "no channel found in the orthophoto within {searched_m} m of the start point: check `start`, or lower `bradley_t`"
     )]
@@ -118,6 +124,10 @@ pub struct CorrectionReport {
     pub heading_drift_deg: f64,
     /// RMS distance of the corrected path to the DOM centreline (m).
     pub fit_residual_m: f64,
+    /// Mean width of the orthophoto's channel (its area over its centreline's
+    /// length, m): the fit fails when `fit_residual_m` exceeds it.
+    #[serde(default)]
+    pub channel_width_m: f64,
     /// Length of the matched DOM centreline fragment (m).
     pub fragment_length_m: f64,
     pub fragment_chainage_m: [f64; 2],
@@ -140,6 +150,18 @@ pub struct CorrectionReport {
     pub quality: quality::Quality,
 }
 
+/// A fit whose RMS distance to the channel's centreline exceeds this many channel
+/// widths has put the walk outside the channel: a failure, not a result (the
+/// walker is always inside it, so a fit that holds lies within half a width).
+pub const MAX_RESIDUAL_WIDTHS: f64 = 1.0;
+
+/// The channel's mean width: its area over its centreline's length.
+fn channel_width(ch: &channel::Channel, pixel_m: f64) -> f64 {
+    let area = ch.mask.iter().filter(|&&m| m).count() as f64 * pixel_m * pixel_m;
+    let length: f64 = ch.centreline.windows(2).map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1])).sum();
+    if length > 0.0 { area / length } else { 0.0 }
+}
+
 /// Fits the correction of one epoch.
 pub fn fit_correction(inp: &Inputs) -> Result<Correction, CorrectError> {
     let traj = inp.trajectory;
@@ -156,7 +178,13 @@ pub fn fit_correction(inp: &Inputs) -> Result<Correction, CorrectError> {
         ChannelError::NoChannelNearStart { searched_m } => CorrectError::NoChannelNearStart { searched_m },
         ChannelError::TooShort { length_m } => CorrectError::ChannelTooShort { length_m },
     })?;
+    if let Some(e) = inp.end
+        && inp.dom.pixel_of(e.xy[0], e.xy[1]).is_none()
+    {
+        return Err(CorrectError::EndOutsideDom { x: e.xy[0], y: e.xy[1] });
+    }
     let centre = Centreline::new(&ch.centreline, 0.5);
+    let width_m = channel_width(&ch, inp.dom.pixel_m());
 
     let smoothed = path::lowpass(&traj.xyz, p.lowpass_wavelength_m);
     let smooth = path::densify(&smoothed, traj.time.as_deref(), p.unit_spacing_m);
@@ -180,6 +208,9 @@ pub fn fit_correction(inp: &Inputs) -> Result<Correction, CorrectError> {
         offset: [q_last[0] - smooth.xyz[last][0], q_last[1] - smooth.xyz[last][1]],
     });
     let h = fit::fit(&xy, &smooth.frac, base, &centre, end);
+    if h.residual_m.is_nan() || h.residual_m > MAX_RESIDUAL_WIDTHS * width_m {
+        return Err(CorrectError::FitFailed { residual_m: h.residual_m, width_m });
+    }
 
     // the units: the recorded keyframes densified (paper), starting at the referred
     // start; or that path smoothed in XY with the keyframes' own elevations (a point
@@ -249,6 +280,7 @@ pub fn fit_correction(inp: &Inputs) -> Result<Correction, CorrectError> {
             trajectory_end: [0.0; 3],
             heading_drift_deg: h.sim.drift.to_degrees(),
             fit_residual_m: h.residual_m,
+            channel_width_m: width_m,
             fragment_length_m: (h.fragment_m[1] - h.fragment_m[0]).abs(),
             fragment_chainage_m: h.fragment_m,
             coarse_f_h: h.coarse.0,

@@ -181,6 +181,26 @@ pub fn grid(cloud: &PointCloud, p: &DemParams) -> Grid {
     build(cloud, p).z
 }
 
+/// The grid's corner (x0, y0) and size in cells over bounds `b`.
+fn layout(b: &crate::cloud::Bounds, cell: f64) -> (f64, f64, usize, usize) {
+    let x0 = (b.min[0] / cell).floor() * cell;
+    let y0 = (b.max[1] / cell).ceil() * cell;
+    let width = (((b.max[0] - x0) / cell).floor() as usize + 1).max(1);
+    let height = (((y0 - b.min[1]) / cell).floor() as usize + 1).max(1);
+    (x0, y0, width, height)
+}
+
+/// Bytes [`build`] holds per cell (height, σ, count, layering, and the fill's copy).
+const BYTES_PER_CELL: f64 = 17.0;
+
+/// Refuses, before anything is allocated, a DEM of `cloud` at `p` whose grid would
+/// exceed [`crate::io::raster::MAX_GRID_CELLS`] or half the memory available now.
+pub fn check_size(cloud: &PointCloud, p: &DemParams) -> Result<(), String> {
+    let Some(b) = cloud.bounds() else { return Ok(()) };
+    let (w, h) = ((b.max[0] - b.min[0]) / p.cell_m + 2.0, (b.max[1] - b.min[1]) / p.cell_m + 2.0);
+    crate::io::raster::check_grid_size(w, h, BYTES_PER_CELL, "the DEM", p.cell_m)
+}
+
 /// Grids a cloud into a floor DEM with each cell's σ and layering.
 pub fn build(cloud: &PointCloud, p: &DemParams) -> Dem {
     let cell = p.cell_m;
@@ -192,10 +212,7 @@ pub fn build(cloud: &PointCloud, p: &DemParams) -> Dem {
             count: Vec::new(),
         };
     };
-    let x0 = (b.min[0] / cell).floor() * cell;
-    let y0 = (b.max[1] / cell).ceil() * cell;
-    let width = (((b.max[0] - x0) / cell).floor() as usize + 1).max(1);
-    let height = (((y0 - b.min[1]) / cell).floor() as usize + 1).max(1);
+    let (x0, y0, width, height) = layout(&b, cell);
     let mut keyed: Vec<(u64, u32)> = cloud
         .xyz
         .par_iter()

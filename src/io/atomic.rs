@@ -25,7 +25,8 @@ pub fn write_atomic<T>(path: &Path, write: impl FnOnce(&Path) -> Result<T>) -> R
         .tempfile_in(&dir)
         .map_err(|e| IoError::os(path, e))?
         .into_temp_path();
-    let value = write(&tmp)?;
+    // an error names the product, not the hidden file it was being written to
+    let value = write(&tmp).map_err(|e| e.naming(&tmp, path))?;
     // a product is an ordinary file (the temporary one is created private)
     #[cfg(unix)]
     {

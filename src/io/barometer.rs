@@ -5,7 +5,7 @@
 //! and physically plausible (10–120 kPa), else the row is named in the error.
 //! Handling of noise and spikes belongs to the correction stage, not here.
 
-use super::trajectory::{csv_err, csv_number, csv_reader, header_index};
+use super::trajectory::{csv_err, csv_number, csv_reader, header_index, header_words};
 use super::{IoError, Result, atomic};
 use std::path::Path;
 
@@ -61,10 +61,7 @@ pub fn parse_barometer(path: &Path, bytes: &[u8]) -> Result<Barometer> {
             IoError::format(
                 path,
                 "barometer CSV",
-                format!(
-                    "the header has no '{n}' column (need time,pressure_pa; found {:?})",
-                    headers.iter().collect::<Vec<_>>()
-                ),
+                format!("the header has no '{n}' column (need time,pressure_pa; {})", header_words(&headers)),
             )
         })
     };

@@ -47,8 +47,45 @@ fn wkt_of(header: &::las::Header) -> Option<String> {
     header.get_wkt_crs_bytes().map(|b| String::from_utf8_lossy(b).trim_end_matches('\0').trim().to_string())
 }
 
-/// Reads the header only: point count, bounds, version, format and CRS.
+/// Refuses a file shorter than its header promises: the point records of a LAS,
+/// the chunk table of a LAZ (which LAZ writers put after the last chunk).
+fn check_length(path: &Path) -> Result<()> {
+    use std::io::{Read, Seek, SeekFrom};
+    let mut f = std::fs::File::open(path).map_err(|e| IoError::os(path, e))?;
+    let len = f.metadata().map_err(|e| IoError::os(path, e))?.len();
+    let raw = ::las::raw::Header::read_from(&mut f).map_err(las_err(path))?;
+    let points = raw.large_file.map_or(raw.number_of_point_records as u64, |l| l.number_of_point_records);
+    let start = raw.offset_to_point_data as u64;
+    let compressed = raw.point_data_record_format & 0x80 != 0 || raw.point_data_record_format & 0x40 != 0;
+    let truncated = |want: u64, what: &str| {
+        Err(IoError::format(path, "LAS", format!("truncated at byte {len} of at least {want} ({what})")))
+    };
+    if !compressed {
+        let want = start + points * raw.point_data_record_length as u64;
+        return if len < want {
+            truncated(want, &format!("{points} points of {} bytes", raw.point_data_record_length))
+        } else {
+            Ok(())
+        };
+    }
+    if len < start + 8 {
+        return truncated(start + 8, "the LAZ chunk table's offset");
+    }
+    f.seek(SeekFrom::Start(start)).map_err(|e| IoError::os(path, e))?;
+    let mut at = [0u8; 8];
+    f.read_exact(&mut at).map_err(|e| IoError::os(path, e))?;
+    let table = i64::from_le_bytes(at);
+    // -1: a writer that could not seek back; the table is then found at the end
+    if points > 0 && table != -1 && (table < 0 || table as u64 + 8 > len) {
+        return truncated(table.max(0) as u64 + 8, "the LAZ chunk table after the last chunk");
+    }
+    Ok(())
+}
+
+/// Reads the header only: point count, bounds, version, format and CRS; and
+/// refuses a file shorter than the header promises.
 pub fn summarize_las(path: &Path) -> Result<LasSummary> {
+    check_length(path)?;
     let reader = Reader::from_path(path).map_err(las_err(path))?;
     let h = reader.header();
     let b = h.bounds();
@@ -129,6 +166,7 @@ impl ExtraDim {
 
 /// Reads a whole LAS or LAZ file.
 pub fn read_las(path: &Path) -> Result<LasFile> {
+    check_length(path)?;
     let mut reader = Reader::from_path(path).map_err(las_err(path))?;
     let header = reader.header().clone();
     let data = reader.read_all().map_err(las_err(path))?;
@@ -247,8 +285,13 @@ pub fn write_las(path: &Path, cloud: &PointCloud, opts: &LasWriteOptions) -> Res
     }
 
     atomic::write_atomic(path, |tmp| {
-        let file = atomic::create(tmp)?;
-        let mut writer = Writer::new(file, header.clone()).map_err(las_err(path))?;
+        let sink = Sink::new(atomic::create(tmp)?);
+        let failed = sink.error.clone();
+        let os_err = |path: &Path| {
+            let e = failed.lock().expect("the sink's error").take();
+            e.map(|e| IoError::os(path, e))
+        };
+        let mut writer = Writer::new(sink, header.clone()).map_err(las_err(path))?;
         let has_time = format.has_gps_time;
         let has_colour = format.has_color;
         for start in (0..cloud.len()).step_by(BATCH) {
@@ -282,10 +325,67 @@ pub fn write_las(path: &Path, cloud: &PointCloud, opts: &LasWriteOptions) -> Res
             let data =
                 PointDataBuilder::new().for_header(writer.header()).build_from_points(points).map_err(las_err(path))?;
             writer.write_points(&data).map_err(las_err(path))?;
+            if let Some(e) = os_err(path) {
+                return Err(e);
+            }
         }
         writer.close().map_err(las_err(path))?;
-        Ok(())
+        let mut sink = writer.into_inner().map_err(las_err(path))?;
+        use std::io::Write;
+        let flushed = sink.flush();
+        if let Some(e) = os_err(path) {
+            return Err(e);
+        }
+        flushed.map_err(|e| IoError::os(path, e))
     })
+}
+
+/// The file a LAS writer writes through. `las-rs` panics when a writer it has
+/// not closed is dropped and closing fails (a full disk): so the first I/O error
+/// is kept here and every later write, seek and flush succeeds without effect;
+/// the writer closes cleanly, and the kept error is returned naming the product.
+struct Sink {
+    file: Option<std::io::BufWriter<std::fs::File>>,
+    error: std::sync::Arc<std::sync::Mutex<Option<std::io::Error>>>,
+}
+
+impl Sink {
+    fn new(file: std::io::BufWriter<std::fs::File>) -> Sink {
+        Sink { file: Some(file), error: Default::default() }
+    }
+
+    fn run<T>(&mut self, op: impl FnOnce(&mut std::io::BufWriter<std::fs::File>) -> std::io::Result<T>, idle: T) -> T {
+        let Some(f) = self.file.as_mut() else { return idle };
+        match op(f) {
+            Ok(v) => v,
+            Err(e) => {
+                *self.error.lock().expect("the sink's error") = Some(e);
+                // the buffered bytes are dropped with the file, unwritten
+                if let Some(f) = self.file.take() {
+                    let (file, _) = f.into_parts();
+                    drop(file);
+                }
+                idle
+            }
+        }
+    }
+}
+
+impl std::io::Write for Sink {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        Ok(self.run(|f| f.write(buf), buf.len()))
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.run(|f| f.flush(), ());
+        Ok(())
+    }
+}
+
+impl std::io::Seek for Sink {
+    fn seek(&mut self, to: std::io::SeekFrom) -> std::io::Result<u64> {
+        Ok(self.run(|f| f.seek(to), 0))
+    }
 }
 
 #[cfg(test)]

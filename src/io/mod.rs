@@ -69,6 +69,23 @@ impl IoError {
         }
     }
 
+    /// The same error, naming `to` where it named `from`.
+    pub(crate) fn naming(mut self, from: &Path, to: &Path) -> Self {
+        let p = match &mut self {
+            IoError::Os { path, .. }
+            | IoError::Format { path, .. }
+            | IoError::Line { path, .. }
+            | IoError::Content { path, .. }
+            | IoError::Las { path, .. }
+            | IoError::Gdal { path, .. }
+            | IoError::Table { path, .. } => path,
+        };
+        if p == from {
+            *p = to.to_path_buf();
+        }
+        self
+    }
+
     pub(crate) fn os(path: &Path, source: std::io::Error) -> Self {
         IoError::Os { path: path.to_path_buf(), source }
     }
@@ -94,9 +111,27 @@ pub(crate) fn extension(path: &Path) -> String {
 /// Reads a point cloud in any supported map format, chosen by extension
 /// (`.las`, `.laz`, `.pcd`).
 pub fn read_map(path: &Path) -> Result<crate::cloud::PointCloud> {
+    read_map_noted(path).map(|(c, _)| c)
+}
+
+/// [`read_map`], and notes on what was read past or dropped (NaN points, bytes
+/// beyond the declared points), for the user to see.
+pub fn read_map_noted(path: &Path) -> Result<(crate::cloud::PointCloud, Vec<String>)> {
     match extension(path).as_str() {
-        "las" | "laz" => Ok(las::read_las(path)?.cloud),
-        "pcd" => pcd::read_pcd(path)?.to_cloud(path),
+        "las" | "laz" => Ok((las::read_las(path)?.cloud, Vec::new())),
+        "pcd" => {
+            let pcd = pcd::read_pcd(path)?;
+            let (cloud, nan) = pcd.to_cloud_counted(path)?;
+            let mut notes = Vec::new();
+            if nan > 0 {
+                notes.push(format!("{nan} of {} points have a NaN coordinate and were dropped", pcd.points));
+            }
+            if pcd.trailing_bytes > 0 {
+                notes
+                    .push(format!("{} bytes past POINTS {} × the record were ignored", pcd.trailing_bytes, pcd.points));
+            }
+            Ok((cloud, notes))
+        }
         other => Err(IoError::content(path, format!("unknown map format '.{other}': give a .las, .laz or .pcd file"))),
     }
 }

@@ -130,6 +130,9 @@ pub struct Pcd {
     pub points: usize,
     pub viewpoint: [f64; 7],
     pub encoding: PcdEncoding,
+    /// Bytes of binary data past POINTS × the record, ignored (PCL's own binary
+    /// files may carry some).
+    pub trailing_bytes: usize,
 }
 
 const FMT: &str = "PCD";
@@ -152,7 +155,15 @@ impl Pcd {
                 PcdField { name, ty, count: 1, values }
             })
             .collect();
-        Pcd { fields, width: points, height: 1, points, viewpoint: [0., 0., 0., 1., 0., 0., 0.], encoding }
+        Pcd {
+            fields,
+            width: points,
+            height: 1,
+            points,
+            viewpoint: [0., 0., 0., 1., 0., 0., 0.],
+            encoding,
+            trailing_bytes: 0,
+        }
     }
 
     pub fn field(&self, name: &str) -> Option<&PcdField> {
@@ -168,6 +179,11 @@ impl Pcd {
     /// A point cloud from `x y z` and, where present, `intensity`, `rgb`/`rgba`
     /// (packed) or `r g b`, and `time`. NaN points are dropped.
     pub fn to_cloud(&self, path: &Path) -> Result<PointCloud> {
+        self.to_cloud_counted(path).map(|(c, _)| c)
+    }
+
+    /// [`Pcd::to_cloud`], and how many points with a NaN coordinate it dropped.
+    pub fn to_cloud_counted(&self, path: &Path) -> Result<(PointCloud, usize)> {
         let col = |name: &str| {
             self.column_f64(name).ok_or_else(|| {
                 IoError::format(path, FMT, format!("no '{name}' field (fields: {})", self.field_names()))
@@ -205,7 +221,7 @@ impl Pcd {
         } else if let (Some(r), Some(g), Some(b)) = (self.column_f64("r"), self.column_f64("g"), self.column_f64("b")) {
             cloud.rgb = Some(keep.iter().map(|&i| [to16(r[i] as u32), to16(g[i] as u32), to16(b[i] as u32)]).collect());
         }
-        Ok(cloud)
+        Ok((cloud, self.points - keep.len()))
     }
 
     /// The PCD of a cloud: `x y z` as F4 (or F8 when `f64_xyz`), then `intensity`
@@ -257,6 +273,16 @@ pub struct PcdHeader {
     pub data_start: usize,
 }
 
+/// A header word quoted in an error when it is short and plain, else described:
+/// the file may be no PCD at all, and its content is not for a message to repeat.
+fn token(s: &str) -> String {
+    if s.len() <= 24 && s.chars().all(|c| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.' | '+')) {
+        format!("'{s}'")
+    } else {
+        format!("of {} characters", s.chars().count())
+    }
+}
+
 /// Parses the header at the start of `bytes`.
 pub fn parse_header(path: &Path, bytes: &[u8]) -> Result<PcdHeader> {
     let bad = |d: String| IoError::format(path, FMT, d);
@@ -283,7 +309,7 @@ pub fn parse_header(path: &Path, bytes: &[u8]) -> Result<PcdHeader> {
         let rest: Vec<&str> = it.collect();
         let num = |what: &str| -> Result<usize> {
             rest.first().and_then(|v| v.parse().ok()).ok_or_else(|| {
-                bad(format!("header line {line_no}: {what} needs a whole number, found '{}'", rest.join(" ")))
+                bad(format!("header line {line_no}: {what} needs a whole number, found {}", token(&rest.join(" "))))
             })
         };
         match key.as_str() {
@@ -299,7 +325,9 @@ pub fn parse_header(path: &Path, bytes: &[u8]) -> Result<PcdHeader> {
                                 Err(bad(format!("header line {line_no}: COUNT 0: a field has at least one value")))
                             }
                             Ok(c) => Ok(c),
-                            Err(_) => Err(bad(format!("header line {line_no}: COUNT '{s}' is not a whole number"))),
+                            Err(_) => {
+                                Err(bad(format!("header line {line_no}: COUNT {} is not a whole number", token(s))))
+                            }
                         })
                         .collect::<Result<Vec<_>>>()?,
                 )
@@ -309,8 +337,9 @@ pub fn parse_header(path: &Path, bytes: &[u8]) -> Result<PcdHeader> {
             "POINTS" => points = Some(num("POINTS")?),
             "VIEWPOINT" => {
                 for (k, v) in rest.iter().take(7).enumerate() {
-                    viewpoint[k] =
-                        v.parse().map_err(|_| bad(format!("header line {line_no}: VIEWPOINT value '{v}'")))?;
+                    viewpoint[k] = v.parse().map_err(|_| {
+                        bad(format!("header line {line_no}: VIEWPOINT value {} is not a number", token(v)))
+                    })?;
                 }
             }
             "DATA" => {
@@ -360,7 +389,7 @@ pub fn parse_header(path: &Path, bytes: &[u8]) -> Result<PcdHeader> {
                 return Ok(PcdHeader { fields, width, height, points, viewpoint, encoding, data_start: pos });
             }
             other => {
-                return Err(bad(format!("header line {line_no}: unknown keyword '{other}'")));
+                return Err(bad(format!("header line {line_no}: unknown keyword {}", token(other))));
             }
         }
     }
@@ -454,6 +483,25 @@ pub fn read_pcd_header(path: &Path) -> Result<PcdHeader> {
     let mut buf = vec![0u8; 64 * 1024];
     let n = f.read(&mut buf).map_err(|e| IoError::os(path, e))?;
     parse_header(path, &buf[..n])
+}
+
+/// Refuses a binary PCD shorter than its header promises, from the file's size
+/// alone (the other encodings' sizes are known only once decoded).
+pub fn check_size(path: &Path, h: &PcdHeader) -> Result<()> {
+    if h.encoding != PcdEncoding::Binary {
+        return Ok(());
+    }
+    let len = std::fs::metadata(path).map_err(|e| IoError::os(path, e))?.len() as u128;
+    let rec: u128 = h.fields.iter().map(|(_, ty, count)| ty.size() as u128 * *count as u128).sum();
+    let want = h.data_start as u128 + rec * h.points as u128;
+    if len < want {
+        return Err(IoError::format(
+            path,
+            FMT,
+            format!("truncated at byte {len} of {want} (POINTS {} × {rec} bytes after the header)", h.points),
+        ));
+    }
+    Ok(())
 }
 
 /// Decodes a PCD file held in memory; `path` only names it in errors.
@@ -586,7 +634,15 @@ pub fn parse_pcd(path: &Path, bytes: &[u8]) -> Result<Pcd> {
         .filter(|c| c.name != "_")
         .map(|c| PcdField { name: c.name, ty: c.ty, count: c.count, values: c.values })
         .collect();
-    Ok(Pcd { fields, width: h.width, height: h.height, points: n, viewpoint: h.viewpoint, encoding: h.encoding })
+    Ok(Pcd {
+        fields,
+        width: h.width,
+        height: h.height,
+        points: n,
+        viewpoint: h.viewpoint,
+        encoding: h.encoding,
+        trailing_bytes: if h.encoding == PcdEncoding::Binary { data.len() - rec * n } else { 0 },
+    })
 }
 
 fn encode_binary(values: &PcdValues, ty: PcdType, i: usize, out: &mut Vec<u8>) {

@@ -99,6 +99,47 @@ impl RasterInfo {
     }
 }
 
+/// The most cells a grid may have (at 4 bytes a cell, 4 GB a layer): a stated cap,
+/// well above a 2-km gully at 5 cm, that a stray point far off or a tiny cell
+/// would exceed.
+pub const MAX_GRID_CELLS: f64 = 1e9;
+
+/// Memory available now (Linux `MemAvailable`), in bytes.
+pub fn available_memory() -> Option<f64> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024.0)
+}
+
+/// Refuses a grid of `width × height` cells (`bytes` each) named `what` that
+/// exceeds [`MAX_GRID_CELLS`] or half the memory available, before it is allocated.
+pub fn check_grid_size(
+    width: f64,
+    height: f64,
+    bytes: f64,
+    what: &str,
+    cell_m: f64,
+) -> std::result::Result<(), String> {
+    let cells = width * height;
+    let need = cells * bytes;
+    if cells.is_nan() || cells > MAX_GRID_CELLS {
+        return Err(format!(
+            "{what} would be {width:.0} × {height:.0} cells of {cell_m} m ({cells:.3e} cells), more than the cap of {MAX_GRID_CELLS:.0e}: use a larger cell, or crop the map's stray points"
+        ));
+    }
+    if let Some(avail) = available_memory()
+        && need > avail / 2.0
+    {
+        return Err(format!(
+            "{what} would be {width:.0} × {height:.0} cells of {cell_m} m and need {:.1} GB, more than half the {:.1} GB of memory available: use a larger cell",
+            need / 1e9,
+            avail / 1e9
+        ));
+    }
+    Ok(())
+}
+
 fn info_of(path: &Path, ds: &Dataset) -> Result<RasterInfo> {
     let (width, height) = ds.raster_size();
     let srs = ds.spatial_ref().ok();
@@ -118,7 +159,18 @@ fn open(path: &Path) -> Result<Dataset> {
     if !path.exists() {
         return Err(IoError::os(path, std::io::Error::from(std::io::ErrorKind::NotFound)));
     }
-    Dataset::open(path).map_err(gdal_err(path))
+    let len = std::fs::metadata(path).map_err(|e| IoError::os(path, e))?.len();
+    if len == 0 {
+        return Err(IoError::content(path, "an empty file (0 bytes), not a raster"));
+    }
+    Dataset::open(path).map_err(|_| {
+        IoError::content(
+            path,
+            format!(
+                "GDAL cannot read this {len}-byte file as a raster (a GeoTIFF, or another format `gdalinfo` opens): is it truncated, or another kind of file?"
+            ),
+        )
+    })
 }
 
 /// Reads a raster's size, georeferencing and CRS without its pixels.

@@ -108,10 +108,15 @@ fn parse_tum(path: &Path, bytes: &[u8]) -> Result<Trajectory> {
         let vals: Vec<f64> = line
             .split(|c: char| c.is_whitespace() || c == ',')
             .filter(|s| !s.is_empty())
-            .map(|s| s.parse::<f64>())
+            .enumerate()
+            .map(|(j, s)| s.parse::<f64>().map_err(|_| j + 1))
             .collect::<std::result::Result<_, _>>()
-            .map_err(|_| {
-                IoError::line(path, k as u64 + 1, format!("'{line}' is not TUM 'timestamp tx ty tz qx qy qz qw'"))
+            .map_err(|j| {
+                IoError::line(
+                    path,
+                    k as u64 + 1,
+                    format!("value {j} is not a number: not TUM 'timestamp tx ty tz qx qy qz qw'"),
+                )
             })?;
         if vals.len() != 8 {
             return Err(IoError::line(
@@ -129,6 +134,20 @@ fn parse_tum(path: &Path, bytes: &[u8]) -> Result<Trajectory> {
 /// Column positions of a CSV header, by name (case-insensitive, trimmed).
 pub(crate) fn header_index(headers: &csv::StringRecord, name: &str) -> Option<usize> {
     headers.iter().position(|h| h.trim().eq_ignore_ascii_case(name))
+}
+
+/// A CSV header in words for an error: its column names when they look like
+/// names, else only how many fields it has (the file may be no CSV at all, and
+/// its content is not for an error message to repeat).
+pub(crate) fn header_words(headers: &csv::StringRecord) -> String {
+    let name_like = |h: &str| {
+        h.len() <= 40 && h.chars().all(|c| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.' | ' ' | '(' | ')'))
+    };
+    if headers.iter().all(name_like) {
+        format!("found columns {}", headers.iter().collect::<Vec<_>>().join(", "))
+    } else {
+        format!("line 1 is no header of named columns ({} fields)", headers.len())
+    }
 }
 
 /// A CSV reader over a file's bytes, as every CSV input is read: fields trimmed, `#`
@@ -149,9 +168,10 @@ pub(crate) fn csv_number(path: &Path, rec: &csv::StringRecord, idx: usize, name:
     let line = rec.position().map_or(0, |p| p.line());
     match rec.get(idx).map(str::trim) {
         None | Some("") => Ok(None),
-        Some(s) => {
-            s.parse::<f64>().map(Some).map_err(|_| IoError::line(path, line, format!("{name} '{s}' is not a number")))
-        }
+        Some(s) => s
+            .parse::<f64>()
+            .map(Some)
+            .map_err(|_| IoError::line(path, line, format!("{name} (column {}) is not a number", idx + 1))),
     }
 }
 
@@ -163,10 +183,7 @@ fn parse_csv_trajectory(path: &Path, bytes: &[u8]) -> Result<Trajectory> {
             IoError::format(
                 path,
                 "trajectory CSV",
-                format!(
-                    "the header has no '{n}' column (need time,x,y,z; found {:?})",
-                    headers.iter().collect::<Vec<_>>()
-                ),
+                format!("the header has no '{n}' column (need time,x,y,z; {})", header_words(&headers)),
             )
         })
     };
@@ -270,7 +287,7 @@ mod tests {
         let p = dir.path().join("t.csv");
         std::fs::write(&p, "time,x,y,z\n1,0,0,0\n2,1,zz,0\n").unwrap();
         let e = read_trajectory(&p).unwrap_err().to_string();
-        assert!(e.contains("t.csv") && e.contains("line 3") && e.contains("zz"), "{e}");
+        assert!(e.contains("t.csv") && e.contains("line 3") && e.contains("y (column 3)"), "{e}");
         std::fs::write(&p, "time,x,y,z\n1,0,0,0\n1,1,0,0\n").unwrap();
         let e = read_trajectory(&p).unwrap_err().to_string();
         assert!(e.contains("repeats"), "{e}");

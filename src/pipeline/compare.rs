@@ -152,7 +152,7 @@ pub struct CompareOutput {
 
 /// The folder of a comparison's products.
 pub fn comparison_dir(out: &Path, from: &str, to: &str) -> PathBuf {
-    out.join("comparisons").join(format!("{from}__{to}"))
+    out.join("comparisons").join(crate::catalogue::comparison_folder(from, to))
 }
 
 /// A processed epoch as `compare` reads it back: the corrected map's points and
@@ -205,6 +205,15 @@ pub fn compare_epochs(
     let started = Instant::now();
     let from_epoch = cat.epoch(from_id).expect("the caller checked the ids");
     let to_epoch = cat.epoch(to_id).expect("the caller checked the ids");
+    if let Some((a, b)) = cat.comparison_folder_clash(from_id, to_id) {
+        return Err(PipelineError::Refused {
+            catalogue: cat.path.clone(),
+            detail: format!(
+                "{from_id} -> {to_id} and {a} -> {b} would write one folder, comparisons/{}: an id holds '__', which joins the two ids; rename an epoch",
+                crate::catalogue::comparison_folder(from_id, to_id)
+            ),
+        });
+    }
     let dir = comparison_dir(out, from_id, to_id);
     let io_err = |source| PipelineError::Io { epoch: from_id.into(), source };
     let key = comparison_key(out, cat, from_id, to_id);

@@ -12,6 +12,7 @@
 pub mod compare;
 pub mod export;
 pub mod figures;
+pub mod guard;
 pub mod reuse;
 pub mod tables;
 
@@ -43,6 +44,8 @@ pub enum PipelineError {
     Correct { epoch: String, file: PathBuf, source: CorrectError },
     #[error("epoch {epoch} is not processed ({} is missing): run `ascdams process CATALOGUE --epoch {epoch}` first", file.display())]
     NotProcessed { epoch: String, file: PathBuf },
+    #[error("{}: {detail}", catalogue.display())]
+    Refused { catalogue: PathBuf, detail: String },
     #[error("{}: {source}", catalogue.display())]
     Change { catalogue: PathBuf, source: crate::change::ChangeError },
     #[error("epoch {epoch}: {}: the orthophoto's CRS is not the site's ({crs}): reproject it with `gdalwarp -t_srs {crs}`", file.display())]
@@ -79,6 +82,10 @@ pub struct EpochSummary {
     pub named_sections: Vec<f64>,
     /// Named stations beyond the trajectory, not cut.
     pub stations_not_cut: Vec<f64>,
+    /// What reading the inputs dropped or ignored (NaN points, bytes past the
+    /// declared points), one line each naming the file.
+    #[serde(default)]
+    pub input_notes: Vec<String>,
 }
 
 /// The folder of an epoch's products.
@@ -110,6 +117,8 @@ pub struct EpochInputs {
     /// The orthophoto as the grey image DBADC fits the channel on.
     pub dom: Gray,
     pub map: PointCloud,
+    /// What reading the map dropped or ignored, in words (none for most maps).
+    pub notes: Vec<String>,
 }
 
 /// Reads an epoch's trajectory, barometer, orthophoto and map, refusing an
@@ -123,11 +132,12 @@ pub fn read_inputs(cat: &Catalogue, e: &Epoch) -> Result<EpochInputs, PipelineEr
         return Err(PipelineError::DomCrs { epoch: e.id.clone(), file: e.dom.clone(), crs: cat.site.crs.clone() });
     }
     let dom = Gray::from_bands(dom.info.width, dom.info.height, dom.info.geotransform, &dom.bands);
-    let map = io::read_map(&e.map).map_err(io_err)?;
+    let (map, notes) = io::read_map_noted(&e.map).map_err(io_err)?;
     if map.is_empty() {
         return Err(io_err(IoError::Content { path: e.map.clone(), detail: "the map has no points".into() }));
     }
-    Ok(EpochInputs { trajectory, barometer, dom, map })
+    let notes = notes.into_iter().map(|n| format!("{}: {n}", e.map.display())).collect();
+    Ok(EpochInputs { trajectory, barometer, dom, map, notes })
 }
 
 impl EpochInputs {
@@ -185,6 +195,9 @@ pub fn process_epoch(
     }
     progress(&format!("epoch {}: reading inputs", e.id));
     let inputs = read_inputs(cat, e)?;
+    for n in &inputs.notes {
+        progress(&format!("epoch {}: {n}", e.id));
+    }
     let (keyframes, points) = (inputs.trajectory.len(), inputs.map.len());
     progress(&format!("epoch {}: DBADC correction ({keyframes} keyframes, {points} points)", e.id));
     let corr = inputs.correct(cat, e)?;
@@ -194,8 +207,10 @@ pub fn process_epoch(
         file: e.map.clone(),
         source,
     })?;
+    dem::check_size(&corrected_map, &DemParams::from(&e.params))
+        .map_err(|detail| io_err(IoError::Content { path: cat.path.clone(), detail }))?;
     // the uncorrected map is not needed again: its memory goes to WEVG
-    let EpochInputs { dom: gray, trajectory: traj, map, .. } = inputs;
+    let EpochInputs { dom: gray, trajectory: traj, map, notes, .. } = inputs;
     drop(map);
     let mut stage_seconds = vec![("DBADC", started.elapsed().as_secs_f64())];
     let mut lap = Instant::now();
@@ -273,6 +288,7 @@ pub fn process_epoch(
         sections: sections.len(),
         named_sections: sections.iter().filter(|s| s.station.named).map(|s| s.station.station_m).collect(),
         stations_not_cut: beyond,
+        input_notes: notes,
     };
     write("epoch.json", &serde_json::to_string_pretty(&summary).expect("summary serialises")).map_err(io_err)?;
     reuse::record(&dir, &key).map_err(io_err)?;
