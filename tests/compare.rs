@@ -386,6 +386,12 @@ fn deposits_against_truth(s: &Value, t: &ascdams::synth::ComparisonTruth, volume
             hit["migration_m"],
             d.migration_m
         );
+        assert_eq!(
+            hit["baseline_poor"],
+            Value::Bool(false),
+            "{}: a true deposit flagged as an uncertain baseline",
+            d.name
+        );
         assert_eq!(hit["centroid_from"].is_null(), d.centroid_from.is_none(), "{}: presence in from", d.name);
         assert_eq!(hit["centroid_to"].is_null(), d.centroid_to.is_none(), "{}: presence in to", d.name);
         for (mine, truth) in [(vf, d.volume_from_m3), (vt, d.volume_to_m3)] {

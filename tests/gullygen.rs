@@ -121,6 +121,7 @@ fn check(case: &str, seed: u64, s: &Value, t: &Value) {
             num(f, "station_m")
         );
         assert!((num(f, "station_m") - st).abs() <= 15.0, "{case} {seed} {id}: nearest deposit is off");
+        assert_eq!(f["baseline_poor"], Value::Bool(false), "{case} {seed} {id}: a true deposit flagged");
         for side in ["volume_from_m3", "volume_to_m3"] {
             let (got, want) = (num(f, side), num(d, side));
             if want > 100.0 {
@@ -138,6 +139,9 @@ fn check(case: &str, seed: u64, s: &Value, t: &Value) {
         let st = num(f, "station_m");
         let v = num(f, "volume_from_m3").max(num(f, "volume_to_m3"));
         let near = truth["deposits"].as_array().unwrap().iter().any(|d| (num(d, "station_m") - st).abs() <= 15.0);
+        if !near && v > 100.0 {
+            eprintln!("  no deposit: {v:.0} m³ at {st:.0} m, uncertain baseline flagged: {}", f["baseline_poor"]);
+        }
         assert!(near || (a0..=a1).contains(&st) || v <= 400.0, "{case} {seed}: a {v:.0} m³ body at {st:.0} m");
     }
 }

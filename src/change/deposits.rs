@@ -89,6 +89,12 @@ pub struct Body {
     pub centroid: [f64; 3],
     pub area_m2: f64,
     pub max_thickness_m: f64,
+    /// What the baseline's own error makes of its volume (m³): over each cell, the
+    /// tolerance the baseline is fitted to ([`BASELINE_TOLERANCE_M`]) and the spread
+    /// of the bare ground about it in its reach (`baseline_sigma`), in quadrature,
+    /// taken vertically, summed as one error (a baseline off is off under the whole
+    /// body).
+    pub baseline_uncertainty_m3: f64,
     /// Cell indices of the DEM it was found in.
     #[serde(skip)]
     pub cells: Vec<usize>,
@@ -111,6 +117,47 @@ pub struct Deposit {
     /// migration may be misregistration, not change.
     #[serde(default)]
     pub unreliable: bool,
+    /// Each epoch's volume's uncertainty from the baseline (`Body`), 0 where absent.
+    #[serde(default)]
+    pub baseline_uncertainty_from_m3: f64,
+    #[serde(default)]
+    pub baseline_uncertainty_to_m3: f64,
+    /// In an epoch where it exists, the baseline's uncertainty is more than
+    /// [`POOR_BASELINE_SHARE`] of its volume: as likely the baseline's misfit as a
+    /// deposit.
+    #[serde(default)]
+    pub baseline_poor: bool,
+}
+
+/// Normal to itself, the baseline is fitted to within this (m): the bed's peel
+/// (`BED_PEEL_M`) and the foot envelope's trim (`foot`'s tolerance) leave material
+/// thinner than this indistinguishable from the bed or the wall.
+pub const BASELINE_TOLERANCE_M: f64 = BED_PEEL_M;
+
+/// A deposit whose baseline uncertainty exceeds this share of its volume is flagged.
+pub const POOR_BASELINE_SHARE: f64 = 0.5;
+
+/// Reaches (m of chainage) over which the baseline's spread on bare ground is taken.
+const SIGMA_REACH_M: f64 = 50.0;
+
+/// Per reach of [`SIGMA_REACH_M`], the spread (1.4826 × MAD, m) about the baseline,
+/// normal to it, of the cells that are in no body: how well the baseline follows
+/// bare ground there. A reach of fewer than 50 such cells takes the whole channel's.
+fn baseline_sigma(residuals: &[(f64, f64)], length_m: f64) -> Vec<f64> {
+    let reaches = (length_m / SIGMA_REACH_M).ceil().max(1.0) as usize;
+    let spread = |v: &mut Vec<f64>| {
+        let m = crate::geom::median(v.clone());
+        let mut dev: Vec<f64> = v.iter().map(|r| (r - m).abs()).collect();
+        dev.sort_by(f64::total_cmp);
+        1.4826 * crate::geom::median(dev)
+    };
+    let mut by: Vec<Vec<f64>> = vec![Vec::new(); reaches];
+    for &(s, r) in residuals {
+        by[((s / SIGMA_REACH_M) as usize).min(reaches - 1)].push(r);
+    }
+    let mut all: Vec<f64> = residuals.iter().map(|p| p.1).collect();
+    let whole = if all.is_empty() { 0.0 } else { spread(&mut all) };
+    by.iter_mut().map(|v| if v.len() < 50 { whole } else { spread(v) }).collect()
 }
 
 /// Running median of `v` (NaN = missing) over ± `h` entries.
@@ -638,6 +685,8 @@ fn bodies(
     // own position error)
     let mut thick = vec![0f64; dem.data.len()];
     let mut seed = vec![false; dem.data.len()];
+    // (cell, s, normal residual, cos) of every cell below the wall band
+    let mut placed: Vec<(usize, f64, f64, f64)> = Vec::new();
     for &(i, s, n, z) in cells {
         if s < 0.0 || s > length_m {
             continue;
@@ -645,7 +694,11 @@ fn bodies(
         let (b, cos) = base.at(s, n);
         let t = z - b;
         let bed = base.bed_at_n(s, n);
-        if t * cos > GROW_THICKNESS_M && b - bed <= MAX_HEIGHT_M {
+        if b - bed > MAX_HEIGHT_M {
+            continue;
+        }
+        placed.push((i, s, t * cos, cos));
+        if t * cos > GROW_THICKNESS_M {
             thick[i] = t;
             seed[i] = t * cos > p.min_thickness_m;
         }
@@ -698,6 +751,7 @@ fn bodies(
             centroid,
             area_m2: members.len() as f64 * area,
             max_thickness_m: tmax,
+            baseline_uncertainty_m3: 0.0,
             cells: members,
         });
     }
@@ -705,6 +759,23 @@ fn bodies(
     // it in one epoch and just under in the other is the same body, not one that
     // came or went (`match_bodies` reports those reaching the least in either)
     out.retain(|b| b.volume_m3 >= MATCH_FLOOR * p.min_volume_m3);
+    // the baseline's error: its spread about the bare ground, each cell's vertically
+    let mut in_body = vec![false; thick.len()];
+    for b in &out {
+        for &k in &b.cells {
+            in_body[k] = true;
+        }
+    }
+    let bare: Vec<(f64, f64)> = placed.iter().filter(|c| !in_body[c.0]).map(|c| (c.1, c.2)).collect();
+    let sigma = baseline_sigma(&bare, length_m);
+    let mut vertical = vec![0f64; thick.len()];
+    for &(k, s, _, cos) in &placed {
+        let reach = ((s / SIGMA_REACH_M) as usize).min(sigma.len() - 1);
+        vertical[k] = sigma[reach].hypot(BASELINE_TOLERANCE_M) / cos.max(0.2);
+    }
+    for b in out.iter_mut() {
+        b.baseline_uncertainty_m3 = b.cells.iter().map(|&k| vertical[k] * area).sum();
+    }
     let mut grid = Grid { data: vec![dem.nodata; dem.data.len()], ..dem.clone() };
     for b in &out {
         for &k in &b.cells {
@@ -758,6 +829,9 @@ pub fn match_bodies(from: &[Body], to: &[Body], from_grid: &Grid, to_grid: &Grid
             area_from_m2: a.area_m2,
             area_to_m2: b.area_m2,
             unreliable: false,
+            baseline_uncertainty_from_m3: a.baseline_uncertainty_m3,
+            baseline_uncertainty_to_m3: b.baseline_uncertainty_m3,
+            baseline_poor: false,
         });
     }
     for (_, a) in from.iter().enumerate().filter(|(i, _)| !used_a[*i]) {
@@ -772,6 +846,9 @@ pub fn match_bodies(from: &[Body], to: &[Body], from_grid: &Grid, to_grid: &Grid
             area_from_m2: a.area_m2,
             area_to_m2: 0.0,
             unreliable: false,
+            baseline_uncertainty_from_m3: a.baseline_uncertainty_m3,
+            baseline_uncertainty_to_m3: 0.0,
+            baseline_poor: false,
         });
     }
     for (_, b) in to.iter().enumerate().filter(|(j, _)| !used_b[*j]) {
@@ -786,9 +863,17 @@ pub fn match_bodies(from: &[Body], to: &[Body], from_grid: &Grid, to_grid: &Grid
             area_from_m2: 0.0,
             area_to_m2: b.area_m2,
             unreliable: false,
+            baseline_uncertainty_from_m3: 0.0,
+            baseline_uncertainty_to_m3: b.baseline_uncertainty_m3,
+            baseline_poor: false,
         });
     }
     out.retain(|d| d.volume_from_m3.max(d.volume_to_m3) >= p.min_volume_m3);
+    for d in out.iter_mut() {
+        let poor = |v: f64, u: f64| v > 0.0 && u > POOR_BASELINE_SHARE * v;
+        d.baseline_poor = poor(d.volume_from_m3, d.baseline_uncertainty_from_m3)
+            || poor(d.volume_to_m3, d.baseline_uncertainty_to_m3);
+    }
     out.sort_by(|a, b| a.station_m.total_cmp(&b.station_m));
     out
 }
@@ -920,5 +1005,34 @@ mod tests {
             let d = base_t.bed[i] - base_a.bed[i];
             assert!(d.abs() < 0.02, "bed under the talus at {i}: {d:+.3} m");
         }
+    }
+
+    #[test]
+    fn a_sheet_thinner_than_the_baseline_tolerance_is_flagged_a_shelf_is_not() {
+        // the 8-m shelf: its baseline uncertainty is a small share of its volume
+        let (a, _) = gully(Some(8.0), false);
+        let (b, _) = gully(None, false);
+        let [(shelf, ga, _), (none, gb, _)] = found(&a, &b);
+        let p = DepositParams { min_thickness_m: 0.3, min_volume_m3: 20.0, match_m: 15.0 };
+        let d = match_bodies(&shelf, &none, &ga, &gb, &p);
+        assert_eq!(d.len(), 1);
+        let share = d[0].baseline_uncertainty_from_m3 / d[0].volume_from_m3;
+        eprintln!("shelf {:.0} ± {:.0} m³", d[0].volume_from_m3, d[0].baseline_uncertainty_from_m3);
+        assert!(share > 0.01 && share < 0.3 && !d[0].baseline_poor, "shelf: share {share:.2}");
+        // a 0.35-m sheet over 20 m of bed: as thick as the baseline's tolerance
+        let mut sheet = b.clone();
+        for r in 0..sheet.height {
+            for c in 0..sheet.width {
+                let (x, y) = sheet.centre(c, r);
+                if (40.0..60.0).contains(&x) && y.abs() < 4.0 {
+                    sheet.data[r * sheet.width + c] += 0.35;
+                }
+            }
+        }
+        let [(thin, gt, _), _] = found(&sheet, &b);
+        let d = match_bodies(&thin, &none, &gt, &gb, &p);
+        assert_eq!(d.len(), 1, "{d:?}");
+        eprintln!("sheet {:.0} ± {:.0} m³", d[0].volume_from_m3, d[0].baseline_uncertainty_from_m3);
+        assert!(d[0].baseline_poor, "a sheet as thin as the tolerance is flagged: {d:?}");
     }
 }

@@ -392,6 +392,10 @@ fn deposit_table(c: &Change) -> DataFrame {
             col("migration_m", &|r| r.migration_m),
             col("area_from_m2", &|r| Some(r.area_from_m2)),
             col("area_to_m2", &|r| Some(r.area_to_m2)),
+            col("baseline_uncertainty_from_m3", &|r| Some(r.baseline_uncertainty_from_m3)),
+            col("baseline_uncertainty_to_m3", &|r| Some(r.baseline_uncertainty_to_m3)),
+            Column::new("baseline_poor".into(), d.iter().map(|r| r.baseline_poor).collect::<Vec<bool>>()),
+            Column::new("registration_unreliable".into(), d.iter().map(|r| r.unreliable).collect::<Vec<bool>>()),
         ],
     )
     .expect("columns of one length")

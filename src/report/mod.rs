@@ -301,6 +301,18 @@ fn largest(
     s.budget_along_chainage.iter().enumerate().filter(|(_, r)| f(r) > 0.0).max_by(|a, b| f(a.1).total_cmp(&f(b.1)))
 }
 
+/// A deposit's volume in one epoch with its baseline uncertainty, or "absent".
+fn volume(n: &Num, i: usize, epoch: &str, v: Option<(f64, f64)>) -> String {
+    match v {
+        Some((v, u)) => format!(
+            "{} ± {}",
+            n.v(&format!("deposits.{i}.volume_{epoch}_m3"), v, 1),
+            n.v(&format!("deposits.{i}.baseline_uncertainty_{epoch}_m3"), u, 1)
+        ),
+        None => "absent".into(),
+    }
+}
+
 fn hazard(h: &mut String, c: &ComparisonFacts) {
     let s = &c.summary;
     let file = format!("{}/summary.json", c.rel);
@@ -339,6 +351,22 @@ fn hazard(h: &mut String, c: &ComparisonFacts) {
             n.v("registration.tolerance_m", reg.tolerance_m, 2)
         );
     }
+    let poor: Vec<String> = s
+        .deposits
+        .iter()
+        .enumerate()
+        .filter(|(_, d)| d.baseline_poor)
+        .map(|(i, d)| n.v(&format!("deposits.{i}.station_m"), d.station_m, 0))
+        .collect();
+    if !poor.is_empty() {
+        let _ = writeln!(
+            h,
+            "<p class=\"warning\"><strong>{} of {} deposits rest on an uncertain baseline</strong> (stations {} m): the baseline's own error over their footprint is more than half their volume, so each may be bare ground the bed and wall baseline misses as much as a deposit. They are marked below, with their uncertainty, and counted in the totals.</p>",
+            poor.len(),
+            s.deposits.len(),
+            poor.join(", ")
+        );
+    }
     let flag = |st: f64| {
         if reg.unreliable_at(st) { " <span class=\"warning\">(registration unreliable here)</span>" } else { "" }
     };
@@ -357,10 +385,12 @@ fn hazard(h: &mut String, c: &ComparisonFacts) {
     if let Some((i, d)) = present.iter().max_by(|a, b| a.1.volume_to_m3.total_cmp(&b.1.volume_to_m3)) {
         let _ = write!(
             p,
-            "; the largest holds {} m³ at station {} m{}",
+            "; the largest holds {} ± {} m³ at station {} m{}{}",
             n.v(&format!("deposits.{i}.volume_to_m3"), d.volume_to_m3, 0),
+            n.v(&format!("deposits.{i}.baseline_uncertainty_to_m3"), d.baseline_uncertainty_to_m3, 0),
             n.v(&format!("deposits.{i}.station_m"), d.station_m, 0),
-            flag(d.station_m)
+            flag(d.station_m),
+            if d.baseline_poor { " <span class=\"warning\">(uncertain baseline)</span>" } else { "" }
         );
     }
     p.push_str(". ");
@@ -575,7 +605,7 @@ fn comparison(h: &mut String, c: &ComparisonFacts) {
     let _ = writeln!(h, "<h3>Deposits</h3>");
     let _ = writeln!(
         h,
-        "<p>Bodies of loose material above the channel's bed and walls in each epoch, matched across the epochs; migration is the horizontal movement of the centroid.</p>\n<table><tr><th>station (m)</th><th>volume {} (m³)</th><th>volume {} (m³)</th><th>change (m³)</th><th>migration (m)</th><th>registration</th></tr>",
+        "<p>Bodies of loose material above the channel's bed and walls in each epoch, matched across the epochs; migration is the horizontal movement of the centroid.</p>\n<table><tr><th>station (m)</th><th>volume {} (m³)</th><th>volume {} (m³)</th><th>change (m³)</th><th>migration (m)</th><th>registration</th><th>baseline</th></tr>",
         esc(&s.from),
         esc(&s.to)
     );
@@ -583,13 +613,18 @@ fn comparison(h: &mut String, c: &ComparisonFacts) {
         let k = |f: &str| format!("deposits.{i}.{f}");
         let _ = writeln!(
             h,
-            "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+            "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
             n.v(&k("station_m"), d.station_m, 1),
-            n.show(&k("volume_from_m3"), d.centroid_from.map(|_| d.volume_from_m3), 1, "absent"),
-            n.show(&k("volume_to_m3"), d.centroid_to.map(|_| d.volume_to_m3), 1, "absent"),
+            volume(&n, i, "from", d.centroid_from.map(|_| (d.volume_from_m3, d.baseline_uncertainty_from_m3))),
+            volume(&n, i, "to", d.centroid_to.map(|_| (d.volume_to_m3, d.baseline_uncertainty_to_m3))),
             n.v(&k("volume_change_m3"), d.volume_change_m3, 1),
             n.show(&k("migration_m"), d.migration_m, 1, "—"),
             if d.unreliable { "<span class=\"warning\">unreliable</span>" } else { "checked" },
+            if d.baseline_poor {
+                "<span class=\"warning\">uncertain: may be bare ground</span>"
+            } else {
+                "error under half the volume"
+            },
         );
     }
     let _ = writeln!(h, "</table>");
