@@ -117,6 +117,36 @@ enum Command {
         #[arg(long, default_value = "reports/demo")]
         out: PathBuf,
     },
+    /// DEM of difference of any two DEMs, thresholded and budgeted as GCD does.
+    ///
+    /// NEW minus OLD on OLD's grid (NEW resampled bilinearly onto it when the grids
+    /// are not aligned). The level of detection is a minimum (--lod), the error
+    /// propagated from each DEM's σ (--sigma-old, --sigma-new: metres or rasters), or
+    /// a probabilistic threshold on it (--confidence). Writes under OUT dod.tif (the
+    /// raw difference), lod.tif (each cell's threshold), budget.json (erosion,
+    /// deposition, net and their 95 % uncertainties) and dod.png.
+    Dod {
+        /// The older DEM (any raster GDAL reads, projected CRS).
+        old: PathBuf,
+        /// The newer DEM, in the same CRS.
+        new: PathBuf,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// A minimum level of detection (m): change within it is not counted.
+        #[arg(long)]
+        lod: Option<f64>,
+        /// The older DEM's vertical error: a σ in metres, or a raster of them.
+        #[arg(long)]
+        sigma_old: Option<String>,
+        /// The newer DEM's vertical error: a σ in metres, or a raster of them.
+        #[arg(long)]
+        sigma_new: Option<String>,
+        /// With the σs: keep a cell when its change is real at this confidence
+        /// (0.95: |dz| over 1.96 √(σ_old² + σ_new²)).
+        #[arg(long)]
+        confidence: Option<f64>,
+    },
     /// Flow-model grids of a processed epoch (r.avaflow, EDDA).
     ///
     /// Writes under OUT/exports/<id>/ flow_dem.tif and flow_dem.asc (the channel DEM
@@ -520,6 +550,44 @@ fn run(cli: Cli) -> Result<ExitCode> {
             guard::check_inputs_outside_products(&cat, &out)?;
             let _lock = guard::lock_output(&out)?;
             export(&cat, &epoch, &out, &x, &log)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Dod { old, new, out, lod, sigma_old, sigma_new, confidence } => {
+            use ascdams::pipeline::dod::{DodOptions, SigmaArg, run_dod};
+            guard::check_output_folder(&out)?;
+            let _lock = guard::lock_output(&out)?;
+            let o = DodOptions {
+                lod_m: lod,
+                sigma_old: sigma_old.as_deref().map(SigmaArg::parse),
+                sigma_new: sigma_new.as_deref().map(SigmaArg::parse),
+                confidence,
+            };
+            log.stage("DEM of difference");
+            let r = run_dod(&old, &new, &out, &o)?;
+            log.finish();
+            let b = &r.budget;
+            if b.resampled {
+                say(&format!("{} was resampled (bilinear) onto the grid of {}", new.display(), old.display()));
+            }
+            if b.method == "min_lod" && b.lod_m == 0.0 && lod.is_none() {
+                say("no level of detection given: the raw difference (give --lod, or --sigma-old and --sigma-new)");
+            }
+            say(&format!(
+                "{} -> {}: erosion {:.2} ± {:.2} m³, deposition {:.2} ± {:.2} m³, net {:+.2} ± {:.2} m³ ({}, LoD {:.3} m; {} of {} cells below it) -> {}",
+                old.display(),
+                new.display(),
+                b.erosion_m3,
+                b.erosion_uncertainty_m3,
+                b.deposition_m3,
+                b.deposition_uncertainty_m3,
+                b.net_m3,
+                b.net_uncertainty_m3,
+                b.method,
+                b.lod_m,
+                b.cells_below_lod,
+                b.cells_compared,
+                out.display()
+            ));
             Ok(ExitCode::SUCCESS)
         }
         Command::Synth(args) => {

@@ -15,6 +15,7 @@
 pub mod align;
 pub mod deposits;
 pub mod dod;
+pub mod gcd;
 pub mod m3c2;
 pub mod sections;
 

@@ -33,7 +33,7 @@ pub struct OutputLock {
 /// Where a file written at `p` would land: the path made absolute, component by
 /// component, every symbolic link in its existing part resolved (so a `..` after
 /// a link goes up from the link's target, as the system does).
-fn resolved(p: &Path) -> PathBuf {
+pub(crate) fn resolved(p: &Path) -> PathBuf {
     let abs = if p.is_absolute() { p.to_path_buf() } else { std::env::current_dir().unwrap_or_default().join(p) };
     let mut out = PathBuf::new();
     for c in abs.components() {

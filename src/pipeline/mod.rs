@@ -10,6 +10,7 @@
 //! so a failed epoch leaves nothing new.
 
 pub mod compare;
+pub mod dod;
 pub mod export;
 pub mod figures;
 pub mod guard;

@@ -211,14 +211,35 @@ fn limit_of(mut v: Vec<f64>, floor: f64) -> f64 {
 /// The DEM of difference over the compared channel, in a diverging scale with a
 /// colour bar; cells within their level of detection in grey.
 pub fn dod_map(path: &Path, c: &Change, from_path: &[[f64; 3]]) -> io::Result<()> {
-    let g = &c.dod.grid;
-    let significant: Vec<f64> = g
-        .data
-        .iter()
-        .zip(&c.dod.lod_m)
-        .filter(|(v, l)| !g.is_nodata(**v) && (**v as f64).abs() > **l as f64)
-        .map(|(v, _)| *v as f64)
-        .collect();
+    let title = format!("DEM of difference, {} minus {}", c.to, c.from);
+    dod_grid_map(path, &c.dod.grid, &c.dod.lod_m, &title, |chart| {
+        let chain = Chainage::new(from_path);
+        let [s0, s1] = c.station_range_m;
+        let compared = chain.vertices().iter().zip(chain.stations()).filter(|(_, s)| **s >= s0 && **s <= s1);
+        chart
+            .draw_series(LineSeries::new(compared.map(|(p, _)| (p[0], p[1])), BLACK.stroke_width(1)))
+            .map_err(err)?
+            .label(format!("trajectory {}", c.from))
+            .legend(line_legend(BLACK, 1));
+        draw_stations(chart, &chain, 100.0, c.station_range_m)?;
+        Ok(true)
+    })
+}
+
+/// A DEM of difference as a map with a colour bar: significant change (beyond the
+/// cell's threshold in `lod`) on a diverging scale, compared cells within it grey
+/// (and cells with no threshold, NaN in `lod`); `overlay` draws on the map and
+/// says whether it labelled anything for a legend.
+pub fn dod_grid_map(
+    path: &Path,
+    g: &io::raster::Grid,
+    lod: &[f32],
+    title: &str,
+    overlay: impl FnOnce(&mut MetricChart<'_, '_>) -> Result<bool, String>,
+) -> io::Result<()> {
+    let beyond = |v: f32, l: f32| l.is_finite() && (v as f64).abs() > l as f64;
+    let significant: Vec<f64> =
+        g.data.iter().zip(lod).filter(|(v, l)| !g.is_nodata(**v) && beyond(**v, **l)).map(|(v, _)| *v as f64).collect();
     let limit = limit_of(significant, 0.3);
     let mut b = [f64::MAX, f64::MIN, f64::MAX, f64::MIN];
     for (i, v) in g.data.iter().enumerate() {
@@ -235,8 +256,7 @@ pub fn dod_map(path: &Path, c: &Change, from_path: &[[f64; 3]]) -> io::Result<()
     let (width, bar) = (1200u32, 150u32);
     write_png(path, (width + bar, map_height(b, width)), |root| {
         let (map, legend) = root.split_horizontally(width);
-        let mut chart =
-            map_chart(&map, &format!("DEM of difference, {} minus {}", c.to, c.from), b[0]..b[1], b[2]..b[3])?;
+        let mut chart = map_chart(&map, title, b[0]..b[1], b[2]..b[3])?;
         // blocks of about 2 px: each takes its cells' mean significant change
         let block = (((b[1] - b[0]) / 550.0 / g.cell_m).ceil() as usize).max(1);
         let mut rects = Vec::new();
@@ -251,7 +271,7 @@ pub fn dod_map(path: &Path, c: &Change, from_path: &[[f64; 3]]) -> io::Result<()
                             continue;
                         }
                         compared = true;
-                        if (v as f64).abs() > c.dod.lod_m[k] as f64 {
+                        if beyond(v, lod[k]) {
                             sum += v as f64;
                             n += 1;
                         }
@@ -272,16 +292,9 @@ pub fn dod_map(path: &Path, c: &Change, from_path: &[[f64; 3]]) -> io::Result<()
             }
         }
         chart.draw_series(rects).map_err(err)?;
-        let chain = Chainage::new(from_path);
-        let [s0, s1] = c.station_range_m;
-        let compared = chain.vertices().iter().zip(chain.stations()).filter(|(_, s)| **s >= s0 && **s <= s1);
-        chart
-            .draw_series(LineSeries::new(compared.map(|(p, _)| (p[0], p[1])), BLACK.stroke_width(1)))
-            .map_err(err)?
-            .label(format!("trajectory {}", c.from))
-            .legend(line_legend(BLACK, 1));
-        draw_stations(&mut chart, &chain, 100.0, c.station_range_m)?;
-        legend_upper_left(&mut chart)?;
+        if overlay(&mut chart)? {
+            legend_upper_left(&mut chart)?;
+        }
         colour_bar(&legend, limit, "change (m)")
     })
 }
