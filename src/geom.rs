@@ -10,6 +10,18 @@ pub struct Plane {
     pub centre: [f64; 3],
     pub normal: [f64; 3],
     pub rms: f64,
+    /// The scatter matrix's eigenvalues, smallest first.
+    pub eigenvalues: [f64; 3],
+}
+
+impl Plane {
+    /// `(λ2 − λ3) / λ1` (λ1 the largest): near 1 for points on a plane, near 0 for
+    /// a line or a ball (Lague et al. 2013 take the normal at the scale where the
+    /// cloud is flattest; py4dgeo measures flatness so).
+    pub fn planarity(&self) -> f64 {
+        let [l3, l2, l1] = self.eigenvalues;
+        if l1 > 0.0 { (l2 - l3) / l1 } else { 0.0 }
+    }
 }
 
 /// The PCA plane of the points; `None` for fewer than 3.
@@ -34,7 +46,14 @@ pub fn pca_plane(pts: impl Iterator<Item = [f64; 3]> + Clone) -> Option<Plane> {
     let i = (0..3).min_by(|&a, &b| e.eigenvalues[a].total_cmp(&e.eigenvalues[b])).unwrap();
     let v = e.eigenvectors.column(i);
     let s = if v[2] < 0.0 { -1.0 } else { 1.0 };
-    Some(Plane { centre: m, normal: [s * v[0], s * v[1], s * v[2]], rms: (e.eigenvalues[i].max(0.0) / n).sqrt() })
+    let mut ev = [e.eigenvalues[0], e.eigenvalues[1], e.eigenvalues[2]];
+    ev.sort_by(f64::total_cmp);
+    Some(Plane {
+        centre: m,
+        normal: [s * v[0], s * v[1], s * v[2]],
+        rms: (e.eigenvalues[i].max(0.0) / n).sqrt(),
+        eigenvalues: ev,
+    })
 }
 
 /// The median (upper of the two middle values) of `v`; NaN when empty.

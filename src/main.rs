@@ -117,6 +117,49 @@ enum Command {
         #[arg(long, default_value = "reports/demo")]
         out: PathBuf,
     },
+    /// M3C2 (Lague et al. 2013) between any two georeferenced clouds.
+    ///
+    /// Clouds and core points: LAS/LAZ, PCD, or text with a header naming X, Y, Z.
+    /// At each core point the normal is the reference's PCA normal within the normal
+    /// radius (with several, the one where the reference is flattest), facing
+    /// --orient; each cloud's points in the cylinder of --cyl-radius and half length
+    /// --cyl-halflen along it give a mean position; the distance is their
+    /// difference (COMPARED − REFERENCE), the uncertainty the level of detection
+    /// 1.96 (√(σ1²/n1 + σ2²/n2) + reg). --out .csv: one row per core point, in order,
+    /// x,y,z,distance,uncertainty,significant,std1,std2,n1,n2,nx,ny,nz (distance and
+    /// uncertainty empty where a cylinder holds no point of one cloud); .laz: the
+    /// same as point attributes.
+    M3c2 {
+        /// The reference cloud (the earlier epoch; normals come from it).
+        reference: PathBuf,
+        /// The compared cloud.
+        compared: PathBuf,
+        /// Core points (a cloud in any of the formats).
+        #[arg(long, conflicts_with = "core_spacing", required_unless_present = "core_spacing")]
+        cores: Option<PathBuf>,
+        /// Or core points every this many metres: one reference point per cube.
+        #[arg(long)]
+        core_spacing: Option<f64>,
+        /// Normal radius (m); several, comma-separated, for multiscale normals.
+        #[arg(long, value_delimiter = ',', required = true)]
+        normal_radius: Vec<f64>,
+        /// Projection cylinder radius (m).
+        #[arg(long)]
+        cyl_radius: f64,
+        /// Projection cylinder half length (m): the largest change measured.
+        #[arg(long)]
+        cyl_halflen: f64,
+        /// Registration error (m) added into the level of detection.
+        #[arg(long, default_value_t = 0.0)]
+        reg_error: f64,
+        /// Which way normals face: up (+z), a point X,Y,Z, or trajectory:FILE (the
+        /// nearest keyframe of a trajectory in any accepted form).
+        #[arg(long, default_value = "up", allow_hyphen_values = true)]
+        orient: String,
+        /// Output: .csv, or .laz / .las.
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// DEM of difference of any two DEMs, thresholded and budgeted as GCD does.
     ///
     /// NEW minus OLD on OLD's grid (NEW resampled bilinearly onto it when the grids
@@ -550,6 +593,55 @@ fn run(cli: Cli) -> Result<ExitCode> {
             guard::check_inputs_outside_products(&cat, &out)?;
             let _lock = guard::lock_output(&out)?;
             export(&cat, &epoch, &out, &x, &log)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::M3c2 {
+            reference,
+            compared,
+            cores,
+            core_spacing,
+            normal_radius,
+            cyl_radius,
+            cyl_halflen,
+            reg_error,
+            orient,
+            out,
+        } => {
+            use ascdams::pipeline::m3c2::{Cores, M3c2Job, Orient, run_m3c2};
+            let orient = Orient::parse(&orient).map_err(anyhow::Error::msg)?;
+            let cores = match (cores, core_spacing) {
+                (Some(f), _) => Cores::File(f),
+                (None, Some(s)) => Cores::Spacing(s),
+                (None, None) => anyhow::bail!("give --cores FILE or --core-spacing M"),
+            };
+            let inputs = [Some(&reference), Some(&compared), if let Cores::File(f) = &cores { Some(f) } else { None }];
+            for i in inputs.into_iter().flatten() {
+                if guard::same_file(i, &out) {
+                    anyhow::bail!("--out {} is an input: give another file", out.display());
+                }
+            }
+            let job = M3c2Job {
+                reference,
+                compared,
+                cores,
+                normal_radii: normal_radius,
+                cylinder_radius_m: cyl_radius,
+                cylinder_half_length_m: cyl_halflen,
+                registration_error_m: reg_error,
+                orient,
+                out: out.clone(),
+            };
+            log.stage("M3C2");
+            let r = run_m3c2(&job)?;
+            log.finish();
+            say(&format!(
+                "M3C2: {} core points, {} with a distance ({} significant), median distance {:.4} m -> {}",
+                r.cores,
+                r.defined,
+                r.significant,
+                r.median_distance_m,
+                out.display()
+            ));
             Ok(ExitCode::SUCCESS)
         }
         Command::Dod { old, new, out, lod, sigma_old, sigma_new, confidence } => {

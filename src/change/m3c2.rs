@@ -38,6 +38,11 @@ pub struct CoreChange {
     pub lod_m: f64,
     pub n_from: u32,
     pub n_to: u32,
+    /// Each epoch's spread along the normal in its cylinder (m), NaN where empty.
+    pub sigma_from: f64,
+    pub sigma_to: f64,
+    /// The normal's scale (m): the one where the reference was flattest.
+    pub normal_radius_m: f64,
 }
 
 impl CoreChange {
@@ -157,6 +162,20 @@ pub fn m3c2(
     facing: &(dyn Fn([f64; 3]) -> [f64; 3] + Sync),
     p: &M3c2Params,
 ) -> Vec<CoreChange> {
+    m3c2_multiscale(from, to, cores, facing, &[p.normal_radius_m], p)
+}
+
+/// [`m3c2`] with the normal taken at each core point on the scale of `normal_radii`
+/// where the reference is flattest (highest [`crate::geom::Plane::planarity`];
+/// `p.normal_radius_m` is not used).
+pub fn m3c2_multiscale(
+    from: &[[f64; 3]],
+    to: &[[f64; 3]],
+    cores: &[[f64; 3]],
+    facing: &(dyn Fn([f64; 3]) -> [f64; 3] + Sync),
+    normal_radii: &[f64],
+    p: &M3c2Params,
+) -> Vec<CoreChange> {
     let origin = cores.first().copied().unwrap_or([0.0; 3]);
     let (a, b) = (Cloud::new(from, origin), Cloud::new(to, origin));
     crate::progress::begin(cores.len());
@@ -165,8 +184,20 @@ pub fn m3c2(
         .enumerate()
         .map(|(i, &c)| {
             crate::progress::tick(i);
-            let near = a.ball(c, p.normal_radius_m);
-            let mut n = pca_normal(near.iter().copied());
+            let (mut n, mut radius) = ([0.0, 0.0, 1.0], normal_radii.first().copied().unwrap_or(f64::NAN));
+            if let [r] = normal_radii {
+                n = pca_normal(a.ball(c, *r).iter().copied());
+            } else {
+                let mut flattest = f64::NEG_INFINITY;
+                for &r in normal_radii {
+                    let near = a.ball(c, r);
+                    if let Some(plane) = crate::geom::pca_plane(near.iter().copied())
+                        && plane.planarity() > flattest
+                    {
+                        (flattest, n, radius) = (plane.planarity(), plane.normal, r);
+                    }
+                }
+            }
             let f = facing(c);
             let towards = [f[0] - c[0], f[1] - c[1], f[2] - c[2]];
             if n[0] * towards[0] + n[1] * towards[1] + n[2] * towards[2] < 0.0 {
@@ -179,7 +210,17 @@ pub fn m3c2(
             } else {
                 f64::NAN
             };
-            CoreChange { xyz: c, normal: n, distance_m: m2 - m1, lod_m: lod, n_from: n1, n_to: n2 }
+            CoreChange {
+                xyz: c,
+                normal: n,
+                distance_m: m2 - m1,
+                lod_m: lod,
+                n_from: n1,
+                n_to: n2,
+                sigma_from: s1,
+                sigma_to: s2,
+                normal_radius_m: radius,
+            }
         })
         .collect();
     crate::progress::end();
@@ -217,5 +258,9 @@ mod tests {
         assert!(r[0].normal[0] < -0.99, "faces the channel: {:?}", r[0]);
         assert!((r[0].distance_m + 0.8).abs() < 0.02 && r[0].significant(), "{:?}", r[0]);
         assert!(r[1].distance_m.abs() < 0.01 && !r[1].significant(), "{:?}", r[1]);
+        // several scales: a 5-cm ball holds a line of points, the 0.5 m one the plane
+        let m = m3c2_multiscale(&a, &b, &cores, &|_| [-10.0, 3.0, 3.0], &[0.04, 0.5], &p);
+        assert!(m[0].normal_radius_m == 0.5 && m[0].normal[0] < -0.99, "{:?}", m[0]);
+        assert!((m[0].distance_m + 0.8).abs() < 0.02);
     }
 }

@@ -20,6 +20,7 @@ pub mod las;
 pub mod pcd;
 pub mod raster;
 pub mod table;
+pub mod text;
 pub mod trajectory;
 
 use std::path::{Path, PathBuf};

@@ -153,7 +153,7 @@ pub fn run_dod(old: &Path, new: &Path, out: &Path, o: &DodOptions) -> Result<Dod
         .collect();
     let files: Vec<PathBuf> = ["dod.tif", "lod.tif", "budget.json", "dod.png"].iter().map(|n| out.join(n)).collect();
     for f in &files {
-        if let Some(i) = inputs.iter().find(|i| super::guard::resolved(i) == super::guard::resolved(f)) {
+        if let Some(i) = inputs.iter().find(|i| super::guard::same_file(i, f)) {
             return Err(usage(format!(
                 "the product {} would overwrite the input {}: give another --out",
                 f.display(),

@@ -53,6 +53,11 @@ pub(crate) fn resolved(p: &Path) -> PathBuf {
     out
 }
 
+/// Whether a file written at `a` would land on `b` (symbolic links resolved).
+pub fn same_file(a: &Path, b: &Path) -> bool {
+    resolved(a) == resolved(b)
+}
+
 /// `out` is, or can become, a folder: not a file, not a link to nothing, not
 /// below a file.
 pub fn check_output_folder(out: &Path) -> Result<(), GuardError> {

@@ -14,6 +14,7 @@ pub mod dod;
 pub mod export;
 pub mod figures;
 pub mod guard;
+pub mod m3c2;
 pub mod reuse;
 pub mod tables;
 
