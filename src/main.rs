@@ -646,7 +646,6 @@ fn run(cli: Cli) -> Result<ExitCode> {
         }
         Command::Dod { old, new, out, lod, sigma_old, sigma_new, confidence } => {
             use ascdams::pipeline::dod::{DodOptions, SigmaArg, run_dod};
-            guard::check_output_folder(&out)?;
             let _lock = guard::lock_output(&out)?;
             let o = DodOptions {
                 lod_m: lod,

@@ -125,7 +125,7 @@ np.savetxt(out, np.column_stack([d, u["lodetection"], u["num_samples1"], u["num_
     let d = &back.cloud.scalars["distance"];
     for i in (0..n).step_by(97) {
         match num(&mine["distance"][i]) {
-            Some(x) => assert!((d[i] - x).abs() < 1e-9, "row {i}"),
+            Some(x) => assert!((d[i] - x).abs() < 1e-6, "row {i}: {} vs {x}", d[i]),
             None => assert!(d[i].is_nan(), "row {i}"),
         }
     }

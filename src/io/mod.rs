@@ -56,34 +56,34 @@ pub enum IoError {
 /// Result of an I/O operation.
 pub type Result<T> = std::result::Result<T, IoError>;
 
+/// `$body` with `$p` bound to the path of any variant of `$e`.
+macro_rules! with_path {
+    ($e:expr, $p:ident => $body:expr) => {
+        match $e {
+            IoError::Os { path: $p, .. }
+            | IoError::Format { path: $p, .. }
+            | IoError::Line { path: $p, .. }
+            | IoError::Content { path: $p, .. }
+            | IoError::Las { path: $p, .. }
+            | IoError::Gdal { path: $p, .. }
+            | IoError::Table { path: $p, .. } => $body,
+        }
+    };
+}
+
 impl IoError {
     /// The file the problem is about.
     pub fn path(&self) -> &Path {
-        match self {
-            IoError::Os { path, .. }
-            | IoError::Format { path, .. }
-            | IoError::Line { path, .. }
-            | IoError::Content { path, .. }
-            | IoError::Las { path, .. }
-            | IoError::Gdal { path, .. }
-            | IoError::Table { path, .. } => path,
-        }
+        with_path!(self, path => path)
     }
 
     /// The same error, naming `to` where it named `from`.
     pub(crate) fn naming(mut self, from: &Path, to: &Path) -> Self {
-        let p = match &mut self {
-            IoError::Os { path, .. }
-            | IoError::Format { path, .. }
-            | IoError::Line { path, .. }
-            | IoError::Content { path, .. }
-            | IoError::Las { path, .. }
-            | IoError::Gdal { path, .. }
-            | IoError::Table { path, .. } => path,
-        };
-        if p == from {
-            *p = to.to_path_buf();
-        }
+        with_path!(&mut self, path => {
+            if path == from {
+                *path = to.to_path_buf();
+            }
+        });
         self
     }
 

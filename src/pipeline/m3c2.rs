@@ -223,13 +223,15 @@ pub fn run_m3c2(job: &M3c2Job) -> Result<M3c2Summary, M3c2Error> {
 fn write_csv(path: &Path, r: &[CoreChange]) -> Result<(), IoError> {
     let mut s = String::with_capacity(r.len() * 120 + 80);
     s.push_str("x,y,z,distance,uncertainty,significant,std1,std2,n1,n2,nx,ny,nz\n");
+    // 0.1 mm for positions, a micrometre for distances and spreads, 1e-6 for the
+    // normal's components: far below what a survey resolves
     let num = |s: &mut String, v: f64| {
         if v.is_finite() {
-            let _ = write!(s, "{v}");
+            let _ = write!(s, "{v:.6}");
         }
     };
     for c in r {
-        let _ = write!(s, "{},{},{},", c.xyz[0], c.xyz[1], c.xyz[2]);
+        let _ = write!(s, "{:.4},{:.4},{:.4},", c.xyz[0], c.xyz[1], c.xyz[2]);
         num(&mut s, c.distance_m);
         s.push(',');
         num(&mut s, c.lod_m);
@@ -237,7 +239,7 @@ fn write_csv(path: &Path, r: &[CoreChange]) -> Result<(), IoError> {
         num(&mut s, c.sigma_from);
         s.push(',');
         num(&mut s, c.sigma_to);
-        let _ = writeln!(s, ",{},{},{},{},{}", c.n_from, c.n_to, c.normal[0], c.normal[1], c.normal[2]);
+        let _ = writeln!(s, ",{},{},{:.6},{:.6},{:.6}", c.n_from, c.n_to, c.normal[0], c.normal[1], c.normal[2]);
     }
     atomic::write_bytes(path, s)
 }
