@@ -166,11 +166,15 @@ pub fn run_dod(old: &Path, new: &Path, out: &Path, o: &DodOptions) -> Result<Dod
     let json = serde_json::to_string_pretty(&d.budget).expect("a budget serialises");
     atomic::write_bytes(&files[2], json)?;
     let lod: Vec<f32> = d.lod.data.iter().map(|&v| if d.lod.is_nodata(v) { f32::NAN } else { v }).collect();
-    let title = format!(
-        "DEM of difference, {} minus {}",
-        new.file_name().unwrap_or_default().to_string_lossy(),
-        old.file_name().unwrap_or_default().to_string_lossy()
-    );
+    // the files' names, with their folders' when the names alone are one
+    let label = |p: &Path| {
+        let name = p.file_name().unwrap_or_default().to_string_lossy().into_owned();
+        match p.parent().and_then(|d| d.file_name()) {
+            Some(d) if old.file_name() == new.file_name() => format!("{}/{name}", d.to_string_lossy()),
+            _ => name,
+        }
+    };
+    let title = format!("DEM of difference, {} minus {}", label(new), label(old));
     crate::report::figures::dod_grid_map(&files[3], &d.dod, &lod, &title, |_| Ok(false))?;
     Ok(DodOutput { budget: d.budget, files })
 }
