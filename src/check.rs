@@ -173,56 +173,60 @@ fn check_epoch(cat: &Catalogue, e: &Epoch, problems: &mut Vec<String>, depth: De
             Err(err) => problem(err.to_string()),
         }
     }
-    match raster::raster_info(&e.dom) {
-        Ok(info) => {
-            if let Err(err) = raster::check_dom_info(&e.dom, &info) {
-                problem(err.to_string());
-            } else {
-                if !raster::same_crs(info.crs_wkt.as_deref().unwrap_or(""), &cat.site.crs_wkt) {
-                    problem(format!(
-                        "{}: the orthophoto's CRS ({}) is not the site's ({}): reproject it with `gdalwarp -t_srs {}`",
-                        e.dom.display(),
-                        info.crs_name.as_deref().unwrap_or("unnamed"),
-                        cat.site.crs,
-                        cat.site.crs
-                    ));
+    if let Some(dom) = &e.dom {
+        match raster::raster_info(dom) {
+            Ok(info) => {
+                if let Err(err) = raster::check_dom_info(dom, &info) {
+                    problem(err.to_string());
+                } else {
+                    if !raster::same_crs(info.crs_wkt.as_deref().unwrap_or(""), &cat.site.crs_wkt) {
+                        problem(format!(
+                            "{}: the orthophoto's CRS ({}) is not the site's ({}): reproject it with `gdalwarp -t_srs {}`",
+                            dom.display(),
+                            info.crs_name.as_deref().unwrap_or("unnamed"),
+                            cat.site.crs,
+                            cat.site.crs
+                        ));
+                    }
+                    if let Some(start) = e.start
+                        && !info.contains(start[0], start[1])
+                    {
+                        problem(format!(
+                            "{}: the orthophoto (x {:.1}..{:.1}, y {:.1}..{:.1}) does not cover the start point ({}, {})",
+                            dom.display(),
+                            info.bounds()[0],
+                            info.bounds()[2],
+                            info.bounds()[1],
+                            info.bounds()[3],
+                            crate::params::shown(start[0]),
+                            crate::params::shown(start[1])
+                        ));
+                    }
+                    if let Some(end) = e.end
+                        && !info.contains(end.xy[0], end.xy[1])
+                    {
+                        problem(format!(
+                            "{}: the orthophoto (x {:.1}..{:.1}, y {:.1}..{:.1}) does not cover the end point ({}, {})",
+                            dom.display(),
+                            info.bounds()[0],
+                            info.bounds()[2],
+                            info.bounds()[1],
+                            info.bounds()[3],
+                            crate::params::shown(end.xy[0]),
+                            crate::params::shown(end.xy[1])
+                        ));
+                    }
                 }
-                if !info.contains(e.start[0], e.start[1]) {
-                    problem(format!(
-                        "{}: the orthophoto (x {:.1}..{:.1}, y {:.1}..{:.1}) does not cover the start point ({}, {})",
-                        e.dom.display(),
-                        info.bounds()[0],
-                        info.bounds()[2],
-                        info.bounds()[1],
-                        info.bounds()[3],
-                        crate::params::shown(e.start[0]),
-                        crate::params::shown(e.start[1])
-                    ));
-                }
-                if let Some(end) = e.end
-                    && !info.contains(end.xy[0], end.xy[1])
-                {
-                    problem(format!(
-                        "{}: the orthophoto (x {:.1}..{:.1}, y {:.1}..{:.1}) does not cover the end point ({}, {})",
-                        e.dom.display(),
-                        info.bounds()[0],
-                        info.bounds()[2],
-                        info.bounds()[1],
-                        info.bounds()[3],
-                        crate::params::shown(end.xy[0]),
-                        crate::params::shown(end.xy[1])
-                    ));
-                }
+                facts.dom = Some(DomFacts {
+                    width: info.width,
+                    height: info.height,
+                    bands: info.bands,
+                    resolution_m: info.resolution(),
+                    crs_name: info.crs_name.clone().unwrap_or_else(|| "none".into()),
+                });
             }
-            facts.dom = Some(DomFacts {
-                width: info.width,
-                height: info.height,
-                bands: info.bands,
-                resolution_m: info.resolution(),
-                crs_name: info.crs_name.clone().unwrap_or_else(|| "none".into()),
-            });
+            Err(err) => problem(err.to_string()),
         }
-        Err(err) => problem(err.to_string()),
     }
     facts
 }

@@ -73,10 +73,13 @@ pub struct Epoch {
     pub trajectory: PathBuf,
     /// Barometer CSV, absolute path.
     pub barometer: Option<PathBuf>,
-    /// Orthophoto, absolute path.
-    pub dom: PathBuf,
-    /// Referred start point: world x, y, elevation (m).
-    pub start: [f64; 3],
+    /// Orthophoto, absolute path (optional for a georeferenced epoch).
+    pub dom: Option<PathBuf>,
+    /// Referred start point: world x, y, elevation (m) (optional for a georeferenced epoch).
+    pub start: Option<[f64; 3]>,
+    /// The map and trajectory are in site.crs already (TLS, UAV or airborne LiDAR, a
+    /// SLAM map corrected elsewhere): no DBADC.
+    pub georeferenced: bool,
     pub end: Option<EndPoint>,
     pub params: Params,
 }
@@ -369,13 +372,39 @@ fn check_epoch(
     if !matches!(ext.as_str(), "las" | "laz" | "pcd") {
         c.at(key("map"), &e.map, format!("'.{ext}' is not a map format: give a .las, .laz or .pcd file"));
     }
-    let trajectory = c.file(dir, key("trajectory"), &e.trajectory);
+    let georeferenced = e.georeferenced.as_ref().is_some_and(|g| *g.get_ref());
+    let trajectory = match &e.trajectory {
+        Some(t) => c.file(dir, key("trajectory"), t),
+        None => {
+            let why = if georeferenced {
+                "no `trajectory`: a georeferenced epoch's chainage comes from it (one without is not supported yet)"
+            } else {
+                "no `trajectory`: DBADC corrects the map along it"
+            };
+            c.at(key("trajectory"), e_span, why);
+            PathBuf::new()
+        }
+    };
     let barometer = e.barometer.as_ref().map(|b| c.file(dir, key("barometer"), b));
-    let dom = c.file(dir, key("dom"), &e.dom);
-
-    let start = e.start.get_ref();
-    if start.len() != 3 || !start.iter().all(|v| v.is_finite()) {
-        c.at(key("start"), &e.start, format!("needs [x, y, elevation] in metres, found {start:?}"));
+    let dom = e.dom.as_ref().map(|d| c.file(dir, key("dom"), d));
+    if e.dom.is_none() && !georeferenced {
+        c.at(key("dom"), e_span, "no `dom`: DBADC needs the orthophoto (unless the epoch is `georeferenced = true`)");
+    }
+    let start = e.start.as_ref().and_then(|s| {
+        let v = s.get_ref();
+        if v.len() != 3 || !v.iter().all(|x| x.is_finite()) {
+            c.at(key("start"), s, format!("needs [x, y, elevation] in metres, found {v:?}"));
+            None
+        } else {
+            Some([v[0], v[1], v[2]])
+        }
+    });
+    if e.start.is_none() && !georeferenced {
+        c.at(
+            key("start"),
+            e_span,
+            "no `start`: DBADC needs the referred start point (unless the epoch is `georeferenced = true`)",
+        );
     }
     let end = e.end.as_ref().and_then(|s| {
         let v = s.get_ref();
@@ -386,7 +415,7 @@ fn check_epoch(
             Some(EndPoint { xy: [v[0], v[1]], z: v.get(2).copied() })
         }
     });
-    if e.barometer.is_none() && e.end.as_ref().is_none_or(|s| s.get_ref().len() != 3) {
+    if !georeferenced && e.barometer.is_none() && e.end.as_ref().is_none_or(|s| s.get_ref().len() != 3) {
         c.at(
             key("barometer"),
             e_span,
@@ -418,7 +447,8 @@ fn check_epoch(
         trajectory,
         barometer,
         dom,
-        start: [start[0], start[1], start[2]],
+        start,
+        georeferenced,
         end,
         params: params?,
     })

@@ -29,15 +29,20 @@ pub(super) struct RawEpoch {
     pub id: Spanned<String>,
     pub date: Spanned<toml::Value>,
     pub map: Spanned<String>,
-    pub trajectory: Spanned<String>,
+    #[serde(default)]
+    pub trajectory: Option<Spanned<String>>,
     #[serde(default)]
     pub barometer: Option<Spanned<String>>,
-    pub dom: Spanned<String>,
-    pub start: Spanned<Vec<f64>>,
+    #[serde(default)]
+    pub dom: Option<Spanned<String>>,
+    #[serde(default)]
+    pub start: Option<Spanned<Vec<f64>>>,
     #[serde(default)]
     pub end: Option<Spanned<Vec<f64>>>,
     #[serde(default)]
     pub params: Option<Spanned<toml::Table>>,
+    #[serde(default)]
+    pub georeferenced: Option<Spanned<bool>>,
 }
 
 #[derive(Debug, Deserialize)]

@@ -148,6 +148,10 @@ pub struct CorrectionReport {
     pub channel_pixels: usize,
     /// The paper's Tables 3 and 4 against the references at hand.
     pub quality: quality::Quality,
+    /// The epoch was georeferenced already: no correction was fitted, and the
+    /// values above are the identity's.
+    #[serde(default)]
+    pub georeferenced: bool,
 }
 
 /// A fit whose RMS distance to the channel's centreline exceeds this many channel
@@ -297,6 +301,7 @@ pub fn fit_correction(inp: &Inputs) -> Result<Correction, CorrectError> {
             unit_spacing_m: p.unit_spacing_m,
             channel_pixels: ch.channel_pixels,
             quality: quality::Quality::default(),
+            georeferenced: false,
         },
         dense,
     };
@@ -305,6 +310,58 @@ pub fn fit_correction(inp: &Inputs) -> Result<Correction, CorrectError> {
     corr.report.trajectory_end = *t.xyz.last().unwrap();
     corr.report.quality = quality::quality(&corr, traj, &t, inp.end, inp.barometer);
     Ok(corr)
+}
+
+/// The correction of a georeferenced epoch: none. Its trajectory, in site.crs
+/// already, is densified into units and low-passed into the chainage path as
+/// DBADC's is, and every point and keyframe stays where it is.
+pub fn identity(traj: &Trajectory, p: &Params) -> Result<Correction, CorrectError> {
+    if traj.len() < MIN_KEYFRAMES {
+        return Err(CorrectError::TooFewKeyframes { found: traj.len() });
+    }
+    let smooth =
+        path::densify(&path::lowpass(&traj.xyz, p.lowpass_wavelength_m), traj.time.as_deref(), p.unit_spacing_m);
+    let dense = path::densify(&traj.xyz, traj.time.as_deref(), p.unit_spacing_m);
+    let (first, last) = (traj.xyz[0], traj.xyz[traj.len() - 1]);
+    let length = traj.horizontal_length();
+    Ok(Correction {
+        sim: Similarity { f_h: 1.0, yaw: 0.0, drift: 0.0 },
+        f_e: 1.0,
+        start: first,
+        origin: first,
+        dense_corrected: dense.xyz.clone(),
+        smooth_corrected: smooth.xyz.clone(),
+        centreline: Vec::new(),
+        report: CorrectionReport {
+            f_h: 1.0,
+            f_e: 1.0,
+            yaw_deg: 0.0,
+            trajectory_start: first,
+            trajectory_end: last,
+            heading_drift_deg: 0.0,
+            fit_residual_m: 0.0,
+            channel_width_m: 0.0,
+            fragment_length_m: 0.0,
+            fragment_chainage_m: [0.0, length],
+            coarse_f_h: 1.0,
+            coarse_yaw_deg: 0.0,
+            coarse_score: 0.0,
+            end_point_miss_m: None,
+            vertical_source: vertical::VerticalSource::Georeferenced,
+            l_e_m: 0.0,
+            delta_l_e_m: 0.0,
+            barometer_climb_m: None,
+            weather_drift_removed_m: None,
+            keyframes: traj.len(),
+            dense_points: dense.xyz.len(),
+            unit_spacing_m: p.unit_spacing_m,
+            channel_pixels: 0,
+            quality: quality::Quality::default(),
+            georeferenced: true,
+        },
+        smooth,
+        dense,
+    })
 }
 
 impl Correction {

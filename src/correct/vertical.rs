@@ -83,6 +83,8 @@ pub enum VerticalSource {
     Barometer,
     EndElevation,
     ContinuousBarometer,
+    /// None needed: the epoch is georeferenced.
+    Georeferenced,
 }
 
 /// The vertical correction.

@@ -279,7 +279,7 @@ pub fn compare_epochs(
     change_map.map_err(io_err)?;
 
     progress("drawing the report's figures");
-    report_figures(&dir, &c, from_epoch, &a.path, &b_ref.path).map_err(io_err)?;
+    report_figures(&dir, &c, [from_epoch, to_epoch], &a.path, &b_ref.path).map_err(io_err)?;
     let json = serde_json::to_string_pretty(&summary).expect("summary serialises");
     let f = dir.join("summary.json");
     atomic::write_bytes(&f, json).map_err(io_err)?;
@@ -295,18 +295,29 @@ pub fn compare_epochs(
 fn report_figures(
     dir: &Path,
     c: &Change,
-    from_epoch: &crate::catalogue::Epoch,
+    epochs: [&crate::catalogue::Epoch; 2],
     from_path: &[[f64; 3]],
     to_path: &[[f64; 3]],
 ) -> crate::io::Result<()> {
     use crate::report::{self, figures};
-    let dom = read_dom(&from_epoch.dom)?;
-    let gray = Gray::from_bands(dom.info.width, dom.info.height, dom.info.geotransform, &dom.bands);
+    // the reference's orthophoto, or the later epoch's (a georeferenced epoch may have none)
+    let gray = match epochs.iter().find_map(|e| e.dom.as_ref()) {
+        Some(p) => {
+            let dom = read_dom(p)?;
+            Some(Gray::from_bands(dom.info.width, dom.info.height, dom.info.geotransform, &dom.bands))
+        }
+        None => None,
+    };
     let chain = crate::chainage::Chainage::new(from_path);
     let loc = crate::chainage::Locator::new(&chain);
     let station = |p: [f64; 3]| loc.locate(p[0], p[1]).0;
     let to_aligned: Vec<[f64; 3]> = to_path.iter().map(|q| c.alignment.apply_located(*q, &station)).collect();
-    figures::trajectories(&dir.join(report::FIG_TRAJECTORIES), &gray, (&c.from, from_path), (&c.to, &to_aligned))?;
+    figures::trajectories(
+        &dir.join(report::FIG_TRAJECTORIES),
+        gray.as_ref(),
+        (&c.from, from_path),
+        (&c.to, &to_aligned),
+    )?;
     figures::long_profile(&dir.join(report::FIG_PROFILE), c)?;
     figures::dod_map(&dir.join(report::FIG_DOD), c, from_path)?;
     figures::budget_along(&dir.join(report::FIG_ALONG), (&c.from, &c.to), &c.dod.along)?;

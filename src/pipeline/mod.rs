@@ -98,17 +98,23 @@ pub fn epoch_dir(out: &Path, id: &str) -> PathBuf {
 /// What an epoch's products are made from: its input files, its parameters, the
 /// referred points and the site's CRS.
 pub fn epoch_key(cat: &Catalogue, e: &Epoch) -> Result<reuse::Key, IoError> {
-    let mut inputs: Vec<(&str, &Path)> = vec![("map", &e.map), ("trajectory", &e.trajectory), ("dom", &e.dom)];
+    let mut inputs: Vec<(&str, &Path)> = vec![("map", &e.map), ("trajectory", &e.trajectory)];
+    if let Some(d) = &e.dom {
+        inputs.push(("dom", d));
+    }
     if let Some(b) = &e.barometer {
         inputs.push(("barometer", b));
     }
-    let params = serde_json::json!({
+    let mut params = serde_json::json!({
         "date": e.date.to_string(),
         "start": e.start,
         "end": e.end.map(|p| (p.xy, p.z)),
         "crs": cat.site.crs_wkt,
         "params": e.params,
     });
+    if e.georeferenced {
+        params["georeferenced"] = serde_json::Value::Bool(true);
+    }
     reuse::Key::new(&inputs, params)
 }
 
@@ -116,8 +122,9 @@ pub fn epoch_key(cat: &Catalogue, e: &Epoch) -> Result<reuse::Key, IoError> {
 pub struct EpochInputs {
     pub trajectory: Trajectory,
     pub barometer: Option<Barometer>,
-    /// The orthophoto as the grey image DBADC fits the channel on.
-    pub dom: Gray,
+    /// The orthophoto as the grey image DBADC fits the channel on (none for a
+    /// georeferenced epoch without one).
+    pub dom: Option<Gray>,
     pub map: PointCloud,
     /// What reading the map dropped or ignored, in words (none for most maps).
     pub notes: Vec<String>,
@@ -129,11 +136,20 @@ pub fn read_inputs(cat: &Catalogue, e: &Epoch) -> Result<EpochInputs, PipelineEr
     let io_err = |source| PipelineError::Io { epoch: e.id.clone(), source };
     let trajectory = read_trajectory(&e.trajectory).map_err(io_err)?;
     let barometer = e.barometer.as_deref().map(read_barometer).transpose().map_err(io_err)?;
-    let dom = read_dom(&e.dom).map_err(io_err)?;
-    if !same_crs(dom.info.crs_wkt.as_deref().unwrap_or(""), &cat.site.crs_wkt) {
-        return Err(PipelineError::DomCrs { epoch: e.id.clone(), file: e.dom.clone(), crs: cat.site.crs.clone() });
-    }
-    let dom = Gray::from_bands(dom.info.width, dom.info.height, dom.info.geotransform, &dom.bands);
+    let dom = match &e.dom {
+        Some(path) => {
+            let dom = read_dom(path).map_err(io_err)?;
+            if !same_crs(dom.info.crs_wkt.as_deref().unwrap_or(""), &cat.site.crs_wkt) {
+                return Err(PipelineError::DomCrs {
+                    epoch: e.id.clone(),
+                    file: path.clone(),
+                    crs: cat.site.crs.clone(),
+                });
+            }
+            Some(Gray::from_bands(dom.info.width, dom.info.height, dom.info.geotransform, &dom.bands))
+        }
+        None => None,
+    };
     let (map, notes) = io::read_map_noted(&e.map).map_err(io_err)?;
     if map.is_empty() {
         return Err(io_err(IoError::Content { path: e.map.clone(), detail: "the map has no points".into() }));
@@ -145,15 +161,19 @@ pub fn read_inputs(cat: &Catalogue, e: &Epoch) -> Result<EpochInputs, PipelineEr
 impl EpochInputs {
     /// Fits the DBADC correction; an error names the input file at fault.
     pub fn correct(&self, cat: &Catalogue, e: &Epoch) -> Result<Correction, PipelineError> {
-        let inputs = correct::Inputs {
-            dom: &self.dom,
-            trajectory: &self.trajectory,
-            barometer: self.barometer.as_ref(),
-            start: e.start,
-            end: e.end,
-            params: &e.params,
+        let fitted = match (e.georeferenced, &self.dom, e.start) {
+            (true, _, _) => correct::identity(&self.trajectory, &e.params),
+            (false, Some(dom), Some(start)) => correct::fit_correction(&correct::Inputs {
+                dom,
+                trajectory: &self.trajectory,
+                barometer: self.barometer.as_ref(),
+                start,
+                end: e.end,
+                params: &e.params,
+            }),
+            _ => unreachable!("the catalogue gives a DBADC epoch its orthophoto and start"),
         };
-        correct::fit_correction(&inputs).map_err(|err| {
+        fitted.map_err(|err| {
             let file = match &err {
                 CorrectError::TooFewKeyframes { .. }
                 | CorrectError::FlatTrajectory { .. }
@@ -162,7 +182,7 @@ impl EpochInputs {
                     e.barometer.as_ref().unwrap_or(&e.trajectory)
                 }
                 CorrectError::NoVerticalReference => &cat.path,
-                _ => &e.dom,
+                _ => e.dom.as_ref().unwrap_or(&cat.path),
             };
             PipelineError::Correct { epoch: e.id.clone(), file: file.clone(), source: err }
         })
@@ -260,8 +280,10 @@ pub fn process_epoch(
     );
     a.map_err(io_err)?;
     b.map_err(io_err)?;
-    figures::plot_correction(&dir.join("correction.png"), &gray, &corr, &traj, &corrected_traj, &e.id)
-        .map_err(io_err)?;
+    if let Some(gray) = &gray {
+        figures::plot_correction(&dir.join("correction.png"), gray, &corr, &traj, &corrected_traj, &e.id)
+            .map_err(io_err)?;
+    }
     write_geotiff(&dir.join("dem.tif"), &dem_grid, &cat.site.crs_wkt).map_err(io_err)?;
     write_ascii_grid(&dir.join("dem.asc"), &dem_grid, &cat.site.crs_wkt).map_err(io_err)?;
     figures::write_hillshade(&dir.join("hillshade.png"), &dem_grid).map_err(io_err)?;

@@ -57,18 +57,22 @@ fn draw_stations(
     Ok(())
 }
 
-/// Both epochs' corrected trajectories over the orthophoto, with the reference's chainage.
+/// Both epochs' corrected trajectories over the orthophoto (where an epoch has
+/// one), with the reference's chainage.
 pub fn trajectories(
     path: &Path,
-    dom: &Gray,
+    dom: Option<&Gray>,
     (from_id, from): (&str, &[[f64; 3]]),
     (to_id, to): (&str, &[[f64; 3]]),
 ) -> io::Result<()> {
     let b = bounds(from.iter().chain(to), 0.05, 30.0);
     let chain = Chainage::new(from);
     write_png(path, (1200, map_height(b, 1200)), |root| {
-        let mut chart = map_chart(root, "Corrected trajectories over the orthophoto", b[0]..b[1], b[2]..b[3])?;
-        draw_dom(&mut chart, dom, b)?;
+        let title = if dom.is_some() { "Corrected trajectories over the orthophoto" } else { "Trajectories" };
+        let mut chart = map_chart(root, title, b[0]..b[1], b[2]..b[3])?;
+        if let Some(dom) = dom {
+            draw_dom(&mut chart, dom, b)?;
+        }
         for (id, pts, colour) in [(from_id, from, FROM), (to_id, to, TO)] {
             chart
                 .draw_series(LineSeries::new(pts.iter().map(|p| (p[0], p[1])), colour.stroke_width(3)))

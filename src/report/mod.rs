@@ -244,6 +244,14 @@ fn correction_quality(h: &mut String, epochs: &[EpochFacts]) {
         let cf = format!("{}/correction.json", e.rel);
         let n = Num { file: &cf };
         let q = &e.correction.quality;
+        if e.correction.georeferenced {
+            let _ = writeln!(
+                h,
+                "<h3>Epoch {}</h3>\n<p>Georeferenced: the map and the trajectory were in the site's CRS already, and no correction was applied to them.</p>",
+                esc(&e.id)
+            );
+            continue;
+        }
         let _ = writeln!(
             h,
             "<h3>Epoch {}</h3>\n<p>Scale factors applied: horizontal f<sub>h</sub> = {}, vertical f<sub>e</sub> = {}; rotation from the SLAM frame {}°; orthophoto fit residual {} m. References: straight start–end distance {} m, channel length {} m, elevations from the {}.</p>",

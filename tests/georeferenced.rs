@@ -1,0 +1,105 @@
+//! Georeferenced epochs (contract section 1, `georeferenced = true`): no DBADC, the
+//! map and trajectory taken as they are. A SLAM epoch against a georeferenced one,
+//! and two georeferenced epochs, run end to end; since the georeferenced epochs
+//! are the SLAM epochs' own corrected products, their comparisons must give the
+//! SLAM pair's figures.
+
+mod common;
+
+use ascdams::synth::{SynthOptions, generate};
+use common::bin;
+use serde_json::Value;
+use std::path::Path;
+
+fn run(cat: &Path, out: &Path) {
+    let o = bin().args(["run", "--quiet"]).arg(cat).arg("--out").arg(out).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+fn summary(out: &Path, from: &str, to: &str) -> Value {
+    let p = out.join(format!("comparisons/{from}__{to}/summary.json"));
+    serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+}
+
+/// A georeferenced epoch's catalogue entry from a processed epoch's products.
+fn entry(id: &str, processed: &Path) -> String {
+    format!(
+        "\n[[epoch]]\nid = \"{id}\"\ndate = \"2023-11-08\"\nmap = \"{}\"\ntrajectory = \"{}\"\ngeoreferenced = true\n",
+        processed.join("map_corrected.laz").display(),
+        processed.join("trajectory.csv").display()
+    )
+}
+
+#[test]
+fn a_slam_epoch_against_a_georeferenced_one_and_two_georeferenced_epochs() {
+    let dir = tempfile::tempdir().unwrap();
+    let g = generate(&dir.path().join("in"), &SynthOptions::default().with_points(80_000), &|_| {}).unwrap();
+    let slam = dir.path().join("slam");
+    run(&g.catalogue, &slam);
+    let reference = summary(&slam, "2023-02", "2023-11");
+
+    // keep the products as the georeferenced epochs' inputs, outside any product folder
+    let kept = dir.path().join("kept");
+    for id in ["2023-02", "2023-11"] {
+        let to = kept.join(id);
+        std::fs::create_dir_all(&to).unwrap();
+        for f in ["map_corrected.laz", "trajectory.csv"] {
+            std::fs::copy(slam.join("epochs").join(id).join(f), to.join(f)).unwrap();
+        }
+    }
+    let text = std::fs::read_to_string(&g.catalogue).unwrap();
+    let head = &text[..text.find("[[comparison]]").unwrap()];
+    let mixed =
+        format!("{head}{}\n[[comparison]]\nfrom = \"2023-02\"\nto = \"uls\"\n", entry("uls", &kept.join("2023-11")));
+    let cat = dir.path().join("in/mixed.toml");
+    std::fs::write(&cat, mixed).unwrap();
+    let out = dir.path().join("mixed");
+    let o = bin().arg("check").arg(&cat).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    run(&cat, &out);
+    let corr: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("epochs/uls/correction.json")).unwrap()).unwrap();
+    assert_eq!(corr["georeferenced"], Value::Bool(true));
+    assert_eq!(corr["f_h"].as_f64(), Some(1.0));
+    // the map is taken as it is
+    let given = ascdams::io::read_map(&kept.join("2023-11/map_corrected.laz")).unwrap();
+    let written = ascdams::io::read_map(&out.join("epochs/uls/map_corrected.laz")).unwrap();
+    assert_eq!(given.len(), written.len());
+    let moved =
+        given.xyz.iter().zip(&written.xyz).map(|(a, b)| (0..3).map(|k| (a[k] - b[k]).abs()).fold(0.0, f64::max));
+    assert!(moved.fold(0.0, f64::max) < 1e-3, "a georeferenced map's points moved");
+    let html = std::fs::read_to_string(out.join("report.html")).unwrap();
+    assert!(html.contains("Georeferenced: the map and the trajectory"), "the report says so");
+
+    // both georeferenced
+    let both = format!(
+        "[site]\nname = \"Georeferenced pair\"\ncrs = \"EPSG:32648\"\n{}{}\n[[comparison]]\nfrom = \"tls\"\nto = \"uls\"\n",
+        entry("tls", &kept.join("2023-02")),
+        entry("uls", &kept.join("2023-11"))
+    );
+    let cat2 = dir.path().join("in/both.toml");
+    std::fs::write(&cat2, both).unwrap();
+    let out2 = dir.path().join("both");
+    run(&cat2, &out2);
+
+    for (name, s) in [
+        ("SLAM against georeferenced", summary(&out, "2023-02", "uls")),
+        ("both georeferenced", summary(&out2, "tls", "uls")),
+    ] {
+        eprintln!(
+            "{name}: erosion {} deposition {} net {} (the SLAM pair: {} {} {}); registration ok {}",
+            s["erosion_m3"],
+            s["deposition_m3"],
+            s["net_m3"],
+            reference["erosion_m3"],
+            reference["deposition_m3"],
+            reference["net_m3"],
+            s["registration"]["ok"]
+        );
+        assert_eq!(s["registration"]["ok"], Value::Bool(true), "{name}");
+        for k in ["erosion_m3", "deposition_m3"] {
+            let (a, b) = (s[k].as_f64().unwrap(), reference[k].as_f64().unwrap());
+            assert!((a - b).abs() <= 0.03 * b.max(10.0), "{name} {k}: {a} vs {b}");
+        }
+    }
+}
