@@ -25,10 +25,7 @@ fn generator() -> Option<PathBuf> {
         eprintln!("skipped: no gullygen at {} (set ASCDAMS_GULLYGEN)", dir.display());
         return None;
     }
-    let ok = std::process::Command::new("python3")
-        .args(["-c", "import numpy, laspy, lazrs"])
-        .status()
-        .is_ok_and(|s| s.success());
+    let ok = common::python().args(["-c", "import numpy, laspy, lazrs"]).status().is_ok_and(|s| s.success());
     if !ok {
         eprintln!("skipped: python3 with numpy, laspy and lazrs is needed to run gullygen");
         return None;
@@ -45,7 +42,7 @@ fn read(p: &Path) -> Value {
 /// gullygen's truth.
 fn run_case(gullygen: &Path, case: &str, seed: u64, points: usize, defaults: &str) -> (Value, Value) {
     let dir = tempfile::tempdir().unwrap().keep();
-    let st = std::process::Command::new("python3")
+    let st = common::python()
         .arg(gullygen.join("gullygen.py"))
         .args(["--out", dir.to_str().unwrap(), "--case", case, "--seed", &seed.to_string()])
         .args(["--points", &points.to_string(), "--quiet", "--no-preview"])

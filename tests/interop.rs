@@ -2,6 +2,8 @@
 //! `lazrs`) for LAS/LAZ and `gdalinfo` (Debian `gdal-bin`) for rasters. CI
 //! installs both; a missing tool fails the test with the command to install it.
 
+mod common;
+
 use ascdams::PointCloud;
 use ascdams::io::las::{LasWriteOptions, read_las, write_las};
 use ascdams::io::raster::{Grid, crs_wkt, write_ascii_grid, write_geotiff};
@@ -44,7 +46,7 @@ if "red" in dims:
     out["rgb"] = [[int(r), int(g), int(b)] for r, g, b in zip(las.red, las.green, las.blue)]
 print(json.dumps(out))
 "#;
-    let out = Command::new("python3").arg("-c").arg(script).arg(path).output().expect("python3");
+    let out = common::python().arg("-c").arg(script).arg(path).output().expect("python3");
     assert!(
         out.status.success(),
         "laspy could not read {}: {}\n(install it with `pip install laspy lazrs`)",

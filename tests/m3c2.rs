@@ -32,12 +32,12 @@ fn columns(path: &Path) -> std::collections::BTreeMap<String, Vec<String>> {
 }
 
 fn py4dgeo_available() -> bool {
-    let ok = std::process::Command::new("python3")
+    let ok = common::python()
         .args(["-c", "import py4dgeo; assert py4dgeo.__version__.startswith('1.2')"])
         .status()
         .is_ok_and(|s| s.success());
     if !ok {
-        eprintln!("skipped: python3 with py4dgeo 1.2 is needed (scripts/test installs it)");
+        eprintln!("skipped: python3 with py4dgeo 1.2 is needed (`./scripts/setup test` installs it)");
     }
     ok
 }
@@ -80,8 +80,7 @@ m = py4dgeo.M3C2(epochs=(e1, e2), corepoints=c - o, cyl_radius=1.0, normal_radii
 d, u = m.run()
 np.savetxt(out, np.column_stack([d, u["lodetection"], u["num_samples1"], u["num_samples2"]]), delimiter=",", header="distance,lod,n1,n2", comments="")
 "#;
-    let py =
-        std::process::Command::new("python3").arg("-c").arg(script).arg(&a).arg(&b).arg(&ours).arg(&theirs).output();
+    let py = common::python().arg("-c").arg(script).arg(&a).arg(&b).arg(&ours).arg(&theirs).output();
     let py = py.unwrap();
     assert!(py.status.success(), "py4dgeo: {}", String::from_utf8_lossy(&py.stderr));
     let other = columns(&theirs);

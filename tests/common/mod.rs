@@ -13,6 +13,14 @@ pub fn bin() -> std::process::Command {
     std::process::Command::new(env!("CARGO_BIN_EXE_ascdams"))
 }
 
+/// The Python the tests run laspy, gullygen and py4dgeo with: `target/python`'s
+/// (the virtual environment `scripts/setup test` makes when the system's Python
+/// lacks them), else `python3`.
+pub fn python() -> std::process::Command {
+    let venv = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("target/python/bin/python3");
+    std::process::Command::new(if venv.is_file() { venv.into_os_string() } else { "python3".into() })
+}
+
 /// Writes a tiny but complete epoch under `dir/<id>/` and a shared DOM under
 /// `dir/dom/`, and returns the catalogue text referring to them.
 pub fn write_epoch_files(dir: &Path, id: &str) {
