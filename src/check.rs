@@ -188,33 +188,28 @@ fn check_epoch(cat: &Catalogue, e: &Epoch, problems: &mut Vec<String>, depth: De
                             cat.site.crs
                         ));
                     }
+                    let outside = |what: &str, xy: [f64; 2]| {
+                        let b = info.bounds();
+                        format!(
+                            "{}: the orthophoto (x {:.1}..{:.1}, y {:.1}..{:.1}) does not cover the {what} ({}, {})",
+                            dom.display(),
+                            b[0],
+                            b[2],
+                            b[1],
+                            b[3],
+                            crate::params::shown(xy[0]),
+                            crate::params::shown(xy[1])
+                        )
+                    };
                     if let Some(start) = e.start
                         && !info.contains(start[0], start[1])
                     {
-                        problem(format!(
-                            "{}: the orthophoto (x {:.1}..{:.1}, y {:.1}..{:.1}) does not cover the start point ({}, {})",
-                            dom.display(),
-                            info.bounds()[0],
-                            info.bounds()[2],
-                            info.bounds()[1],
-                            info.bounds()[3],
-                            crate::params::shown(start[0]),
-                            crate::params::shown(start[1])
-                        ));
+                        problem(outside("start point", [start[0], start[1]]));
                     }
                     if let Some(end) = e.end
                         && !info.contains(end.xy[0], end.xy[1])
                     {
-                        problem(format!(
-                            "{}: the orthophoto (x {:.1}..{:.1}, y {:.1}..{:.1}) does not cover the end point ({}, {})",
-                            dom.display(),
-                            info.bounds()[0],
-                            info.bounds()[2],
-                            info.bounds()[1],
-                            info.bounds()[3],
-                            crate::params::shown(end.xy[0]),
-                            crate::params::shown(end.xy[1])
-                        ));
+                        problem(outside("end point", end.xy));
                     }
                 }
                 facts.dom = Some(DomFacts {

@@ -49,7 +49,7 @@ pub enum ErrorModel {
 }
 
 /// What `budget.json` holds.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct Budget {
     /// `min_lod`, `propagated` or `probabilistic`.
     pub method: String,
@@ -159,31 +159,7 @@ pub fn difference(old: &Grid, new: &Grid, model: &ErrorModel, resampled: bool) -
         ErrorModel::Propagated { .. } => ("propagated", None, None),
         ErrorModel::Probabilistic { confidence, .. } => ("probabilistic", Some(*confidence), Some(z_of(*confidence))),
     };
-    let mut b = Budget {
-        method: method.into(),
-        confidence,
-        z,
-        erosion_m3: 0.0,
-        deposition_m3: 0.0,
-        net_m3: 0.0,
-        erosion_uncertainty_m3: 0.0,
-        deposition_uncertainty_m3: 0.0,
-        net_uncertainty_m3: 0.0,
-        erosion_error_volume_m3: 0.0,
-        deposition_error_volume_m3: 0.0,
-        lod_m: 0.0,
-        raw_erosion_m3: 0.0,
-        raw_deposition_m3: 0.0,
-        cell_m: old.cell_m,
-        cells_compared: 0,
-        cells_erosion: 0,
-        cells_deposition: 0,
-        cells_below_lod: 0,
-        cells_without_error: 0,
-        area_erosion_m2: 0.0,
-        area_deposition_m2: 0.0,
-        resampled,
-    };
+    let mut b = Budget { method: method.into(), confidence, z, cell_m: old.cell_m, resampled, ..Default::default() };
     let mut thresholds = Vec::new();
     for k in 0..old.data.len() {
         let (a, n) = (old.data[k], new.data[k]);

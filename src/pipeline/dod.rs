@@ -102,6 +102,8 @@ fn read_dem(path: &Path) -> Result<(Grid, String), DodError> {
 
 /// Differences `new` − `old` into `out` (created), as `ascdams dod` does.
 pub fn run_dod(old: &Path, new: &Path, out: &Path, o: &DodOptions) -> Result<DodOutput, DodError> {
+    // the options first: a mistake in them is named before any raster is read
+    model_of(o, |_| Ok(Sigma::Value(0.0)))?;
     let (a, crs) = read_dem(old)?;
     let (b, crs_b) = read_dem(new)?;
     if !same_crs(&crs, &crs_b) {

@@ -162,12 +162,13 @@ pub fn run_m3c2(job: &M3c2Job) -> Result<M3c2Summary, M3c2Error> {
     // bounds) are a mistake of frame or file, not change to measure
     let reach = job.cylinder_half_length_m.max(job.cylinder_radius_m);
     let bounds = |pts: &[[f64; 3]]| {
-        let c = PointCloud::from_xyz(pts.to_vec());
-        c.bounds().expect("points")
+        pts.iter().fold(([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]), |(lo, hi), p| {
+            (std::array::from_fn(|k| lo[k].min(p[k])), std::array::from_fn(|k| hi[k].max(p[k])))
+        })
     };
     let (ba, bb) = (bounds(&a), bounds(&b));
     let inside =
-        |p: &[f64; 3]| [&ba, &bb].iter().any(|b| (0..3).all(|k| p[k] >= b.min[k] - reach && p[k] <= b.max[k] + reach));
+        |p: &[f64; 3]| [&ba, &bb].iter().any(|(lo, hi)| (0..3).all(|k| p[k] >= lo[k] - reach && p[k] <= hi[k] + reach));
     if !cores.iter().any(inside) {
         let what = match &job.cores {
             Cores::File(p) => p.display().to_string(),
