@@ -133,6 +133,11 @@ fn check_epoch(cat: &Catalogue, e: &Epoch, problems: &mut Vec<String>, depth: De
                 duration_s: t.duration(),
                 time_span: t.time.as_ref().map(|v| (v[0], *v.last().unwrap())),
             });
+            for (i, cp) in e.control.iter().enumerate() {
+                if let Err(err) = crate::correct::check_control(i, cp, &t) {
+                    problem(format!("{}: {err}", cat.path.display()));
+                }
+            }
             Some(t)
         }
         Err(err) => {

@@ -162,3 +162,73 @@ fn gullygen_paper_against_its_truth() {
     let (s, t) = run_case(&gullygen, "paper", 2, 1_500_000, "unit_path = \"smoothed\"");
     check("paper", 2, &s, &t);
 }
+
+/// The end-point error (% of the start–end displacement) of each epoch's
+/// corrected trajectory in `out` against gullygen's truth.
+fn end_errors(out: &Path, truth: &Value) -> Vec<f64> {
+    ["2023-02", "2023-11"]
+        .iter()
+        .map(|id| {
+            let t = &truth["epochs"][id];
+            let (s, e) = (&t["trajectory_start"], &t["trajectory_end"]);
+            let c = read(&out.join("epochs").join(id).join("correction.json"));
+            let got = &c["trajectory_end"];
+            let miss = (num_at(got, 0) - num_at(e, 0)).hypot(num_at(got, 1) - num_at(e, 1));
+            100.0 * miss / (num_at(e, 0) - num_at(s, 0)).hypot(num_at(e, 1) - num_at(s, 1))
+        })
+        .collect()
+}
+
+fn num_at(v: &Value, k: usize) -> f64 {
+    v[k].as_f64().unwrap()
+}
+
+/// Issue 21: two control points a third and two thirds along each walk bring the
+/// end-point error, with a barometer and no end point, from what the orthophoto's
+/// channel alone allows (whose centreline lies metres off the bed where one wall is
+/// lit) to under 0.15 %; gullygen's heading drifts in time, not in path walked.
+#[test]
+fn gullygen_control_points_pin_the_correction() {
+    let Some(gullygen) = generator() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let st = common::python()
+        .arg(gullygen.join("gullygen.py"))
+        .args(["--out", dir.path().to_str().unwrap(), "--case", "paper", "--seed", "3"])
+        .args(["--points", "150000", "--quiet", "--no-preview"])
+        .status()
+        .unwrap();
+    assert!(st.success(), "gullygen paper 3 failed");
+    let truth = read(&dir.path().join("truth.json"));
+    let process = |cat: &Path, out: &Path| {
+        let st = common::bin().arg("process").arg(cat).arg("--out").arg(out).arg("--quiet").status().unwrap();
+        assert!(st.success(), "ascdams process {} failed", cat.display());
+    };
+    let cat = dir.path().join("catalogue.toml");
+    process(&cat, &dir.path().join("plain"));
+    let controls: Vec<Vec<([f64; 3], f64)>> = ["2023-02", "2023-11"]
+        .iter()
+        .map(|id| {
+            let csv = dir.path().join(truth["epochs"][id]["trajectory_csv"].as_str().unwrap());
+            let rows: Vec<Vec<f64>> = std::fs::read_to_string(&csv)
+                .unwrap()
+                .lines()
+                .skip(1)
+                .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+                .collect();
+            let n = rows.len() - 1;
+            [n / 3, 2 * n / 3].iter().map(|&j| ([rows[j][1], rows[j][2], rows[j][3]], rows[j][0])).collect()
+        })
+        .collect();
+    let pinned_cat = dir.path().join("pinned.toml");
+    std::fs::write(&pinned_cat, common::with_controls(&std::fs::read_to_string(&cat).unwrap(), &controls, 0.5))
+        .unwrap();
+    process(&pinned_cat, &dir.path().join("pinned"));
+    let before = end_errors(&dir.path().join("plain"), &truth);
+    let after = end_errors(&dir.path().join("pinned"), &truth);
+    eprintln!(
+        "gullygen paper 3: end-point error {before:?} % from the orthophoto alone, {after:?} % with two control points"
+    );
+    for (b, a) in before.iter().zip(&after) {
+        assert!(*a < 0.15 && *a < 0.5 * b, "end-point error {a:.3} % with control points, {b:.3} % without");
+    }
+}

@@ -62,6 +62,29 @@ pub struct EndPoint {
     pub z: Option<f64>,
 }
 
+/// Where a control point lies on the walk.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ControlTie {
+    /// The keyframe at this time (the trajectory's clock, s).
+    Time(f64),
+    /// The walk's point nearest this SLAM-frame position (x, y).
+    Slam([f64; 2]),
+}
+
+/// A known world position of the walk beyond its start and end: a GNSS fix, a check
+/// dam or bridge read off the orthophoto, a surveyed boulder.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ControlPoint {
+    pub xy: [f64; 2],
+    pub z: Option<f64>,
+    pub tie: ControlTie,
+    /// Standard uncertainty of the position (m), horizontal and vertical.
+    pub accuracy_m: f64,
+}
+
+/// A control point's accuracy when the catalogue gives none (m).
+pub const DEFAULT_CONTROL_ACCURACY_M: f64 = 0.5;
+
 /// One survey epoch, validated.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Epoch {
@@ -81,6 +104,9 @@ pub struct Epoch {
     /// SLAM map corrected elsewhere): no DBADC.
     pub georeferenced: bool,
     pub end: Option<EndPoint>,
+    /// Horizontal standard uncertainty of `start` (m); 0: exact.
+    pub start_accuracy_m: f64,
+    pub control: Vec<ControlPoint>,
     pub params: Params,
 }
 
@@ -422,6 +448,65 @@ fn check_epoch(
             "no barometer and no end elevation: the vertical scale needs one of them (add `barometer` or `end = [x, y, z]`)",
         );
     }
+    let start_accuracy_m = match &e.start_accuracy_m {
+        Some(a) if !(a.get_ref().is_finite() && *a.get_ref() >= 0.0 && *a.get_ref() <= 100.0) => {
+            c.at(key("start_accuracy_m"), a, format!("{} is not an accuracy: give metres in 0..=100", a.get_ref()));
+            0.0
+        }
+        Some(a) => *a.get_ref(),
+        None => 0.0,
+    };
+    if georeferenced && !e.control.is_empty() {
+        c.at(key("control"), &e.control[0], "a georeferenced epoch is not corrected, so it takes no control points");
+    }
+    let control: Vec<ControlPoint> = e
+        .control
+        .iter()
+        .enumerate()
+        .filter_map(|(j, cp)| {
+            let ckey = |k: &str| key(&format!("control[{j}].{k}"));
+            let raw = cp.get_ref();
+            let v = raw.point.get_ref();
+            let mut ok = true;
+            if !(v.len() == 2 || v.len() == 3) || !v.iter().all(|x| x.is_finite()) {
+                c.at(ckey("point"), &raw.point, format!("needs [x, y] or [x, y, elevation] in metres, found {v:?}"));
+                ok = false;
+            }
+            let tie = match (&raw.time, &raw.slam) {
+                (Some(t), None) if t.get_ref().is_finite() => Some(ControlTie::Time(*t.get_ref())),
+                (Some(t), None) => {
+                    c.at(ckey("time"), t, format!("{} is not a time", t.get_ref()));
+                    None
+                }
+                (None, Some(p)) if p.get_ref().len() == 2 && p.get_ref().iter().all(|x| x.is_finite()) => {
+                    Some(ControlTie::Slam([p.get_ref()[0], p.get_ref()[1]]))
+                }
+                (None, Some(p)) => {
+                    c.at(ckey("slam"), p, format!("needs the SLAM-frame [x, y] in metres, found {:?}", p.get_ref()));
+                    None
+                }
+                _ => {
+                    c.at(
+                        key(&format!("control[{j}]")),
+                        cp,
+                        "needs exactly one of `time` (the keyframe's time) and `slam` (a SLAM-frame [x, y]) to say where the walk passed it",
+                    );
+                    None
+                }
+            };
+            let accuracy_m = match &raw.accuracy_m {
+                Some(a) if !(a.get_ref().is_finite() && *a.get_ref() > 0.0 && *a.get_ref() <= 100.0) => {
+                    c.at(ckey("accuracy_m"), a, format!("{} is not an accuracy: give metres in (0, 100]", a.get_ref()));
+                    ok = false;
+                    0.0
+                }
+                Some(a) => *a.get_ref(),
+                None => DEFAULT_CONTROL_ACCURACY_M,
+            };
+            let tie = tie?;
+            ok.then(|| ControlPoint { xy: [v[0], v[1]], z: v.get(2).copied(), tie, accuracy_m })
+        })
+        .collect();
     let overrides = e.params.as_ref().map(|p| p.get_ref().clone()).unwrap_or_default();
     let params = match Params::from_tables(defaults, &overrides) {
         Ok(p) => Some(p),
@@ -450,6 +535,8 @@ fn check_epoch(
         start,
         georeferenced,
         end,
+        start_accuracy_m,
+        control,
         params: params?,
     })
 }

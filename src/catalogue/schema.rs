@@ -43,6 +43,22 @@ pub(super) struct RawEpoch {
     pub params: Option<Spanned<toml::Table>>,
     #[serde(default)]
     pub georeferenced: Option<Spanned<bool>>,
+    #[serde(default)]
+    pub start_accuracy_m: Option<Spanned<f64>>,
+    #[serde(default)]
+    pub control: Vec<Spanned<RawControl>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawControl {
+    pub point: Spanned<Vec<f64>>,
+    #[serde(default)]
+    pub time: Option<Spanned<f64>>,
+    #[serde(default)]
+    pub slam: Option<Spanned<Vec<f64>>>,
+    #[serde(default)]
+    pub accuracy_m: Option<Spanned<f64>>,
 }
 
 #[derive(Debug, Deserialize)]

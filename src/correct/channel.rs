@@ -146,6 +146,32 @@ pub fn component(mask: &[bool], w: usize, h: usize, seed: usize) -> Vec<bool> {
     out
 }
 
+/// `mask` with its holes filled: every pixel outside it that no 4-connected path
+/// outside it joins to the image's border (pools, boulders and dark deposits
+/// inside the channel, which would bend its centreline around them).
+pub fn fill_holes(mask: &[bool], w: usize, h: usize) -> Vec<bool> {
+    let mut outside = vec![false; w * h];
+    let mut q = VecDeque::new();
+    for i in (0..w).chain((h - 1) * w..h * w).chain((0..h).map(|r| r * w)).chain((0..h).map(|r| r * w + w - 1)) {
+        if !mask[i] && !outside[i] {
+            outside[i] = true;
+            q.push_back(i);
+        }
+    }
+    while let Some(i) = q.pop_front() {
+        let (r, c) = (i / w, i % w);
+        let near =
+            [(r > 0).then(|| i - w), (r + 1 < h).then(|| i + w), (c > 0).then(|| i - 1), (c + 1 < w).then(|| i + 1)];
+        for j in near.into_iter().flatten() {
+            if !mask[j] && !outside[j] {
+                outside[j] = true;
+                q.push_back(j);
+            }
+        }
+    }
+    outside.iter().map(|&o| !o).collect()
+}
+
 /// Chamfer (3-4) distance to the nearest pixel outside the mask, in pixels.
 pub fn distance_inside(mask: &[bool], w: usize, h: usize) -> Vec<f32> {
     let big = 1e9f32;
@@ -225,7 +251,7 @@ pub fn extract(img: &Gray, window_m: f64, t: f64, start_xy: [f64; 2]) -> Result<
         }
     }
     let seed = seed.ok_or(ChannelError::NoChannelNearStart { searched_m: 20.0 })?;
-    let comp = component(&mask, w, h, seed);
+    let comp = fill_holes(&component(&mask, w, h, seed), w, h);
     let dist = distance_inside(&comp, w, h);
 
     // geodesic (BFS) distance from the seed: the far end of the channel

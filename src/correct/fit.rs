@@ -20,31 +20,78 @@
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use std::f64::consts::PI;
 
-/// The horizontal correction: scale, yaw and heading drift over the path.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Similarity {
-    pub f_h: f64,
-    /// Rotation from the SLAM frame to the CRS at the start (rad, counter-clockwise).
-    pub yaw: f64,
-    /// Heading drift over the whole path (rad): the rotation at the end is `yaw + drift`.
-    pub drift: f64,
+/// The horizontal correction along the walk: a scale on each segment between nodes
+/// (path fractions `0 = u₀ < … < uₙ = 1`) and a rotation that varies linearly
+/// between them. One segment is the paper's similarity with a heading drift linear
+/// in the path walked; control points add nodes, so the correction is as free as
+/// the points that pin it. `shift` is the start's fitted horizontal offset (m),
+/// non-zero only when the start is given with an accuracy.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Warp {
+    pub nodes: Vec<f64>,
+    /// ln of each segment's scale (`nodes.len() − 1` of them).
+    pub log_scale: Vec<f64>,
+    /// Rotation from the SLAM frame to the CRS at each node (rad, counter-clockwise).
+    pub heading: Vec<f64>,
+    pub shift: [f64; 2],
 }
 
-impl Similarity {
-    pub fn rotation_at(&self, frac: f64) -> f64 {
-        self.yaw + self.drift * frac
+impl Warp {
+    /// One segment: scale `f_h`, rotation `yaw` at the start and `yaw + drift` at the end.
+    pub fn similarity(f_h: f64, yaw: f64, drift: f64) -> Warp {
+        Warp { nodes: vec![0.0, 1.0], log_scale: vec![f_h.ln()], heading: vec![yaw, yaw + drift], shift: [0.0; 2] }
+    }
+
+    fn segment(&self, u: f64) -> usize {
+        self.nodes[1..self.nodes.len() - 1].partition_point(|&n| n <= u)
+    }
+
+    pub fn rotation_at(&self, u: f64) -> f64 {
+        let k = self.segment(u);
+        let (a, b) = (self.nodes[k], self.nodes[k + 1]);
+        let f = ((u - a) / (b - a)).clamp(0.0, 1.0);
+        self.heading[k] + f * (self.heading[k + 1] - self.heading[k])
+    }
+
+    pub fn scale_at(&self, u: f64) -> f64 {
+        self.log_scale[self.segment(u)].exp()
+    }
+
+    /// Rotation at the start (rad).
+    pub fn yaw(&self) -> f64 {
+        self.heading[0]
+    }
+
+    /// Rotation at the end less the rotation at the start (rad).
+    pub fn drift(&self) -> f64 {
+        self.heading[self.heading.len() - 1] - self.heading[0]
+    }
+
+    /// The scale averaged over the path walked.
+    pub fn mean_scale(&self) -> f64 {
+        self.nodes.windows(2).zip(&self.log_scale).map(|(w, g)| (w[1] - w[0]) * g.exp()).sum()
+    }
+
+    /// The rotation averaged over the path walked (rad).
+    pub fn mean_rotation(&self) -> f64 {
+        self.nodes.windows(2).zip(self.heading.windows(2)).map(|(w, h)| (w[1] - w[0]) * 0.5 * (h[0] + h[1])).sum()
+    }
+
+    /// Moves an offset `d` (SLAM frame) at path fraction `u` as the correction does there.
+    pub fn apply(&self, u: f64, d: [f64; 2]) -> [f64; 2] {
+        let (a, f) = (self.rotation_at(u), self.scale_at(u));
+        [f * (a.cos() * d[0] - a.sin() * d[1]), f * (a.sin() * d[0] + a.cos() * d[1])]
     }
 }
 
-/// Places a path (xy) by integrating its increments through `sim` from `base`.
-pub fn place(xy: &[[f64; 2]], frac: &[f64], sim: &Similarity, base: [f64; 2]) -> Vec<[f64; 2]> {
+/// Places a path (xy) by integrating its increments through `warp` from `base`.
+pub fn place(xy: &[[f64; 2]], frac: &[f64], warp: &Warp, base: [f64; 2]) -> Vec<[f64; 2]> {
     let mut out = Vec::with_capacity(xy.len());
     let mut p = base;
     out.push(p);
     for i in 1..xy.len() {
-        let a = sim.rotation_at(0.5 * (frac[i] + frac[i - 1]));
-        let (dx, dy) = (xy[i][0] - xy[i - 1][0], xy[i][1] - xy[i - 1][1]);
-        p = [p[0] + sim.f_h * (a.cos() * dx - a.sin() * dy), p[1] + sim.f_h * (a.sin() * dx + a.cos() * dy)];
+        let d = warp.apply(0.5 * (frac[i] + frac[i - 1]), [xy[i][0] - xy[i - 1][0], xy[i][1] - xy[i - 1][1]]);
+        p = [p[0] + d[0], p[1] + d[1]];
         out.push(p);
     }
     out
@@ -75,15 +122,15 @@ fn headings(line: &[[f64; 2]]) -> Vec<f64> {
 /// Result of the horizontal fit.
 #[derive(Debug, Clone)]
 pub struct HorizontalFit {
-    pub sim: Similarity,
+    pub warp: Warp,
     /// The coarse fragment-matching estimate and its score (mean resultant length, 0–1).
     pub coarse: (f64, f64, f64),
     /// RMS distance of the corrected path to the DOM centreline (m).
     pub residual_m: f64,
     /// Chainage range of the matched centreline fragment (m from the centreline start).
     pub fragment_m: [f64; 2],
-    /// Miss of the referred end point (m), when one is given.
-    pub end_miss_m: Option<f64>,
+    /// Miss of each tie (m), in the order given.
+    pub tie_miss_m: Vec<f64>,
 }
 
 /// The centreline as a search structure.
@@ -147,43 +194,43 @@ pub fn match_fragment(path_xy: &[[f64; 2]], centre: &Centreline) -> (f64, f64, f
     best
 }
 
-fn nelder_mead(f: impl Fn(&[f64; 3]) -> f64, x0: [f64; 3], step: [f64; 3], iters: usize) -> ([f64; 3], f64) {
-    let mut simplex: Vec<([f64; 3], f64)> = vec![(x0, f(&x0))];
-    for k in 0..3 {
-        let mut x = x0;
+/// Nelder–Mead downhill simplex from `x0` with initial steps `step`.
+fn nelder_mead(f: impl Fn(&[f64]) -> f64, x0: &[f64], step: &[f64], iters: usize) -> (Vec<f64>, f64) {
+    let n = x0.len();
+    let mut simplex: Vec<(Vec<f64>, f64)> = vec![(x0.to_vec(), f(x0))];
+    for k in 0..n {
+        let mut x = x0.to_vec();
         x[k] += step[k];
-        simplex.push((x, f(&x)));
+        let v = f(&x);
+        simplex.push((x, v));
     }
     for _ in 0..iters {
         simplex.sort_by(|a, b| a.1.total_cmp(&b.1));
-        let centroid = {
-            let mut c = [0.0; 3];
-            for (x, _) in &simplex[..3] {
-                for k in 0..3 {
-                    c[k] += x[k] / 3.0;
-                }
+        let mut centroid = vec![0.0; n];
+        for (x, _) in &simplex[..n] {
+            for k in 0..n {
+                centroid[k] += x[k] / n as f64;
             }
-            c
-        };
-        let worst = simplex[3];
-        let along = |t: f64| -> [f64; 3] { [0, 1, 2].map(|k| centroid[k] + t * (worst.0[k] - centroid[k])) };
+        }
+        let worst = simplex[n].clone();
+        let along = |t: f64| -> Vec<f64> { (0..n).map(|k| centroid[k] + t * (worst.0[k] - centroid[k])).collect() };
         let xr = along(-1.0);
         let fr = f(&xr);
         if fr < simplex[0].1 {
             let xe = along(-2.0);
             let fe = f(&xe);
-            simplex[3] = if fe < fr { (xe, fe) } else { (xr, fr) };
-        } else if fr < simplex[2].1 {
-            simplex[3] = (xr, fr);
+            simplex[n] = if fe < fr { (xe, fe) } else { (xr, fr) };
+        } else if fr < simplex[n - 1].1 {
+            simplex[n] = (xr, fr);
         } else {
             let xc = along(0.5);
             let fc = f(&xc);
             if fc < worst.1 {
-                simplex[3] = (xc, fc);
+                simplex[n] = (xc, fc);
             } else {
-                let best = simplex[0].0;
+                let best = simplex[0].0.clone();
                 for s in simplex.iter_mut().skip(1) {
-                    s.0 = [0, 1, 2].map(|k| best[k] + 0.5 * (s.0[k] - best[k]));
+                    s.0 = (0..n).map(|k| best[k] + 0.5 * (s.0[k] - best[k])).collect();
                     s.1 = f(&s.0);
                 }
             }
@@ -195,7 +242,7 @@ fn nelder_mead(f: impl Fn(&[f64; 3]) -> f64, x0: [f64; 3], step: [f64; 3], iters
         }
     }
     simplex.sort_by(|a, b| a.1.total_cmp(&b.1));
-    simplex[0]
+    simplex.swap_remove(0)
 }
 
 /// Distance (m) beyond which a path sample counts as an outlier.
@@ -206,87 +253,206 @@ const CAP_M: f64 = 15.0;
 /// a real one (tenths of a degree and up over a kilometre) buys far more.
 const DRIFT_GAIN: f64 = 0.02;
 
-/// The referred end point and where the path must meet it.
+/// A world point the corrected path must pass: the referred end point or a control
+/// point, tied to a dense index of the path.
 #[derive(Debug, Clone, Copy)]
-pub struct EndConstraint {
+pub struct Tie {
     pub xy: [f64; 2],
-    /// Dense index of the path's last point.
+    /// Dense index of the path point it is tied to.
     pub index: usize,
-    /// The last raw keyframe's offset from that point (SLAM frame): its sway.
+    /// The tied SLAM position's offset from that point (SLAM frame): a keyframe's
+    /// sway, or where a SLAM-frame position lies off the smoothed path.
     pub offset: [f64; 2],
+    /// Horizontal standard uncertainty (m).
+    pub sigma_m: f64,
 }
 
-impl EndConstraint {
-    fn miss(&self, placed: &[[f64; 2]], sim: &Similarity) -> f64 {
-        let a = sim.rotation_at(1.0);
-        let (dx, dy) = (self.offset[0], self.offset[1]);
+impl Tie {
+    /// The corrected tied position.
+    pub fn placed(&self, placed: &[[f64; 2]], frac: &[f64], warp: &Warp) -> [f64; 2] {
+        let d = warp.apply(frac[self.index], self.offset);
         let p = placed[self.index];
-        let e = [p[0] + sim.f_h * (a.cos() * dx - a.sin() * dy), p[1] + sim.f_h * (a.sin() * dx + a.cos() * dy)];
+        [p[0] + d[0], p[1] + d[1]]
+    }
+
+    fn miss(&self, placed: &[[f64; 2]], frac: &[f64], warp: &Warp) -> f64 {
+        let e = self.placed(placed, frac, warp);
         (e[0] - self.xy[0]).hypot(e[1] - self.xy[1])
     }
 }
 
-/// Steps 1 and 2: the horizontal similarity of the smoothed dense path.
+/// The heading drift over a whole walk that a correction with ties takes as one
+/// standard deviation (rad): SLAM's yaw drift is of the order of a degree a kilometre.
+const DRIFT_PRIOR: f64 = 2.0 * PI / 180.0;
+
+/// How much the heading drift's rate may change from one segment between ties to
+/// the next (rad per walk): gyro bias wanders slowly, the centreline's bias does not.
+const DRIFT_CHANGE_PRIOR: f64 = 0.25 * PI / 180.0;
+
+/// How much the scale may change from one segment between ties to the next (ln).
+const SCALE_CHANGE_PRIOR: f64 = 0.005;
+
+/// Ties closer than this (path fraction) to the previous node add no node of their own.
+const MIN_SEGMENT: f64 = 0.02;
+
+/// The nodes of the warp: the start, every tie at least [`MIN_SEGMENT`] beyond the
+/// previous node, and the end.
+fn nodes_of(ties: &[Tie], frac: &[f64]) -> Vec<f64> {
+    let mut u: Vec<f64> = ties.iter().map(|t| frac[t.index]).collect();
+    u.sort_by(f64::total_cmp);
+    let mut nodes = vec![0.0];
+    for v in u {
+        if v - nodes[nodes.len() - 1] >= MIN_SEGMENT && 1.0 - v >= MIN_SEGMENT {
+            nodes.push(v);
+        }
+    }
+    nodes.push(1.0);
+    nodes
+}
+
+/// Steps 1 and 2: the horizontal correction of the smoothed dense path.
 ///
 /// `path_xy`/`frac` are the smoothed dense SLAM path and its path fractions; `base`
-/// maps the path's first point (the start, after removing the sway offset); `end`
-/// is the referred end point and `end_index` the dense index that should reach it.
+/// maps the path's first point (the start, after removing the sway offset) for a
+/// warp (its `shift` included); `ties` are the points the path must pass;
+/// `start_sigma_m` the start's horizontal accuracy (0: exact); `width_m` the
+/// channel's mean width, which sets how much the centreline's evidence weighs
+/// against the ties'.
 pub fn fit(
     path_xy: &[[f64; 2]],
     frac: &[f64],
-    base: impl Fn(&Similarity) -> [f64; 2],
+    base: impl Fn(&Warp) -> [f64; 2],
     centre: &Centreline,
-    end: Option<EndConstraint>,
+    ties: &[Tie],
+    start_sigma_m: f64,
+    width_m: f64,
 ) -> HorizontalFit {
     let coarse = match_fragment(path_xy, centre);
+    let nodes = nodes_of(ties, frac);
+    let segs = nodes.len() - 1;
+    let free_start = start_sigma_m > 0.0;
     // relative to the first point, samples every ~2 m
     let every = (path_xy.len() / 600).max(1);
     let idx: Vec<usize> = (0..path_xy.len()).step_by(every).chain(std::iter::once(path_xy.len() - 1)).collect();
-    let objective = |x: &[f64; 3], with_drift: bool| -> f64 {
-        let sim = Similarity { f_h: x[0].exp(), yaw: x[1], drift: if with_drift { x[2] } else { 0.0 } };
-        let placed = place(path_xy, frac, &sim, base(&sim));
-        let mut j = idx.iter().map(|&i| centre.nearest(placed[i]).0.min(CAP_M).powi(2)).sum::<f64>() / idx.len() as f64;
-        if let Some(e) = &end {
-            j += 1000.0 * e.miss(&placed, &sim).powi(2);
-        }
-        j
+    // The centreline's evidence: its samples' mean squared distance, weighed as
+    // one independent sample every two channel widths of path, each with the
+    // spread of a walker anywhere across the middle half of the channel.
+    let slam_length: f64 = path_xy.windows(2).map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1])).sum();
+    let w = width_m.max(1.0);
+    let weight = ((coarse.0 * slam_length / (2.0 * w)).max(1.0)) / (w * w / 16.0);
+    let warp_of = |x: &[f64], with_drift: bool| -> Warp {
+        let heading: Vec<f64> = (0..=segs).map(|k| if with_drift { x[segs + k] } else { x[segs] }).collect();
+        let log_scale = x[..segs].to_vec();
+        let shift = if free_start { [x[2 * segs + 1], x[2 * segs + 2]] } else { [0.0; 2] };
+        Warp { nodes: nodes.clone(), log_scale, heading, shift }
     };
-    let mut starts = vec![[coarse.0.ln(), coarse.1, 0.0]];
-    if let Some(e) = &end {
-        // the similarity that puts the end point right, heading drift ignored
-        let b = base(&Similarity { f_h: 1.0, yaw: 0.0, drift: 0.0 });
-        let k = e.index;
-        let (dx, dy) = (path_xy[k][0] + e.offset[0] - path_xy[0][0], path_xy[k][1] + e.offset[1] - path_xy[0][1]);
-        let (ex, ey) = (e.xy[0] - b[0], e.xy[1] - b[1]);
-        let f = ex.hypot(ey) / dx.hypot(dy).max(1e-9);
-        starts.push([f.ln(), ey.atan2(ex) - dy.atan2(dx), 0.0]);
+    let objective = |x: &[f64], with_drift: bool| -> f64 {
+        let warp = warp_of(x, with_drift);
+        let placed = place(path_xy, frac, &warp, base(&warp));
+        let centre_term =
+            idx.iter().map(|&i| centre.nearest(placed[i]).0.min(CAP_M).powi(2)).sum::<f64>() / idx.len() as f64;
+        let tie_term: f64 = ties.iter().map(|t| (t.miss(&placed, frac, &warp) / t.sigma_m).powi(2)).sum();
+        let start_term =
+            if free_start { (warp.shift[0].powi(2) + warp.shift[1].powi(2)) / start_sigma_m.powi(2) } else { 0.0 };
+        // the centreline's bias (one wall lit, the other in shade) bends the heading
+        // and the scale where ties leave them free: priors keep the drift to what
+        // SLAM heading drift is, and its rate and the scale from jumping between
+        // segments (past the last tie, the walk keeps the drift and scale it had)
+        let drift_term: f64 = if segs == 1 {
+            0.0
+        } else {
+            let free = segs;
+            let rate = |k: usize| (warp.heading[k + 1] - warp.heading[k]) / (nodes[k + 1] - nodes[k]);
+            let size: f64 = (0..free).map(|k| (rate(k) / DRIFT_PRIOR).powi(2) * (nodes[k + 1] - nodes[k])).sum();
+            let change: f64 = (1..free).map(|k| ((rate(k) - rate(k - 1)) / DRIFT_CHANGE_PRIOR).powi(2)).sum();
+            let scale: f64 =
+                (1..segs).map(|k| ((warp.log_scale[k] - warp.log_scale[k - 1]) / SCALE_CHANGE_PRIOR).powi(2)).sum();
+            size + change + scale
+        };
+        weight * centre_term + tie_term + start_term + drift_term
+    };
+    let pack = |g: &[f64], h: &[f64]| -> Vec<f64> {
+        let mut x = g.to_vec();
+        x.extend_from_slice(h);
+        if free_start {
+            x.extend_from_slice(&[0.0, 0.0]);
+        }
+        x
+    };
+    let mut starts = vec![pack(&vec![coarse.0.ln(); segs], &vec![coarse.1; segs + 1])];
+    if !ties.is_empty() {
+        // each segment's chord similarity between the known points at its ends,
+        // heading drift ignored; a segment past the last tie takes its neighbour's
+        let b = base(&Warp::similarity(1.0, 0.0, 0.0));
+        let mut known: Vec<(f64, [f64; 2], [f64; 2])> = vec![(0.0, b, path_xy[0])];
+        for t in ties {
+            let k = t.index;
+            known.push((frac[k], t.xy, [path_xy[k][0] + t.offset[0], path_xy[k][1] + t.offset[1]]));
+        }
+        known.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let mut g = vec![f64::NAN; segs];
+        let mut rot = vec![f64::NAN; segs];
+        for pair in known.windows(2) {
+            let (a, b) = (pair[0], pair[1]);
+            let (dw, ds) = ([b.1[0] - a.1[0], b.1[1] - a.1[1]], [b.2[0] - a.2[0], b.2[1] - a.2[1]]);
+            if ds[0].hypot(ds[1]) < 1.0 {
+                continue;
+            }
+            let k = nodes.partition_point(|&n| n <= 0.5 * (a.0 + b.0)).saturating_sub(1).min(segs - 1);
+            g[k] = (dw[0].hypot(dw[1]) / ds[0].hypot(ds[1])).ln();
+            rot[k] = dw[1].atan2(dw[0]) - ds[1].atan2(ds[0]);
+        }
+        for k in 0..segs {
+            if g[k].is_nan() {
+                let near = (0..segs).filter(|&j| !g[j].is_nan()).min_by_key(|&j| j.abs_diff(k));
+                (g[k], rot[k]) = near.map_or((coarse.0.ln(), coarse.1), |j| (g[j], rot[j]));
+            }
+        }
+        // unwrap the rotations onto one branch
+        for k in 1..segs {
+            rot[k] = rot[k - 1] + ((rot[k] - rot[k - 1] + PI).rem_euclid(2.0 * PI) - PI);
+        }
+        let h: Vec<f64> = (0..=segs)
+            .map(|k| match k {
+                0 => rot[0],
+                _ if k == segs => rot[segs - 1],
+                _ => 0.5 * (rot[k - 1] + rot[k]),
+            })
+            .collect();
+        starts.push(pack(&g, &h));
     }
+    let steps = |scale: f64| -> Vec<f64> {
+        let mut s = vec![0.02 * scale; segs];
+        s.extend(std::iter::repeat_n(2f64.to_radians() * scale, segs + 1));
+        if free_start {
+            s.extend_from_slice(&[start_sigma_m * scale, start_sigma_m * scale]);
+        }
+        s
+    };
+    let iters = 200 * (2 * segs + 3);
     let solve = |with_drift: bool| {
-        let obj = |x: &[f64; 3]| objective(x, with_drift);
-        let mut best = ([0.0; 3], f64::INFINITY);
+        let obj = |x: &[f64]| objective(x, with_drift);
+        let mut best = (Vec::new(), f64::INFINITY);
         for s in &starts {
-            let r = nelder_mead(obj, *s, [0.02, 2f64.to_radians(), 0.5f64.to_radians()], 600);
-            let r = nelder_mead(obj, r.0, [0.002, 0.2f64.to_radians(), 0.1f64.to_radians()], 600);
+            let r = nelder_mead(obj, s, &steps(1.0), iters);
+            let r = nelder_mead(obj, &r.0, &steps(0.1), iters);
             if r.1 < best.1 {
                 best = r;
             }
         }
-        if !with_drift {
-            best.0[2] = 0.0;
-        }
         best
     };
     let (plain, drifting) = (solve(false), solve(true));
-    let best = if drifting.1 < plain.1 * (1.0 - DRIFT_GAIN) { drifting } else { plain };
-    let x = best.0;
-    let yaw = (x[1] + PI).rem_euclid(2.0 * PI) - PI;
-    let sim = Similarity { f_h: x[0].exp(), yaw, drift: x[2] };
-    let placed = place(path_xy, frac, &sim, base(&sim));
+    let with_drift = drifting.1 < plain.1 * (1.0 - DRIFT_GAIN);
+    let mut warp = warp_of(if with_drift { &drifting.0 } else { &plain.0 }, with_drift);
+    let turn = (warp.heading[0] + PI).rem_euclid(2.0 * PI) - PI - warp.heading[0];
+    warp.heading.iter_mut().for_each(|h| *h += turn);
+    let placed = place(path_xy, frac, &warp, base(&warp));
     let d: Vec<(f64, f64)> = idx.iter().map(|&i| centre.nearest(placed[i])).collect();
     let residual_m = (d.iter().map(|v| v.0 * v.0).sum::<f64>() / d.len() as f64).sqrt();
     let fragment_m = [d.first().map_or(0.0, |v| v.1), d.last().map_or(0.0, |v| v.1)];
-    let end_miss_m = end.map(|e| e.miss(&placed, &sim));
-    HorizontalFit { sim, coarse, residual_m, fragment_m, end_miss_m }
+    let tie_miss_m = ties.iter().map(|t| t.miss(&placed, frac, &warp)).collect();
+    HorizontalFit { warp, coarse, residual_m, fragment_m, tie_miss_m }
 }
 
 #[cfg(test)]
@@ -311,21 +477,25 @@ mod tests {
         let truth = line();
         let centre = Centreline::new(&truth, 0.5);
         for yaw_deg in [-170.0f64, -120.0, 0.0, 63.0, 150.0] {
-            let sim = Similarity { f_h: 0.856, yaw: yaw_deg.to_radians(), drift: 0.0 };
+            let sim = Warp::similarity(0.856, yaw_deg.to_radians(), 0.0);
             // SLAM path: the first 1000 m, inverse-transformed
             let slam: Vec<[f64; 2]> = truth[..1000]
                 .iter()
                 .map(|p| {
-                    let a = -sim.yaw;
-                    let (x, y) = (p[0] / sim.f_h, p[1] / sim.f_h);
+                    let a = -sim.yaw();
+                    let (x, y) = (p[0] / 0.856, p[1] / 0.856);
                     [a.cos() * x - a.sin() * y, a.sin() * x + a.cos() * y]
                 })
                 .collect();
             let s = super::super::path::arc_length(&slam.iter().map(|p| [p[0], p[1], 0.0]).collect::<Vec<_>>());
             let frac: Vec<f64> = s.iter().map(|v| v / s.last().unwrap()).collect();
-            let fit = fit(&slam, &frac, |_| [0.0, 0.0], &centre, None);
-            assert!((fit.sim.f_h / 0.856 - 1.0).abs() < 0.005, "yaw {yaw_deg}: f_h {}", fit.sim.f_h);
-            let dyaw = ((fit.sim.yaw - sim.yaw + PI).rem_euclid(2.0 * PI) - PI).to_degrees();
+            let fit = fit(&slam, &frac, |_| [0.0, 0.0], &centre, &[], 0.0, 10.0);
+            assert!(
+                (fit.warp.mean_scale() / 0.856 - 1.0).abs() < 0.005,
+                "yaw {yaw_deg}: f_h {}",
+                fit.warp.mean_scale()
+            );
+            let dyaw = ((fit.warp.yaw() - sim.yaw() + PI).rem_euclid(2.0 * PI) - PI).to_degrees();
             assert!(dyaw.abs() < 0.5, "yaw {yaw_deg}: off by {dyaw}");
             assert!(fit.residual_m < 0.3, "{}", fit.residual_m);
         }

@@ -23,13 +23,13 @@ pub mod path;
 pub mod quality;
 pub mod vertical;
 
-use crate::catalogue::EndPoint;
+use crate::catalogue::{ControlPoint, ControlTie, EndPoint};
 use crate::cloud::PointCloud;
 use crate::io::barometer::Barometer;
 use crate::io::trajectory::Trajectory;
 use crate::params::{Params, UnitPath, VerticalMode};
 use channel::{ChannelError, Gray};
-use fit::{Centreline, Similarity};
+use fit::{Centreline, Tie, Warp};
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use rayon::prelude::*;
 use serde::Serialize;
@@ -67,6 +67,10 @@ pub enum CorrectError {
         barometer.0, barometer.1, if *last { "last" } else { "first" }
     )]
     BarometerUncovered { last: bool, t: f64, barometer: (f64, f64) },
+    #[error("control[{index}] is tied to a time, but the trajectory has no times: tie it by `slam = [x, y]` instead")]
+    ControlNoTimes { index: usize },
+    #[error("control[{index}] {why}")]
+    ControlOffWalk { index: usize, why: String },
     #[error("the trajectory has no times, so the barometer cannot be read at its keyframes")]
     NoTrajectoryTimes,
     #[error("no vertical reference: give a barometer or an end point with an elevation")]
@@ -86,13 +90,47 @@ pub struct Inputs<'a> {
     pub barometer: Option<&'a Barometer>,
     pub start: [f64; 3],
     pub end: Option<EndPoint>,
+    /// Horizontal standard uncertainty of `start` (m); 0: exact.
+    pub start_sigma_m: f64,
+    pub control: &'a [ControlPoint],
     pub params: &'a Params,
+}
+
+/// The referred end point's horizontal uncertainty (m): a referred point is taken
+/// as exact, and this keeps the fit from trading it against the centreline.
+const END_SIGMA_M: f64 = 0.05;
+
+/// How far (m) a control point's SLAM-frame position may lie from the walk.
+const MAX_SLAM_TIE_M: f64 = 30.0;
+
+/// One control point as the correction fitted it.
+#[derive(Debug, Clone, Serialize, serde::Deserialize, PartialEq)]
+pub struct ControlReport {
+    pub point: Vec<f64>,
+    pub accuracy_m: f64,
+    /// Path fraction (0–1) of the walk where it is tied.
+    pub path_fraction: f64,
+    /// Horizontal distance of the corrected tied position from the point (m).
+    pub miss_m: f64,
+    /// Vertical miss before the control points' elevation adjustment (m), when
+    /// the point has an elevation.
+    pub miss_z_before_m: Option<f64>,
+}
+
+/// The correction along the walk, sampled.
+#[derive(Debug, Clone, Serialize, serde::Deserialize, PartialEq)]
+pub struct AlongSample {
+    /// Horizontal distance walked from the start, corrected (m).
+    pub distance_m: f64,
+    pub f_h: f64,
+    /// Rotation from the SLAM frame to the CRS there (degrees counter-clockwise).
+    pub rotation_deg: f64,
 }
 
 /// A fitted correction: everything needed to move trajectory and map points.
 #[derive(Debug, Clone)]
 pub struct Correction {
-    pub sim: Similarity,
+    pub warp: Warp,
     pub f_e: f64,
     pub start: [f64; 3],
     /// The first raw keyframe (SLAM frame): the start.
@@ -137,6 +175,19 @@ pub struct CorrectionReport {
     pub coarse_score: f64,
     /// Miss of the referred end point after the fit (m), when one was given.
     pub end_point_miss_m: Option<f64>,
+    /// The rotation averaged over the walk (degrees); `yaw_deg` is the start's.
+    #[serde(default)]
+    pub yaw_mean_deg: f64,
+    /// The start's fitted horizontal offset from `start` (m), when `start` was given
+    /// with an accuracy (`start_accuracy_m`).
+    #[serde(default)]
+    pub start_shift_m: [f64; 2],
+    #[serde(default)]
+    pub control_points: Vec<ControlReport>,
+    /// Scale and rotation along the walk (at its start, at every node of the
+    /// correction and every 50 m); `f_h` is their mean.
+    #[serde(default)]
+    pub along: Vec<AlongSample>,
     pub vertical_source: vertical::VerticalSource,
     pub l_e_m: f64,
     pub delta_l_e_m: f64,
@@ -197,21 +248,27 @@ pub fn fit_correction(inp: &Inputs) -> Result<Correction, CorrectError> {
     // the dense path starts where the smoothed first keyframe is; the raw first
     // keyframe is the referred start point
     let off = [smooth.xyz[0][0] - origin[0], smooth.xyz[0][1] - origin[1]];
-    let base = |s: &Similarity| {
-        let a = s.yaw;
-        [
-            start_xy[0] + s.f_h * (a.cos() * off[0] - a.sin() * off[1]),
-            start_xy[1] + s.f_h * (a.sin() * off[0] + a.cos() * off[1]),
-        ]
+    let base = |w: &Warp| {
+        let d = w.apply(0.0, off);
+        [start_xy[0] + w.shift[0] + d[0], start_xy[1] + w.shift[1] + d[1]]
     };
     let last = smooth.xyz.len() - 1;
     let q_last = traj.xyz[traj.len() - 1];
-    let end = inp.end.map(|e| fit::EndConstraint {
-        xy: e.xy,
-        index: last,
-        offset: [q_last[0] - smooth.xyz[last][0], q_last[1] - smooth.xyz[last][1]],
-    });
-    let h = fit::fit(&xy, &smooth.frac, base, &centre, end);
+    let mut ties: Vec<Tie> = inp
+        .end
+        .map(|e| Tie {
+            xy: e.xy,
+            index: last,
+            offset: [q_last[0] - smooth.xyz[last][0], q_last[1] - smooth.xyz[last][1]],
+            sigma_m: END_SIGMA_M,
+        })
+        .into_iter()
+        .collect();
+    let first_control = ties.len();
+    for (i, cp) in inp.control.iter().enumerate() {
+        ties.push(control_tie(i, cp, traj, &smooth)?);
+    }
+    let h = fit::fit(&xy, &smooth.frac, base, &centre, &ties, inp.start_sigma_m, width_m);
     if h.residual_m.is_nan() || h.residual_m > MAX_RESIDUAL_WIDTHS * width_m {
         return Err(CorrectError::FitFailed { residual_m: h.residual_m, width_m });
     }
@@ -221,10 +278,13 @@ pub fn fit_correction(inp: &Inputs) -> Result<Correction, CorrectError> {
     // hangs from the height the walk had there; the low-pass would cut the bed's
     // steps), starting where the smoothed first keyframe is
     let (dense, unit_start) = match p.unit_path {
-        UnitPath::Keyframes => (path::densify(&traj.xyz, traj.time.as_deref(), p.unit_spacing_m), start_xy),
+        UnitPath::Keyframes => (
+            path::densify(&traj.xyz, traj.time.as_deref(), p.unit_spacing_m),
+            [start_xy[0] + h.warp.shift[0], start_xy[1] + h.warp.shift[1]],
+        ),
         UnitPath::Smoothed => {
             let units: Vec<[f64; 3]> = smoothed.iter().zip(&traj.xyz).map(|(s, r)| [s[0], s[1], r[2]]).collect();
-            (path::densify(&units, traj.time.as_deref(), p.unit_spacing_m), base(&h.sim))
+            (path::densify(&units, traj.time.as_deref(), p.unit_spacing_m), base(&h.warp))
         }
     };
 
@@ -249,14 +309,12 @@ pub fn fit_correction(inp: &Inputs) -> Result<Correction, CorrectError> {
     })?;
 
     let factor_z = |z: f64| inp.start[2] + v.f_e * (z - origin[2]);
-    let smooth_corrected: Vec<[f64; 3]> = fit::place(&xy, &smooth.frac, &h.sim, base(&h.sim))
-        .iter()
-        .zip(&smooth.xyz)
-        .map(|(q, t)| [q[0], q[1], factor_z(t[2])])
-        .collect();
+    let placed_smooth = fit::place(&xy, &smooth.frac, &h.warp, base(&h.warp));
+    let mut smooth_corrected: Vec<[f64; 3]> =
+        placed_smooth.iter().zip(&smooth.xyz).map(|(q, t)| [q[0], q[1], factor_z(t[2])]).collect();
     let xy_units: Vec<[f64; 2]> = dense.xyz.iter().map(|q| [q[0], q[1]]).collect();
-    let placed = fit::place(&xy_units, &dense.frac, &h.sim, unit_start);
-    let dense_corrected: Vec<[f64; 3]> = placed
+    let placed = fit::place(&xy_units, &dense.frac, &h.warp, unit_start);
+    let mut dense_corrected: Vec<[f64; 3]> = placed
         .iter()
         .enumerate()
         .map(|(j, q)| {
@@ -267,8 +325,44 @@ pub fn fit_correction(inp: &Inputs) -> Result<Correction, CorrectError> {
             [q[0], q[1], z]
         })
         .collect();
+    // control points with an elevation: the vertical correction passes through
+    // them, adjusted linearly in the path walked between them (none at the start)
+    let mut z_nodes: Vec<(f64, f64)> = vec![(0.0, 0.0)];
+    let mut control_points = Vec::new();
+    for (i, cp) in inp.control.iter().enumerate() {
+        let t = &ties[first_control + i];
+        let u = smooth.frac[t.index];
+        let miss_z = cp.z.map(|z| smooth_corrected[t.index][2] - z);
+        if let Some(m) = miss_z {
+            z_nodes.push((u, -m));
+        }
+        control_points.push(ControlReport {
+            point: [cp.xy[0], cp.xy[1]].into_iter().chain(cp.z).collect(),
+            accuracy_m: cp.accuracy_m,
+            path_fraction: u,
+            miss_m: h.tie_miss_m[first_control + i],
+            miss_z_before_m: miss_z,
+        });
+    }
+    if z_nodes.len() > 1 {
+        z_nodes.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let dz = |u: f64| {
+            let k = z_nodes.partition_point(|n| n.0 <= u);
+            match k {
+                _ if k == z_nodes.len() => z_nodes[k - 1].1,
+                0 => z_nodes[0].1,
+                _ => {
+                    let (a, b) = (z_nodes[k - 1], z_nodes[k]);
+                    a.1 + (u - a.0) / (b.0 - a.0).max(1e-12) * (b.1 - a.1)
+                }
+            }
+        };
+        smooth_corrected.iter_mut().zip(&smooth.frac).for_each(|(q, &u)| q[2] += dz(u));
+        dense_corrected.iter_mut().zip(&dense.frac).for_each(|(q, &u)| q[2] += dz(u));
+    }
+    let along = along_samples(&h.warp, &smooth.frac, &placed_smooth);
     let mut corr = Correction {
-        sim: h.sim,
+        warp: h.warp.clone(),
         f_e: v.f_e,
         start: inp.start,
         origin,
@@ -277,12 +371,12 @@ pub fn fit_correction(inp: &Inputs) -> Result<Correction, CorrectError> {
         smooth_corrected,
         centreline: ch.centreline.clone(),
         report: CorrectionReport {
-            f_h: h.sim.f_h,
+            f_h: h.warp.mean_scale(),
             f_e: v.f_e,
-            yaw_deg: h.sim.yaw.to_degrees(),
+            yaw_deg: h.warp.yaw().to_degrees(),
             trajectory_start: [0.0; 3],
             trajectory_end: [0.0; 3],
-            heading_drift_deg: h.sim.drift.to_degrees(),
+            heading_drift_deg: h.warp.drift().to_degrees(),
             fit_residual_m: h.residual_m,
             channel_width_m: width_m,
             fragment_length_m: (h.fragment_m[1] - h.fragment_m[0]).abs(),
@@ -290,7 +384,11 @@ pub fn fit_correction(inp: &Inputs) -> Result<Correction, CorrectError> {
             coarse_f_h: h.coarse.0,
             coarse_yaw_deg: h.coarse.1.to_degrees(),
             coarse_score: h.coarse.2,
-            end_point_miss_m: h.end_miss_m,
+            end_point_miss_m: inp.end.map(|_| h.tie_miss_m[0]),
+            yaw_mean_deg: h.warp.mean_rotation().to_degrees(),
+            start_shift_m: h.warp.shift,
+            control_points,
+            along,
             vertical_source: v.source,
             l_e_m: v.l_e,
             delta_l_e_m: v.delta_l_e,
@@ -312,6 +410,89 @@ pub fn fit_correction(inp: &Inputs) -> Result<Correction, CorrectError> {
     Ok(corr)
 }
 
+/// Whether control point `i` can be tied to the walk `traj`: its time within the
+/// walk's, or its SLAM position near a keyframe.
+pub fn check_control(i: usize, cp: &ControlPoint, traj: &Trajectory) -> Result<(), CorrectError> {
+    match cp.tie {
+        ControlTie::Time(t) => {
+            let kt = traj.time.as_ref().ok_or(CorrectError::ControlNoTimes { index: i })?;
+            let (t0, t1) = (kt[0], kt[kt.len() - 1]);
+            if t < t0 - 1.0 || t > t1 + 1.0 {
+                return Err(CorrectError::ControlOffWalk {
+                    index: i,
+                    why: format!("is tied to time {t:.1} s, outside the walk's {t0:.1}..{t1:.1} s"),
+                });
+            }
+        }
+        ControlTie::Slam(q) => {
+            let d = traj.xyz.iter().map(|p| (p[0] - q[0]).hypot(p[1] - q[1])).fold(f64::INFINITY, f64::min);
+            if d > MAX_SLAM_TIE_M {
+                return Err(CorrectError::ControlOffWalk {
+                    index: i,
+                    why: format!(
+                        "is tied to the SLAM position ({:.1}, {:.1}), {d:.0} m from the walk's nearest keyframe (at most {MAX_SLAM_TIE_M} m)",
+                        q[0], q[1]
+                    ),
+                });
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Where control point `i` lies on the smoothed dense path.
+fn control_tie(i: usize, cp: &ControlPoint, traj: &Trajectory, smooth: &path::DensePath) -> Result<Tie, CorrectError> {
+    check_control(i, cp, traj)?;
+    let nearest = |q: [f64; 2]| {
+        (0..smooth.xyz.len())
+            .min_by(|&a, &b| {
+                let d = |j: usize| (smooth.xyz[j][0] - q[0]).hypot(smooth.xyz[j][1] - q[1]);
+                d(a).total_cmp(&d(b))
+            })
+            .expect("a dense path has points")
+    };
+    let (index, slam) = match (cp.tie, traj.time.as_ref(), smooth.time.as_ref()) {
+        (ControlTie::Time(t), Some(kt), Some(dt)) => {
+            // the keyframe nearest in time, and the dense point of its time
+            let k = kt.partition_point(|&v| v < t).min(kt.len() - 1);
+            let k = if k > 0 && (kt[k - 1] - t).abs() < (kt[k] - t).abs() { k - 1 } else { k };
+            (dt.partition_point(|&v| v < kt[k]).min(dt.len() - 1), [traj.xyz[k][0], traj.xyz[k][1]])
+        }
+        (ControlTie::Slam(q), _, _) => (nearest(q), q),
+        _ => return Err(CorrectError::ControlNoTimes { index: i }),
+    };
+    let p = smooth.xyz[index];
+    Ok(Tie { xy: cp.xy, index, offset: [slam[0] - p[0], slam[1] - p[1]], sigma_m: cp.accuracy_m })
+}
+
+/// The correction's scale and rotation at the start, at its nodes and every 50 m.
+fn along_samples(warp: &Warp, frac: &[f64], placed: &[[f64; 2]]) -> Vec<AlongSample> {
+    let mut out = Vec::new();
+    let mut walked = 0.0;
+    let mut next = 0.0;
+    let mut node = 1;
+    for i in 0..frac.len() {
+        if i > 0 {
+            walked += (placed[i][0] - placed[i - 1][0]).hypot(placed[i][1] - placed[i - 1][1]);
+        }
+        let at_node = node < warp.nodes.len() && frac[i] >= warp.nodes[node];
+        if walked >= next || at_node || i + 1 == frac.len() {
+            out.push(AlongSample {
+                distance_m: walked,
+                f_h: warp.scale_at(frac[i]),
+                rotation_deg: warp.rotation_at(frac[i]).to_degrees(),
+            });
+            if walked >= next {
+                next += 50.0;
+            }
+            if at_node {
+                node += 1;
+            }
+        }
+    }
+    out
+}
+
 /// The correction of a georeferenced epoch: none. Its trajectory, in site.crs
 /// already, is densified into units and low-passed into the chainage path as
 /// DBADC's is, and every point and keyframe stays where it is.
@@ -325,7 +506,7 @@ pub fn identity(traj: &Trajectory, p: &Params) -> Result<Correction, CorrectErro
     let (first, last) = (traj.xyz[0], traj.xyz[traj.len() - 1]);
     let length = traj.horizontal_length();
     Ok(Correction {
-        sim: Similarity { f_h: 1.0, yaw: 0.0, drift: 0.0 },
+        warp: Warp::similarity(1.0, 0.0, 0.0),
         f_e: 1.0,
         start: first,
         origin: first,
@@ -347,6 +528,10 @@ pub fn identity(traj: &Trajectory, p: &Params) -> Result<Correction, CorrectErro
             coarse_yaw_deg: 0.0,
             coarse_score: 0.0,
             end_point_miss_m: None,
+            yaw_mean_deg: 0.0,
+            start_shift_m: [0.0; 2],
+            control_points: Vec::new(),
+            along: Vec::new(),
             vertical_source: vertical::VerticalSource::Georeferenced,
             l_e_m: 0.0,
             delta_l_e_m: 0.0,
@@ -369,7 +554,7 @@ impl Correction {
     fn move_with(&self, j: usize, q: [f64; 3]) -> [f64; 3] {
         let t = self.dense.xyz[j];
         let c = self.dense_corrected[j];
-        let a = self.sim.rotation_at(self.dense.frac[j]);
+        let a = self.warp.rotation_at(self.dense.frac[j]);
         let (dx, dy) = (q[0] - t[0], q[1] - t[1]);
         [c[0] + a.cos() * dx - a.sin() * dy, c[1] + a.sin() * dx + a.cos() * dy, c[2] + (q[2] - t[2])]
     }
@@ -385,14 +570,8 @@ impl Correction {
                 let j = self.dense.keyframe_at[k.min(self.dense.keyframe_at.len() - 1)];
                 let t = self.dense.xyz[j];
                 let c = self.dense_corrected[j];
-                let a = self.sim.rotation_at(self.dense.frac[j]);
-                let f = self.sim.f_h;
-                let (dx, dy) = (q[0] - t[0], q[1] - t[1]);
-                [
-                    c[0] + f * (a.cos() * dx - a.sin() * dy),
-                    c[1] + f * (a.sin() * dx + a.cos() * dy),
-                    c[2] + self.f_e * (q[2] - t[2]),
-                ]
+                let d = self.warp.apply(self.dense.frac[j], [q[0] - t[0], q[1] - t[1]]);
+                [c[0] + d[0], c[1] + d[1], c[2] + self.f_e * (q[2] - t[2])]
             })
             .collect();
         Trajectory { time: raw.time.clone(), xyz }

@@ -41,7 +41,7 @@ pub fn plot_correction(
     corrected: &Trajectory,
     id: &str,
 ) -> io::Result<()> {
-    let rot = corr.sim.yaw;
+    let rot = corr.warp.yaw();
     let o = corr.origin;
     let raw_xy: Vec<(f64, f64)> = raw
         .xyz

@@ -115,6 +115,12 @@ pub fn epoch_key(cat: &Catalogue, e: &Epoch) -> Result<reuse::Key, IoError> {
     if e.georeferenced {
         params["georeferenced"] = serde_json::Value::Bool(true);
     }
+    if e.start_accuracy_m > 0.0 {
+        params["start_accuracy_m"] = e.start_accuracy_m.into();
+    }
+    if !e.control.is_empty() {
+        params["control"] = e.control.iter().map(|c| format!("{c:?}")).collect::<Vec<_>>().into();
+    }
     reuse::Key::new(&inputs, params)
 }
 
@@ -169,6 +175,8 @@ impl EpochInputs {
                 barometer: self.barometer.as_ref(),
                 start,
                 end: e.end,
+                start_sigma_m: e.start_accuracy_m,
+                control: &e.control,
                 params: &e.params,
             }),
             _ => unreachable!("the catalogue gives a DBADC epoch its orthophoto and start"),
@@ -181,7 +189,9 @@ impl EpochInputs {
                 CorrectError::BarometerNoOverlap { .. } | CorrectError::BarometerUncovered { .. } => {
                     e.barometer.as_ref().unwrap_or(&e.trajectory)
                 }
-                CorrectError::NoVerticalReference => &cat.path,
+                CorrectError::NoVerticalReference
+                | CorrectError::ControlNoTimes { .. }
+                | CorrectError::ControlOffWalk { .. } => &cat.path,
                 _ => e.dom.as_ref().unwrap_or(&cat.path),
             };
             PipelineError::Correct { epoch: e.id.clone(), file: file.clone(), source: err }
@@ -193,7 +203,7 @@ impl EpochInputs {
 /// stations that lie beyond it.
 pub fn section_stations(corr: &Correction, params: &Params) -> (Vec<sections::Station>, Vec<f64>) {
     let sp = SectionParams::from(params);
-    let half_chord = (sp.units_a as f64 * params.unit_spacing_m * corr.sim.f_h).max(0.5);
+    let half_chord = (sp.units_a as f64 * params.unit_spacing_m * corr.warp.mean_scale()).max(0.5);
     sections::stations(&Chainage::new(&corr.smooth_corrected), &sp, half_chord)
 }
 

@@ -148,3 +148,30 @@ pub fn grass_agrees(raster: &Path, stats: &serde_json::Value) {
     assert_eq!(key(&region, "rows"), f("height"));
     assert!(region.contains("+proj=utm") && region.contains("+zone=48"), "GRASS's location is not UTM 48N:\n{region}");
 }
+
+/// `catalogue` with control points added: for the k-th `[[epoch]]`, one
+/// `[[epoch.control]]` per `(point [x, y, z], time)` of `controls[k]`, with
+/// `accuracy_m`.
+#[allow(dead_code)]
+pub fn with_controls(catalogue: &str, controls: &[Vec<([f64; 3], f64)>], accuracy_m: f64) -> String {
+    let mut out = String::new();
+    for (k, block) in catalogue.split("[[epoch]]").enumerate() {
+        if k == 0 {
+            out.push_str(block);
+            continue;
+        }
+        let (head, rest) = block.split_once("[[comparison]]").map_or((block, None), |(a, b)| (a, Some(b)));
+        out.push_str(&format!("[[epoch]]{}\n", head.trim_end()));
+        for (q, t) in &controls[k - 1] {
+            out.push_str(&format!(
+                "\n[[epoch.control]]\npoint = [{}, {}, {}]\ntime = {t}\naccuracy_m = {accuracy_m}\n",
+                q[0], q[1], q[2]
+            ));
+        }
+        out.push('\n');
+        if let Some(r) = rest {
+            out.push_str(&format!("[[comparison]]{r}"));
+        }
+    }
+    out
+}
