@@ -47,10 +47,7 @@ impl Warp {
     }
 
     pub fn rotation_at(&self, u: f64) -> f64 {
-        let k = self.segment(u);
-        let (a, b) = (self.nodes[k], self.nodes[k + 1]);
-        let f = ((u - a) / (b - a)).clamp(0.0, 1.0);
-        self.heading[k] + f * (self.heading[k + 1] - self.heading[k])
+        piecewise_linear(&self.nodes, &self.heading, u)
     }
 
     pub fn scale_at(&self, u: f64) -> f64 {
@@ -82,6 +79,19 @@ impl Warp {
         let (a, f) = (self.rotation_at(u), self.scale_at(u));
         [f * (a.cos() * d[0] - a.sin() * d[1]), f * (a.sin() * d[0] + a.cos() * d[1])]
     }
+}
+
+/// The polyline through `(xs[k], ys[k])` (`xs` ascending) at `u`, constant past its ends.
+pub fn piecewise_linear(xs: &[f64], ys: &[f64], u: f64) -> f64 {
+    let k = xs.partition_point(|&x| x <= u);
+    if k == 0 {
+        return ys[0];
+    }
+    if k == xs.len() {
+        return ys[k - 1];
+    }
+    let f = (u - xs[k - 1]) / (xs[k] - xs[k - 1]).max(1e-12);
+    ys[k - 1] + f * (ys[k] - ys[k - 1])
 }
 
 /// Places a path (xy) by integrating its increments through `warp` from `base`.
@@ -269,7 +279,7 @@ pub struct Tie {
 
 impl Tie {
     /// The corrected tied position.
-    pub fn placed(&self, placed: &[[f64; 2]], frac: &[f64], warp: &Warp) -> [f64; 2] {
+    fn placed(&self, placed: &[[f64; 2]], frac: &[f64], warp: &Warp) -> [f64; 2] {
         let d = warp.apply(frac[self.index], self.offset);
         let p = placed[self.index];
         [p[0] + d[0], p[1] + d[1]]
@@ -281,8 +291,8 @@ impl Tie {
     }
 }
 
-/// The heading drift over a whole walk that a correction with ties takes as one
-/// standard deviation (rad): SLAM's yaw drift is of the order of a degree a kilometre.
+/// The heading drift over a whole walk that a correction with control points (two
+/// segments or more) takes as one standard deviation (rad): SLAM's yaw drift is of the order of a degree a kilometre.
 const DRIFT_PRIOR: f64 = 2.0 * PI / 180.0;
 
 /// How much the heading drift's rate may change from one segment between ties to
@@ -361,10 +371,9 @@ pub fn fit(
         let drift_term: f64 = if segs == 1 {
             0.0
         } else {
-            let free = segs;
             let rate = |k: usize| (warp.heading[k + 1] - warp.heading[k]) / (nodes[k + 1] - nodes[k]);
-            let size: f64 = (0..free).map(|k| (rate(k) / DRIFT_PRIOR).powi(2) * (nodes[k + 1] - nodes[k])).sum();
-            let change: f64 = (1..free).map(|k| ((rate(k) - rate(k - 1)) / DRIFT_CHANGE_PRIOR).powi(2)).sum();
+            let size: f64 = (0..segs).map(|k| (rate(k) / DRIFT_PRIOR).powi(2) * (nodes[k + 1] - nodes[k])).sum();
+            let change: f64 = (1..segs).map(|k| ((rate(k) - rate(k - 1)) / DRIFT_CHANGE_PRIOR).powi(2)).sum();
             let scale: f64 =
                 (1..segs).map(|k| ((warp.log_scale[k] - warp.log_scale[k - 1]) / SCALE_CHANGE_PRIOR).powi(2)).sum();
             size + change + scale

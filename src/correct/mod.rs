@@ -346,17 +346,8 @@ pub fn fit_correction(inp: &Inputs) -> Result<Correction, CorrectError> {
     }
     if z_nodes.len() > 1 {
         z_nodes.sort_by(|a, b| a.0.total_cmp(&b.0));
-        let dz = |u: f64| {
-            let k = z_nodes.partition_point(|n| n.0 <= u);
-            match k {
-                _ if k == z_nodes.len() => z_nodes[k - 1].1,
-                0 => z_nodes[0].1,
-                _ => {
-                    let (a, b) = (z_nodes[k - 1], z_nodes[k]);
-                    a.1 + (u - a.0) / (b.0 - a.0).max(1e-12) * (b.1 - a.1)
-                }
-            }
-        };
+        let (us, dzs): (Vec<f64>, Vec<f64>) = z_nodes.into_iter().unzip();
+        let dz = |u: f64| fit::piecewise_linear(&us, &dzs, u);
         smooth_corrected.iter_mut().zip(&smooth.frac).for_each(|(q, &u)| q[2] += dz(u));
         dense_corrected.iter_mut().zip(&dense.frac).for_each(|(q, &u)| q[2] += dz(u));
     }

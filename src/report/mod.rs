@@ -287,6 +287,32 @@ fn correction_quality(h: &mut String, epochs: &[EpochFacts]) {
                 "<p class=\"note\">The referred end point also constrained the fit (the paper's Eq. 2), so the corrected end-point bias is small by construction; the distance error and the elevations are independent checks.</p>"
             );
         }
+        let cps = &e.correction.control_points;
+        if !cps.is_empty() {
+            let misses: Vec<String> = cps
+                .iter()
+                .enumerate()
+                .map(|(i, c)| {
+                    format!(
+                        "{} m at {:.0} % of the walk (accuracy {} m)",
+                        n.v(&format!("control_points.{i}.miss_m"), c.miss_m, 2),
+                        100.0 * c.path_fraction,
+                        c.accuracy_m
+                    )
+                })
+                .collect();
+            let _ = writeln!(
+                h,
+                "<p class=\"note\">{} control point(s) pinned the correction; the corrected walk passes them by {}.</p>",
+                cps.len(),
+                misses.join(", ")
+            );
+        } else if e.correction.end_point_miss_m.is_none() {
+            let _ = writeln!(
+                h,
+                "<p class=\"note\">Uncertain: neither an end point nor control points constrained this correction, so positions far up the walk rest on the orthophoto's channel alone. Its centreline can lie metres off the bed where one wall is lit and the other in shade, and the corrected end then lies metres from the truth; two control points (a GNSS fix, a check dam read off the orthophoto) a third and two thirds along the walk pin it (README, Control points).</p>"
+            );
+        }
         let _ = writeln!(
             h,
             "{}",
