@@ -13,6 +13,9 @@
 #     SCIPY_MAX points (10 M; 20 M would need 26 GB of this machine's 24);
 #   - `process` of the first epoch and `compare` of the pair, as wholes, with their
 #     stages;
+#   - `run` of the pair end to end into a fresh folder (both epochs, the comparison,
+#     the report), and, with OLD_BIN=path/to/an/older/ascdams, the same by that
+#     binary in the same run;
 #   - M3C2: ascdams's stage inside `compare` against py4dgeo on the same core points,
 #     normals and aligned epochs (benches/m3c2_py4dgeo.py).
 # Prints a table at the end. Work files go to ${WORK:-/tmp/ascdams-bench}.
@@ -55,6 +58,8 @@ for n in $SIZES; do
   row "$n" "LAZ read, ascdams ($pts points)" "$SECS" "$PEAK_MB" "$(grep -o '[0-9.]* M points/s' "$WORK/last.log")"
   timed python3 benches/laspy_read.py "$map"
   row "$n" "LAZ read, laspy + lazrs" "$SECS" "$PEAK_MB" "$(grep -o '[0-9.]* M points/s' "$WORK/last.log")"
+  timed "$EX/read_map" "$map" 3 --xyz
+  row "$n" "LAZ read, ascdams, coordinates only" "$SECS" "$PEAK_MB" "$(grep -o '[0-9.]* M points/s' "$WORK/last.log") (as compare reads its epochs)"
 
   echo "== $n points: process" >&2
   timed "$BIN" process "$s/catalogue.toml" --epoch 2023-02 --out "$o" --force
@@ -84,6 +89,15 @@ for n in $SIZES; do
     -e 's/^  3-D change[^:]*: \([0-9.]*\) s$/M3C2 \1 s/p' \
     -e "s/^  writing the comparison's products: \([0-9.]*\) s$/writing \1 s/p" "$WORK/last.log" | paste -sd ',' | sed 's/,/, /g')
   row "$n" "compare" "$SECS" "$PEAK_MB" "stages: $cstages"
+  echo "== $n points: run" >&2
+  rm -rf "$WORK/run$n"
+  timed "$BIN" run "$s/catalogue.toml" --out "$WORK/run$n"
+  row "$n" "run, end to end (both epochs, compare, report)" "$SECS" "$PEAK_MB" ""
+  if [ -n "${OLD_BIN:-}" ]; then
+    rm -rf "$WORK/run$n"
+    timed "$OLD_BIN" run "$s/catalogue.toml" --out "$WORK/run$n"
+    row "$n" "run, end to end, by OLD_BIN" "$SECS" "$PEAK_MB" "$OLD_BIN"
+  fi
   timed python3 benches/m3c2_py4dgeo.py "$corrected" "$o/comparisons/2023-02__2023-11"
   p4=$(python3 -c "import json,sys; t=open(sys.argv[1]).read(); d=json.loads(t[t.index('{'):t.rindex('}')+1]); print(f\"{d['py4dgeo_seconds']} s on {d['core_points']} core points; median abs. difference {d['median_abs_difference_m']*1000:.1f} mm\")" "$WORK/last.log")
   row "$n" "M3C2, py4dgeo (same cores, normals, epochs)" "$SECS" "$PEAK_MB" "$p4"

@@ -15,7 +15,10 @@ use ascdams::chainage::{Chainage, Locator};
 use ascdams::change::{self, EpochData, align};
 use ascdams::colour::{self, ColourParams};
 use ascdams::dem::{self, DemParams};
-use ascdams::pipeline::{self, compare::compare_epochs};
+use ascdams::pipeline::{
+    self,
+    compare::{CompareOptions, compare_epochs},
+};
 use ascdams::sections::{self, SectionParams};
 use ascdams::smooth::{self, WevgParams};
 use ascdams::synth::{self, SynthOptions};
@@ -114,7 +117,10 @@ fn compare_stages(c: &mut Criterion) {
         bch.iter(|| change::compare(black_box(&from), &to, &|_| {}).expect("comparison"))
     });
     g.bench_function("compare, whole (reading and writing included)", |bch| {
-        bch.iter(|| compare_epochs(&cat, FROM, TO, &out, true, &|_| {}).expect("comparison"))
+        bch.iter(|| {
+            compare_epochs(&cat, FROM, TO, &out, &CompareOptions { force: true, full_clouds: true }, &|_| {})
+                .expect("comparison")
+        })
     });
     g.finish();
 }

@@ -1,6 +1,7 @@
 //! The `ascdams` command line: parses arguments and calls the library.
 
 use anyhow::{Context, Result};
+use ascdams::pipeline::compare::CompareOptions;
 use ascdams::pipeline::guard;
 use ascdams::synth::{self, EndPointMode, MapFormat, SynthOptions, TrajectoryFormat};
 use ascdams::{Catalogue, check};
@@ -71,7 +72,8 @@ enum Command {
     /// their DEMs with levels of detection, finds and matches deposit bodies, and
     /// measures wall change (M3C2). Writes under OUT/comparisons/<from>__<to>/
     /// summary.json, sections.csv, deposits.csv, profiles.csv (and Parquet),
-    /// dod.tif, dod_lod.tif, m3c2.laz and map_change.laz.
+    /// dod.tif, dod_lod.tif, m3c2.laz and map_to_aligned.laz (and map_change.laz
+    /// with --full-clouds).
     Compare {
         /// The survey catalogue (TOML).
         catalogue: PathBuf,
@@ -87,6 +89,11 @@ enum Command {
         /// Run again even where the products are there from the same epochs and parameters.
         #[arg(long)]
         force: bool,
+        /// Also write map_change.laz: the reference's whole smoothed map with the
+        /// M3C2 distance of its nearest core point (m3c2.laz has the distances at
+        /// the core points themselves). Doubles the time spent writing.
+        #[arg(long)]
+        full_clouds: bool,
     },
     /// `process` every epoch, `compare` every [[comparison]], and write OUT/report.html.
     ///
@@ -104,6 +111,11 @@ enum Command {
         /// Run every stage again.
         #[arg(long)]
         force: bool,
+        /// Also write map_change.laz: the reference's whole smoothed map with the
+        /// M3C2 distance of its nearest core point (m3c2.laz has the distances at
+        /// the core points themselves). Doubles the time `compare` spends writing.
+        #[arg(long)]
+        full_clouds: bool,
         #[command(flatten)]
         export: ExportArgs,
     },
@@ -444,8 +456,8 @@ fn process(cat: &Catalogue, ids: &[String], out: &Path, force: bool, log: &Stage
     Ok(())
 }
 
-fn compare(cat: &Catalogue, from: &str, to: &str, out: &Path, force: bool, log: &StageLog) -> Result<()> {
-    let r = ascdams::pipeline::compare::compare_epochs(cat, from, to, out, force, &|m| log.stage(m))?;
+fn compare(cat: &Catalogue, from: &str, to: &str, out: &Path, opts: &CompareOptions, log: &StageLog) -> Result<()> {
+    let r = ascdams::pipeline::compare::compare_epochs(cat, from, to, out, opts, &|m| log.stage(m))?;
     log.finish();
     let s = &r.summary;
     let how = if r.reused {
@@ -494,11 +506,17 @@ fn export(cat: &Catalogue, id: &str, out: &Path, a: &ExportArgs, log: &StageLog)
 }
 
 /// `run`: every epoch, every comparison, the site's report (and exports with a base DEM).
-fn run_all(cat: &Catalogue, out: &Path, force: bool, exports: Option<&ExportArgs>, log: &StageLog) -> Result<PathBuf> {
-    process(cat, &[], out, force, log)?;
+fn run_all(
+    cat: &Catalogue,
+    out: &Path,
+    opts: &CompareOptions,
+    exports: Option<&ExportArgs>,
+    log: &StageLog,
+) -> Result<PathBuf> {
+    process(cat, &[], out, opts.force, log)?;
     let pairs: Vec<(String, String)> = cat.comparisons.iter().map(|c| (c.from.clone(), c.to.clone())).collect();
     for (a, b) in &pairs {
-        compare(cat, a, b, out, force, log)?;
+        compare(cat, a, b, out, opts, log)?;
     }
     if let Some(x) = exports {
         for e in &cat.epochs {
@@ -555,7 +573,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
             process(&cat, &epochs, &out, force, &log)?;
             Ok(ExitCode::SUCCESS)
         }
-        Command::Compare { catalogue, from, to, out, force } => {
+        Command::Compare { catalogue, from, to, out, force, full_clouds } => {
             let cat = Catalogue::load(&catalogue)?;
             for id in [&from, &to] {
                 known_epoch(&cat, &catalogue, id)?;
@@ -563,14 +581,15 @@ fn run(cli: Cli) -> Result<ExitCode> {
             let out = out.unwrap_or_else(|| cat.default_out_dir());
             guard::check_inputs_outside_products(&cat, &out)?;
             let _lock = guard::lock_output(&out)?;
-            compare(&cat, &from, &to, &out, force, &log)?;
+            compare(&cat, &from, &to, &out, &CompareOptions { force, full_clouds }, &log)?;
             Ok(ExitCode::SUCCESS)
         }
-        Command::Run { catalogue, out, force, export: x } => {
+        Command::Run { catalogue, out, force, full_clouds, export: x } => {
             let cat = Catalogue::load(&catalogue)?;
             let out = out.unwrap_or_else(|| cat.default_out_dir());
             let _lock = guard::preflight(&cat, &out, &[])?;
-            run_all(&cat, &out, force, x.base_dem.is_some().then_some(&x), &log)?;
+            let opts = CompareOptions { force, full_clouds };
+            run_all(&cat, &out, &opts, x.base_dem.is_some().then_some(&x), &log)?;
             say(&format!("run finished in {:.1} s", started.elapsed().as_secs_f64()));
             Ok(ExitCode::SUCCESS)
         }
@@ -579,7 +598,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
             let cat = Catalogue::load(&catalogue)?;
             let _lock = guard::preflight(&cat, &out, &[])?;
             let x = ExportArgs { base_dem: None, cell_m: None, feather_m: 5.0 };
-            let html = run_all(&cat, &out, false, None, &log)?;
+            let html = run_all(&cat, &out, &CompareOptions::default(), None, &log)?;
             for c in &cat.comparisons {
                 export(&cat, &c.to, &out, &x, &log)?;
             }

@@ -257,7 +257,8 @@ fn compare_against_truth() {
             .unwrap();
     let out = dir.path().join("out");
     // `run`: both epochs processed, the catalogue's comparison, the report
-    run(&["run".as_ref(), "--quiet".as_ref(), g.catalogue.as_os_str(), "--out".as_ref(), out.as_os_str()]);
+    let args = [g.catalogue.as_os_str(), "--out".as_ref(), out.as_os_str(), "--full-clouds".as_ref()];
+    run(&[&["run".as_ref(), "--quiet".as_ref()], &args[..]].concat());
     let s: Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("comparisons/2023-02__2023-11/summary.json")).unwrap())
             .unwrap();
@@ -309,6 +310,13 @@ fn compare_against_truth() {
     {
         assert!(cmp.join(f).exists(), "{f}");
     }
+    // --full-clouds: the reference's whole smoothed map, each point with the
+    // distance of its nearest core point
+    let change = ascdams::io::las::read_las(&cmp.join("map_change.laz")).unwrap().cloud;
+    let smoothed = ascdams::io::las::read_las(&out.join("epochs/2023-02/map_smoothed.laz")).unwrap().cloud;
+    assert!(change.xyz == smoothed.xyz && change.rgb == smoothed.rgb);
+    let near = change.scalars["m3c2_distance_m"].iter().filter(|d| d.is_finite()).count();
+    assert!(near > change.len() / 2, "{near} of {} map points with a core point near", change.len());
 
     // the report and the flow-model exports
     for html in [out.join("report.html"), cmp.join("report.html")] {
@@ -320,8 +328,11 @@ fn compare_against_truth() {
     // its comparison run again, no more
     reuse_and_rerun(&g.catalogue, &out);
 
-    // an epoch compared with itself: nothing changed
+    // an epoch compared with itself: nothing changed (and, without --full-clouds,
+    // no map_change.laz)
     let s = compare(&g.catalogue, &out, "2023-02", "2023-02");
+    assert!(!out.join("comparisons/2023-02__2023-02/map_change.laz").exists());
+    assert!(out.join("comparisons/2023-02__2023-02/map_to_aligned.laz").exists());
     assert_eq!(s["erosion_m3"].as_f64(), Some(0.0));
     assert_eq!(s["deposition_m3"].as_f64(), Some(0.0));
     assert!(s["net_m3"].as_f64().unwrap().abs() <= s["net_uncertainty_m3"].as_f64().unwrap());

@@ -164,46 +164,119 @@ impl ExtraDim {
     }
 }
 
-/// Reads a whole LAS or LAZ file.
-pub fn read_las(path: &Path) -> Result<LasFile> {
-    check_length(path)?;
-    let mut reader = Reader::from_path(path).map_err(las_err(path))?;
-    let header = reader.header().clone();
-    let data = reader.read_all().map_err(las_err(path))?;
-    let expected = header.number_of_points();
-    if data.len() as u64 != expected {
-        return Err(IoError::format(
-            path,
-            "LAS",
-            format!("header promises {expected} points but {} could be read (truncated?)", data.len()),
-        ));
-    }
-    let xyz: Vec<[f64; 3]> = data.x().zip(data.y()).zip(data.z()).map(|((x, y), z)| [x, y, z]).collect();
-    let mut cloud = PointCloud::from_xyz(xyz);
-    cloud.intensity = Some(data.intensity().collect());
-    cloud.rgb = data.rgb().map(|it| it.map(|(r, g, b)| [r, g, b]).collect());
-    cloud.time = data.gps_time().map(|it| it.collect());
+/// Where the fields this module reads and writes lie in a point record (LAS 1.4
+/// R15, tables 7–17): the fixed 20 bytes of formats 0–5 or 22 of formats 6–10, then
+/// GPS time, colour, NIR and the waveform packet, each where the format has it, then
+/// the Extra Bytes. `las-rs` keeps its own table private; the unit test
+/// `layout_matches_las_rs` holds this one to its column readers for every format.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Layout {
+    record_len: usize,
+    gps_time: Option<usize>,
+    rgb: Option<usize>,
+    nir: Option<usize>,
+    /// The first Extra Byte.
+    extra: usize,
+}
 
-    let extra_len = header.point_format().extra_bytes as usize;
-    if extra_len > 0 {
+impl Layout {
+    fn of(format: &::las::point::Format) -> Layout {
+        let mut at = if format.is_extended { 22 } else { 20 };
+        let mut field = |has: bool, size: usize| {
+            has.then(|| {
+                at += size;
+                at - size
+            })
+        };
+        let gps_time = field(format.has_gps_time, 8);
+        let rgb = field(format.has_color, 6);
+        let nir = field(format.has_nir, 2);
+        field(format.has_waveform, 29);
+        Layout { record_len: at + format.extra_bytes as usize, gps_time, rgb, nir, extra: at }
+    }
+}
+
+fn u16_at(r: &[u8], at: usize) -> u16 {
+    u16::from_le_bytes([r[at], r[at + 1]])
+}
+
+fn i32_at(r: &[u8], at: usize) -> i32 {
+    i32::from_le_bytes(r[at..at + 4].try_into().expect("4 bytes"))
+}
+
+fn f64_at(r: &[u8], at: usize) -> f64 {
+    f64::from_le_bytes(r[at..at + 8].try_into().expect("8 bytes"))
+}
+
+/// Which of a file's attributes to read besides the coordinates.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Fields {
+    pub intensity: bool,
+    pub rgb: bool,
+    pub time: bool,
+    /// The Extra Bytes attributes (`keyframe`, `unit`, scalars).
+    pub extra: bool,
+}
+
+impl Fields {
+    /// Every attribute a [`PointCloud`] keeps.
+    pub const ALL: Fields = Fields { intensity: true, rgb: true, time: true, extra: true };
+    /// The coordinates alone.
+    pub const XYZ: Fields = Fields { intensity: false, rgb: false, time: false, extra: false };
+}
+
+/// Reads a whole LAS or LAZ file, every attribute.
+pub fn read_las(path: &Path) -> Result<LasFile> {
+    read_las_fields(path, Fields::ALL)
+}
+
+/// Reads a whole LAS or LAZ file, the coordinates and the attributes of `fields`.
+/// LAZ chunks are decompressed in parallel, and in the layered point formats (6–10)
+/// the layers of attributes not asked for are skipped, not decompressed. The
+/// records are then decoded into the cloud's columns in parallel.
+pub fn read_las_fields(path: &Path, fields: Fields) -> Result<LasFile> {
+    use rayon::prelude::*;
+    check_length(path)?;
+    let (header, bytes) = read_records(path, fields)?;
+    let layout = Layout::of(header.point_format());
+    let rec = layout.record_len;
+    let records = || bytes.par_chunks_exact(rec);
+    let t = *header.transforms();
+    let xyz: Vec<[f64; 3]> =
+        records().map(|r| [t.x.direct(i32_at(r, 0)), t.y.direct(i32_at(r, 4)), t.z.direct(i32_at(r, 8))]).collect();
+    let mut cloud = PointCloud::from_xyz(xyz);
+    if fields.intensity {
+        cloud.intensity = Some(records().map(|r| u16_at(r, 12)).collect());
+    }
+    if fields.rgb {
+        cloud.rgb = layout.rgb.map(|c| records().map(|r| [u16_at(r, c), u16_at(r, c + 2), u16_at(r, c + 4)]).collect());
+    }
+    if fields.time {
+        cloud.time = layout.gps_time.map(|g| records().map(|r| f64_at(r, g)).collect());
+    }
+    if fields.extra && layout.extra < rec {
         let dims = header
             .all_vlrs()
             .find(|v| v.user_id.trim_end_matches('\0') == "LASF_Spec" && v.record_id == 4)
             .map(|v| ExtraDim::parse_vlr(&v.data))
             .unwrap_or_default();
-        let rec = data.record_len();
-        let mut at = rec - extra_len;
+        let mut at = layout.extra;
         for dim in dims {
             let Some(size) = dim.size() else { break };
             if at + size > rec {
                 break;
             }
-            let values: Vec<f64> = data.raw_bytes().chunks_exact(rec).map(|r| dim.decode(&r[at..at + size])).collect();
             match dim.name.as_str() {
-                "keyframe" => cloud.keyframe = Some(values.iter().map(|&v| v as u32).collect()),
-                "unit" => cloud.unit = Some(values.iter().map(|&v| v as u32).collect()),
+                "keyframe" | "unit" => {
+                    let values = Some(records().map(|r| dim.decode(&r[at..at + size]) as u32).collect());
+                    if dim.name == "keyframe" {
+                        cloud.keyframe = values;
+                    } else {
+                        cloud.unit = values;
+                    }
+                }
                 name => {
-                    cloud.scalars.insert(name.to_string(), values);
+                    cloud.scalars.insert(name.to_string(), records().map(|r| dim.decode(&r[at..at + size])).collect());
                 }
             }
             at += size;
@@ -215,6 +288,50 @@ pub fn read_las(path: &Path) -> Result<LasFile> {
         version: header.version().into(),
         point_format: header.point_format().to_u8().map_err(las_err(path))?,
     })
+}
+
+/// The header and the point records of a LAS or LAZ file, checked against the
+/// header's count. For a LAZ, the fields `fields` leaves out are not decompressed
+/// where the point format allows (their bytes are left zero).
+fn read_records(path: &Path, fields: Fields) -> Result<(::las::Header, Vec<u8>)> {
+    let mut file = std::io::BufReader::new(std::fs::File::open(path).map_err(|e| IoError::os(path, e))?);
+    let header = ::las::Header::new(&mut file).map_err(las_err(path))?;
+    let n = header.number_of_points();
+    let rec = Layout::of(header.point_format()).record_len;
+    let short = |read: u64| {
+        IoError::format(path, "LAS", format!("header promises {n} points but {read} could be read (truncated?)"))
+    };
+    let len = usize::try_from(n).ok().and_then(|n| n.checked_mul(rec)).ok_or_else(|| short(0))?;
+    if !header.point_format().is_compressed {
+        let data = Reader::from_path(path).map_err(las_err(path))?.read_all().map_err(las_err(path))?;
+        if data.len() as u64 != n {
+            return Err(short(data.len() as u64));
+        }
+        return Ok((header, data.raw_bytes().to_vec()));
+    }
+    let mut selection = ::laz::DecompressionSelection::all();
+    if !fields.intensity {
+        selection = selection.skip_intensity();
+    }
+    if !fields.rgb {
+        selection = selection.skip_rgb();
+    }
+    if !fields.time {
+        selection = selection.skip_gps_time();
+    }
+    if !fields.extra {
+        selection = selection.skip_extra_bytes();
+    }
+    if fields != Fields::ALL {
+        selection = selection.skip_classification().skip_flags().skip_scan_angle().skip_user_data();
+        selection = selection.skip_point_source_id().skip_nir().skip_wavepacket();
+    }
+    let vlr = header.laz_vlr().map_err(las_err(path))?;
+    let mut bytes = vec![0u8; len];
+    ::laz::ParLasZipDecompressor::selective(file, vlr, selection)
+        .and_then(|mut d| d.decompress_many(&mut bytes))
+        .map_err(|e| las_err(path)(e.into()))?;
+    Ok((header, bytes))
 }
 
 /// How to write a LAS/LAZ file.
@@ -243,16 +360,16 @@ pub fn write_las(path: &Path, cloud: &PointCloud, opts: &LasWriteOptions) -> Res
     let mut format = ::las::point::Format::new(n_format).map_err(las_err(path))?;
     format.is_compressed = compressed;
 
-    let mut dims: Vec<(ExtraDim, Vec<f64>)> = Vec::new();
-    let as_f64 = |v: &Vec<u32>| v.iter().map(|&x| x as f64).collect::<Vec<_>>();
+    // the Extra Bytes columns, in the order of their descriptors
+    let mut dims: Vec<(ExtraDim, Column)> = Vec::new();
     if let Some(k) = &cloud.keyframe {
-        dims.push((ExtraDim { name: "keyframe".into(), data_type: 5, scale: None, offset: None }, as_f64(k)));
+        dims.push((ExtraDim { name: "keyframe".into(), data_type: 5, scale: None, offset: None }, Column::U32(k)));
     }
     if let Some(u) = &cloud.unit {
-        dims.push((ExtraDim { name: "unit".into(), data_type: 5, scale: None, offset: None }, as_f64(u)));
+        dims.push((ExtraDim { name: "unit".into(), data_type: 5, scale: None, offset: None }, Column::U32(u)));
     }
     for (name, v) in &cloud.scalars {
-        dims.push((ExtraDim { name: name.clone(), data_type: 10, scale: None, offset: None }, v.clone()));
+        dims.push((ExtraDim { name: name.clone(), data_type: 10, scale: None, offset: None }, Column::F64(v)));
     }
     format.extra_bytes = dims.iter().map(|(d, _)| d.size().unwrap() as u16).sum();
 
@@ -292,38 +409,10 @@ pub fn write_las(path: &Path, cloud: &PointCloud, opts: &LasWriteOptions) -> Res
             e.map(|e| IoError::os(path, e))
         };
         let mut writer = Writer::new(sink, header.clone()).map_err(las_err(path))?;
-        let has_time = format.has_gps_time;
-        let has_colour = format.has_color;
+        let encoder = Encoder::new(writer.header(), cloud, &dims).map_err(las_err(path))?;
         for start in (0..cloud.len()).step_by(BATCH) {
             let end = (start + BATCH).min(cloud.len());
-            let points = (start..end).map(|i| {
-                let p = cloud.xyz[i];
-                let mut extra = Vec::with_capacity(format.extra_bytes as usize);
-                for (d, v) in &dims {
-                    match d.data_type {
-                        5 => extra.extend_from_slice(&(v[i] as u32).to_le_bytes()),
-                        _ => extra.extend_from_slice(&v[i].to_le_bytes()),
-                    }
-                }
-                Point {
-                    x: p[0],
-                    y: p[1],
-                    z: p[2],
-                    intensity: cloud.intensity.as_ref().map_or(0, |v| v[i]),
-                    return_number: 1,
-                    number_of_returns: 1,
-                    gps_time: has_time.then(|| cloud.time.as_ref().map_or(0.0, |t| t[i])),
-                    color: has_colour.then(|| {
-                        let c = cloud.rgb.as_ref().map_or([0, 0, 0], |c| c[i]);
-                        Color::new(c[0], c[1], c[2])
-                    }),
-                    nir: format.has_nir.then_some(0),
-                    extra_bytes: extra,
-                    ..Default::default()
-                }
-            });
-            let data =
-                PointDataBuilder::new().for_header(writer.header()).build_from_points(points).map_err(las_err(path))?;
+            let data = encoder.encode(start..end).map_err(las_err(path))?;
             writer.write_points(&data).map_err(las_err(path))?;
             if let Some(e) = os_err(path) {
                 return Err(e);
@@ -338,6 +427,86 @@ pub fn write_las(path: &Path, cloud: &PointCloud, opts: &LasWriteOptions) -> Res
         }
         flushed.map_err(|e| IoError::os(path, e))
     })
+}
+
+/// An Extra Bytes column of a cloud being written.
+enum Column<'a> {
+    U32(&'a [u32]),
+    F64(&'a [f64]),
+}
+
+/// Encodes a cloud's points into LAS records, in parallel and straight into the
+/// bytes the LAZ compressor takes. Each record starts as a copy of one that
+/// `las-rs` encoded (a single return, no classification, zero scan angle), so the
+/// fields this tool does not keep read as they always have.
+struct Encoder<'a> {
+    cloud: &'a PointCloud,
+    dims: &'a [(ExtraDim, Column<'a>)],
+    layout: Layout,
+    template: Vec<u8>,
+    format: ::las::point::Format,
+    transforms: Vector<Transform>,
+}
+
+impl<'a> Encoder<'a> {
+    fn new(header: &::las::Header, cloud: &'a PointCloud, dims: &'a [(ExtraDim, Column<'a>)]) -> ::las::Result<Self> {
+        let format = *header.point_format();
+        let layout = Layout::of(&format);
+        let t = header.transforms();
+        // at the offsets, which any transform can encode; overwritten anyway
+        let blank = Point {
+            x: t.x.offset,
+            y: t.y.offset,
+            z: t.z.offset,
+            return_number: 1,
+            number_of_returns: 1,
+            gps_time: format.has_gps_time.then_some(0.0),
+            color: format.has_color.then(|| Color::new(0, 0, 0)),
+            nir: format.has_nir.then_some(0),
+            waveform: format.has_waveform.then(Default::default),
+            extra_bytes: vec![0; format.extra_bytes as usize],
+            ..Default::default()
+        };
+        let template = PointDataBuilder::new().for_header(header).build_from_points([blank])?.raw_bytes().to_vec();
+        debug_assert_eq!(template.len(), layout.record_len);
+        Ok(Encoder { cloud, dims, layout, template, format, transforms: *header.transforms() })
+    }
+
+    fn encode(&self, range: std::ops::Range<usize>) -> ::las::Result<::las::PointData> {
+        use rayon::prelude::*;
+        let (c, l, t) = (self.cloud, self.layout, self.transforms);
+        let mut bytes = self.template.repeat(range.len());
+        bytes.par_chunks_exact_mut(l.record_len).zip(range).try_for_each(|(r, i)| -> ::las::Result<()> {
+            let p = c.xyz[i];
+            r[0..4].copy_from_slice(&t.x.inverse(p[0])?.to_le_bytes());
+            r[4..8].copy_from_slice(&t.y.inverse(p[1])?.to_le_bytes());
+            r[8..12].copy_from_slice(&t.z.inverse(p[2])?.to_le_bytes());
+            if let Some(v) = &c.intensity {
+                r[12..14].copy_from_slice(&v[i].to_le_bytes());
+            }
+            if let (Some(g), Some(v)) = (l.gps_time, &c.time) {
+                r[g..g + 8].copy_from_slice(&v[i].to_le_bytes());
+            }
+            if let (Some(at), Some(v)) = (l.rgb, &c.rgb) {
+                for (k, channel) in v[i].iter().enumerate() {
+                    r[at + 2 * k..at + 2 * k + 2].copy_from_slice(&channel.to_le_bytes());
+                }
+            }
+            let mut at = l.extra;
+            for (_, column) in self.dims {
+                match column {
+                    Column::U32(v) => r[at..at + 4].copy_from_slice(&v[i].to_le_bytes()),
+                    Column::F64(v) => r[at..at + 8].copy_from_slice(&v[i].to_le_bytes()),
+                }
+                at += match column {
+                    Column::U32(_) => 4,
+                    Column::F64(_) => 8,
+                };
+            }
+            Ok(())
+        })?;
+        PointDataBuilder::new().with_format(self.format).with_transforms(self.transforms).build_from_bytes(bytes)
+    }
 }
 
 /// The file a LAS writer writes through. `las-rs` panics when a writer it has
@@ -407,6 +576,91 @@ mod tests {
     }
 
     #[test]
+    fn layout_matches_las_rs() {
+        for n in 0..=10u8 {
+            let mut format = ::las::point::Format::new(n).unwrap();
+            format.extra_bytes = 12;
+            let point = Point {
+                x: 1.0,
+                y: 2.0,
+                z: 3.0,
+                intensity: 4321,
+                return_number: 1,
+                number_of_returns: 1,
+                gps_time: format.has_gps_time.then_some(12345.678),
+                color: format.has_color.then(|| Color::new(11, 22, 33)),
+                nir: format.has_nir.then_some(44),
+                waveform: format.has_waveform.then(Default::default),
+                extra_bytes: (1..=12).collect(),
+                ..Default::default()
+            };
+            let data = PointDataBuilder::new().with_format(format).build_from_points([point]).unwrap();
+            let l = Layout::of(&format);
+            let r = data.raw_bytes();
+            assert_eq!(l.record_len, data.record_len(), "format {n}");
+            assert_eq!(u16_at(r, 12), 4321, "format {n}");
+            assert_eq!(l.gps_time.map(|g| f64_at(r, g)), data.gps_time().map(|mut t| t.next().unwrap()), "format {n}");
+            let rgb = l.rgb.map(|c| (u16_at(r, c), u16_at(r, c + 2), u16_at(r, c + 4)));
+            assert_eq!(rgb, data.rgb().map(|mut c| c.next().unwrap()), "format {n}");
+            assert_eq!(l.nir.map(|c| u16_at(r, c)), data.nir().map(|mut c| c.next().unwrap()), "format {n}");
+            assert_eq!(&r[l.extra..], &(1..=12).collect::<Vec<u8>>()[..], "format {n}");
+        }
+    }
+
+    /// The parallel encoder writes the bytes `las-rs` would from its `Point`s.
+    #[test]
+    fn encoder_writes_the_records_las_rs_would() {
+        let mut cloud = utm_cloud(3000);
+        cloud.keyframe = Some((0..3000).map(|i| i * 3).collect());
+        cloud.scalars.insert("m3c2".into(), (0..3000).map(|i| i as f64 * -0.25).collect());
+        for (n, rgb) in [(6, false), (7, true), (3, true), (1, false)] {
+            if !rgb {
+                cloud.rgb = None;
+            }
+            let mut format = ::las::point::Format::new(n).unwrap();
+            format.extra_bytes = 12;
+            let mut builder = Builder::from((1, 4));
+            builder.point_format = format;
+            let t = Transform { scale: SCALE_M, offset: 452_000.0 };
+            builder.transforms = Vector { x: t, y: Transform { scale: SCALE_M, offset: 3_430_000.0 }, z: t };
+            let header = builder.into_header().unwrap();
+            let dims = vec![
+                (
+                    ExtraDim { name: "keyframe".into(), data_type: 5, scale: None, offset: None },
+                    Column::U32(cloud.keyframe.as_ref().unwrap()),
+                ),
+                (
+                    ExtraDim { name: "m3c2".into(), data_type: 10, scale: None, offset: None },
+                    Column::F64(&cloud.scalars["m3c2"]),
+                ),
+            ];
+            let ours = Encoder::new(&header, &cloud, &dims).unwrap().encode(100..3000).unwrap();
+            let points = (100..3000).map(|i| {
+                let p = cloud.xyz[i];
+                let mut extra = cloud.keyframe.as_ref().unwrap()[i].to_le_bytes().to_vec();
+                extra.extend_from_slice(&cloud.scalars["m3c2"][i].to_le_bytes());
+                Point {
+                    x: p[0],
+                    y: p[1],
+                    z: p[2],
+                    intensity: cloud.intensity.as_ref().unwrap()[i],
+                    return_number: 1,
+                    number_of_returns: 1,
+                    gps_time: format.has_gps_time.then(|| cloud.time.as_ref().unwrap()[i]),
+                    color: format.has_color.then(|| {
+                        let c = cloud.rgb.as_ref().map_or([0, 0, 0], |c| c[i]);
+                        Color::new(c[0], c[1], c[2])
+                    }),
+                    extra_bytes: extra,
+                    ..Default::default()
+                }
+            });
+            let theirs = PointDataBuilder::new().for_header(&header).build_from_points(points).unwrap();
+            assert!(ours.raw_bytes() == theirs.raw_bytes(), "format {n}");
+        }
+    }
+
+    #[test]
     fn laz_round_trip_keeps_millimetres_colour_and_attributes() {
         let dir = tempfile::tempdir().unwrap();
         let mut c = utm_cloud(5000);
@@ -430,6 +684,24 @@ mod tests {
             assert_eq!(back.cloud.scalars["m3c2_distance"], c.scalars["m3c2_distance"]);
             let t = back.cloud.time.unwrap();
             assert!((t[4999] - c.time.as_ref().unwrap()[4999]).abs() < 1e-6);
+        }
+    }
+
+    #[test]
+    fn the_coordinates_alone_read_as_in_a_whole_read() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut cloud = utm_cloud(120_000);
+        cloud.keyframe = Some((0..120_000).map(|i| i / 7).collect());
+        for ext in ["las", "laz"] {
+            let path = dir.path().join(format!("m.{ext}"));
+            write_las(&path, &cloud, &LasWriteOptions::default()).unwrap();
+            let all = read_las(&path).unwrap().cloud;
+            let xyz = read_las_fields(&path, Fields::XYZ).unwrap().cloud;
+            assert!(all.xyz == xyz.xyz, "{ext}");
+            assert_eq!(all.keyframe, cloud.keyframe, "{ext}");
+            assert!(xyz.rgb.is_none() && xyz.time.is_none() && xyz.keyframe.is_none() && xyz.intensity.is_none());
+            let some = read_las_fields(&path, Fields { rgb: true, ..Fields::XYZ }).unwrap().cloud;
+            assert_eq!(some.rgb, all.rgb, "{ext}");
         }
     }
 

@@ -4,9 +4,10 @@
 //! `profiles.{csv,parquet}` (both epochs' reconstructed profiles at each station),
 //! `dod_lod.tif` (the per-cell level of detection), `map_to_aligned.laz` (the later
 //! epoch's corrected map aligned onto the reference),
-//! `m3c2.laz` (core points with their 3-D change) and `map_change.laz` (the
-//! reference epoch's smoothed map with the M3C2 distance of its nearest core point,
-//! for CloudCompare). Every product is written after every stage has succeeded.
+//! `m3c2.laz` (core points with their 3-D change) and, with
+//! [`CompareOptions::full_clouds`], `map_change.laz` (the reference epoch's smoothed
+//! map with the M3C2 distance of its nearest core point, for CloudCompare). Every
+//! product is written after every stage has succeeded.
 
 use super::{PipelineError, epoch_dir, reuse, tables};
 use crate::catalogue::Catalogue;
@@ -18,7 +19,7 @@ use crate::change::{
 use crate::cloud::PointCloud;
 use crate::correct::channel::Gray;
 use crate::io::atomic;
-use crate::io::las::{LasWriteOptions, read_las, write_las};
+use crate::io::las::{Fields, LasWriteOptions, read_las, read_las_fields, write_las};
 use crate::io::raster::{Grid, read_dom, write_ascii_grid, write_geotiff};
 use crate::io::table::{write_csv, write_parquet};
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
@@ -162,6 +163,19 @@ pub struct Loaded {
     pub path: Vec<[f64; 3]>,
 }
 
+/// How `compare` runs, beyond its epochs.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct CompareOptions {
+    /// Run again even where the products are there from the same epochs and parameters.
+    pub force: bool,
+    /// Also write [`CHANGE_MAP`]: a diagnostic most users never open, and the
+    /// largest of the comparison's products (the reference's whole map again).
+    pub full_clouds: bool,
+}
+
+/// The reference's smoothed map with the M3C2 distance of its nearest core point.
+pub const CHANGE_MAP: &str = "map_change.laz";
+
 /// Reads a processed epoch's products under `out` (an error if it is not processed).
 pub fn load(out: &Path, id: &str) -> Result<Loaded, PipelineError> {
     let dir = epoch_dir(out, id);
@@ -170,7 +184,7 @@ pub fn load(out: &Path, id: &str) -> Result<Loaded, PipelineError> {
         if f.exists() { Ok(f) } else { Err(PipelineError::NotProcessed { epoch: id.into(), file: f }) }
     };
     let io_err = |source| PipelineError::Io { epoch: id.into(), source };
-    let map = read_las(&need("map_corrected.laz")?).map_err(io_err)?;
+    let map = read_las_fields(&need("map_corrected.laz")?, Fields::XYZ).map_err(io_err)?;
     let path = tables::read_path(&need("trajectory_smoothed.csv")?).map_err(io_err)?;
     Ok(Loaded { xyz: map.cloud.xyz, path })
 }
@@ -199,7 +213,7 @@ pub fn compare_epochs(
     from_id: &str,
     to_id: &str,
     out: &Path,
-    force: bool,
+    opts: &CompareOptions,
     progress: &dyn Fn(&str),
 ) -> Result<CompareOutput, PipelineError> {
     let started = Instant::now();
@@ -218,8 +232,9 @@ pub fn compare_epochs(
     let io_err = |source| PipelineError::Io { epoch: from_id.into(), source };
     let key = comparison_key(out, cat, from_id, to_id);
     if let Some(key) = &key
-        && !force
+        && !opts.force
         && reuse::fresh(&dir, key)
+        && (!opts.full_clouds || dir.join(CHANGE_MAP).exists())
     {
         let summary = crate::report::read_json(&dir.join("summary.json")).map_err(io_err)?;
         return Ok(CompareOutput { dir, summary, seconds: started.elapsed().as_secs_f64(), reused: true });
@@ -268,11 +283,17 @@ pub fn compare_epochs(
             write_las(&dir.join("map_to_aligned.laz"), &PointCloud::from_xyz(c.to_aligned.clone()), &las)
         },
         || {
-            if !smoothed_path.exists() {
-                return Ok(());
+            if !opts.full_clouds || !smoothed_path.exists() {
+                // one from an earlier run would not match the products beside it
+                return match std::fs::remove_file(dir.join(CHANGE_MAP)) {
+                    Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                        Err(crate::io::IoError::os(&dir.join(CHANGE_MAP), e))
+                    }
+                    _ => Ok(()),
+                };
             }
             let smoothed = read_las(&smoothed_path)?.cloud;
-            write_las(&dir.join("map_change.laz"), &with_core_change(smoothed, &c), &las)
+            write_las(&dir.join(CHANGE_MAP), &with_core_change(smoothed, &c), &las)
         },
     );
     clouds.map_err(io_err)?;

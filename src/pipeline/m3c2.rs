@@ -4,7 +4,7 @@
 
 use crate::change::m3c2::{CoreChange, M3c2Params, core_points, m3c2_multiscale};
 use crate::cloud::PointCloud;
-use crate::io::las::{LasWriteOptions, read_las, write_las};
+use crate::io::las::{Fields, LasWriteOptions, read_las_fields, write_las};
 use crate::io::{self, IoError, atomic, extension, raster::same_crs};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -84,7 +84,7 @@ pub enum M3c2Error {
 fn read_cloud(path: &Path) -> Result<(Vec<[f64; 3]>, Option<String>), IoError> {
     match extension(path).as_str() {
         "las" | "laz" => {
-            let f = read_las(path)?;
+            let f = read_las_fields(path, Fields::XYZ)?;
             Ok((f.cloud.xyz, f.crs_wkt.filter(|w| !w.is_empty())))
         }
         "pcd" => Ok((io::read_map(path)?.xyz, None)),

@@ -695,7 +695,7 @@ fn comparison(h: &mut String, c: &ComparisonFacts) {
     let _ = writeln!(h, "<h3>Wall change</h3>");
     let _ = writeln!(
         h,
-        "<p>Where overhangs defeat a DEM, the change is measured in 3-D (M3C2) along the local normals of {} core points ({} measured): {} retreat and {} grow beyond their level of detection. The distances are also an attribute of <code>map_change.laz</code> for CloudCompare.</p>",
+        "<p>Where overhangs defeat a DEM, the change is measured in 3-D (M3C2) along the local normals of {} core points ({} measured): {} retreat and {} grow beyond their level of detection. The core points and their distances are <code>m3c2.laz</code>, for CloudCompare (with <code>--full-clouds</code>, <code>map_change.laz</code> also gives every point of the reference's smoothed map the distance of its nearest core point).</p>",
         n.v("wall_change.core_points", w.core_points as f64, 0),
         n.v("wall_change.measured", w.measured as f64, 0),
         n.v("wall_change.significant_retreat", w.significant_retreat as f64, 0),
