@@ -5,7 +5,8 @@
 //!
 //! The library is laid out as the pipeline: [`catalogue`] (what the user asks for),
 //! [`io`] (every file format, at the edges), [`cloud`] (the in-memory point cloud),
-//! [`check`] (validating inputs before any work), and one module per stage.
+//! [`check`] (validating inputs before any work), one module per stage, and
+//! [`products`] (what the stages write, where, and how the report reads it back).
 
 pub mod catalogue;
 pub mod chainage;
@@ -22,7 +23,9 @@ pub mod knn;
 pub mod params;
 pub mod pipeline;
 pub mod plot;
+pub mod products;
 pub mod progress;
+pub mod raster;
 pub mod report;
 pub mod sections;
 pub mod smooth;

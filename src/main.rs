@@ -457,7 +457,7 @@ fn process(cat: &Catalogue, ids: &[String], out: &Path, force: bool, log: &Stage
 }
 
 fn compare(cat: &Catalogue, from: &str, to: &str, out: &Path, opts: &CompareOptions, log: &StageLog) -> Result<()> {
-    let r = ascdams::pipeline::compare::compare_epochs(cat, from, to, out, opts, &|m| log.stage(m))?;
+    let r = ascdams::pipeline::compare_and_report(cat, from, to, out, opts, &|m| log.stage(m))?;
     log.finish();
     let s = &r.summary;
     let how = if r.reused {
@@ -523,7 +523,7 @@ fn run_all(
             export(cat, &e.id, out, x, log)?;
         }
     }
-    let html = out.join("report.html");
+    let html = out.join(ascdams::products::REPORT_HTML);
     ascdams::report::write_report(cat, out, &html, &pairs).with_context(|| format!("writing {}", html.display()))?;
     say(&format!("report: {}", html.display()));
     Ok(html)

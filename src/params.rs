@@ -303,13 +303,17 @@ mod tests {
     }
 
     #[test]
-    fn the_readme_documents_every_range() {
-        let readme = include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/README.md"));
+    fn the_catalogue_guide_documents_every_range() {
+        let readme = include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/catalogue.md"));
         for r in RANGES {
             let range = format!("{}{}, {}]", if r.open_below { "(" } else { "[" }, shown(r.min), shown(r.max));
             let row = readme.lines().find(|l| l.starts_with(&format!("| `{}` |", r.key)));
-            let row = row.unwrap_or_else(|| panic!("README has no row for {}", r.key));
-            assert!(row.contains(&format!("| {range} |")), "README's row for {} lacks {range}: {row}", r.key);
+            let row = row.unwrap_or_else(|| panic!("docs/catalogue.md has no row for {}", r.key));
+            assert!(
+                row.contains(&format!("| {range} |")),
+                "docs/catalogue.md's row for {} lacks {range}: {row}",
+                r.key
+            );
         }
         for (v, want) in [(1e308, "1e308"), (1e-6, "1e-6"), (0.02, "0.02"), (1000.0, "1000"), (1e9, "1e9")] {
             assert_eq!(shown(v), want);

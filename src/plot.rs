@@ -2,6 +2,7 @@
 //! system font is needed) and a PNG written through the atomic writer.
 
 use crate::io::{IoError, Result, atomic};
+use crate::raster::Gray;
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use std::path::Path;
@@ -84,4 +85,39 @@ pub fn metric_chart<'a, 'b>(
         .map_err(err)?;
     chart.configure_mesh().x_desc(x_desc).y_desc(y_desc).disable_mesh().draw().map_err(err)?;
     Ok(chart)
+}
+
+/// The orthophoto's luminance under a map chart spanning `[x0, x1, y0, y1]`, at
+/// about 600 blocks across.
+pub fn draw_dom(
+    chart: &mut MetricChart<'_, '_>,
+    dom: &Gray,
+    [x0, x1, y0, y1]: [f64; 4],
+) -> std::result::Result<(), String> {
+    let g = dom.geotransform;
+    let step = ((x1 - x0) / 600.0 / g[1]).ceil().max(1.0) as usize;
+    let mut cells = Vec::new();
+    for r in (0..dom.height).step_by(step) {
+        for c in (0..dom.width).step_by(step) {
+            let [x, y] = dom.world_of(c, r);
+            if x < x0 || x > x1 || y < y0 || y > y1 {
+                continue;
+            }
+            let v = dom.data[r * dom.width + c].clamp(0.0, 255.0) as u8;
+            let h = step as f64 * g[1] / 2.0;
+            cells.push(Rectangle::new([(x - h, y + h), (x + h, y - h)], RGBColor(v, v, v).filled()));
+        }
+    }
+    chart.draw_series(cells).map_err(err)?;
+    Ok(())
+}
+
+/// A diverging colour for `v / limit` in [−1, 1], as GCD draws a DoD: red for
+/// lowering (erosion, retreat), white for none, blue for raising (deposition).
+pub fn diverging(f: f64) -> [u8; 3] {
+    let f = f.clamp(-1.0, 1.0);
+    let (lo, hi) = ([178.0, 24.0, 43.0], [33.0, 102.0, 172.0]);
+    let end = if f < 0.0 { lo } else { hi };
+    let a = f.abs();
+    std::array::from_fn(|k| (255.0 + a * (end[k] - 255.0)) as u8)
 }

@@ -110,7 +110,8 @@ fn report_opens_in_chromium(html: &std::path::Path) {
 /// in GRASS with the statistics `export.json` gives, and the entrainment depth holds
 /// the loose deposits the summary reports.
 fn exports_open_in_grass(cat: &std::path::Path, out: &std::path::Path, s: &Value) {
-    use ascdams::io::raster::{Grid, crs_wkt, read_grid, write_geotiff};
+    use ascdams::io::raster::{crs_wkt, read_grid, write_geotiff};
+    use ascdams::raster::Grid;
     let (dem, _) = read_grid(&out.join("epochs/2023-11/dem.tif")).unwrap();
     // a 5 m DEM of the surroundings, 100 m beyond the channel's, a plane 3 m above it
     let (x0, y0) = (dem.x0 - 100.0, dem.y0 + 100.0);

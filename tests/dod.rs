@@ -4,7 +4,8 @@
 
 mod common;
 
-use ascdams::io::raster::{Grid, crs_wkt, read_grid, write_geotiff};
+use ascdams::io::raster::{crs_wkt, read_grid, write_geotiff};
+use ascdams::raster::Grid;
 use common::bin;
 use serde_json::Value;
 use std::path::Path;

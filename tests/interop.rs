@@ -6,7 +6,8 @@ mod common;
 
 use ascdams::PointCloud;
 use ascdams::io::las::{LasWriteOptions, read_las, write_las};
-use ascdams::io::raster::{Grid, crs_wkt, write_ascii_grid, write_geotiff};
+use ascdams::io::raster::{crs_wkt, write_ascii_grid, write_geotiff};
+use ascdams::raster::Grid;
 use std::path::Path;
 use std::process::Command;
 

@@ -32,7 +32,7 @@
 //! reads as migration.
 
 use crate::chainage::Locator;
-use crate::io::raster::Grid;
+use crate::raster::Grid;
 use serde::Serialize;
 
 /// Wall band fitted for the baseline (m above the bed): above the talus.

@@ -19,7 +19,7 @@
 use crate::chainage::Locator;
 use crate::dem::Dem;
 use crate::geom::median;
-use crate::io::raster::Grid;
+use crate::raster::Grid;
 use serde::Serialize;
 
 /// Student's t for a 95 % level of detection.

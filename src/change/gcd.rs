@@ -19,7 +19,7 @@
 //! and `1.96 Σ σ_DoD·A` where `δ` is a σ. The net's uncertainty is the erosion's and
 //! the deposition's in quadrature.
 
-use crate::io::raster::Grid;
+use crate::raster::Grid;
 use serde::{Deserialize, Serialize};
 use statrs::distribution::{ContinuousCDF, Normal};
 

@@ -227,6 +227,30 @@ pub fn m3c2_multiscale(
     out
 }
 
+/// For each of `xyz`, the M3C2 distance of its nearest core point within
+/// `reach_m` and whether that distance is significant (1 or 0); NaN and 0 where
+/// no core point is that near. `cores` must not be empty.
+pub fn nearest_core(xyz: &[[f64; 3]], cores: &[CoreChange], reach_m: f64) -> (Vec<f64>, Vec<f64>) {
+    let o = cores[0].xyz;
+    let rel: Vec<[f32; 3]> = cores.iter().map(|k| std::array::from_fn(|a| (k.xyz[a] - o[a]) as f32)).collect();
+    let tree: kiddo::ImmutableKdTree<f32, 3> = kiddo::ImmutableKdTree::new_from_slice(&rel).expect("points");
+    let reach = reach_m as f32;
+    xyz.par_iter()
+        .map(|p| {
+            let q: [f32; 3] = std::array::from_fn(|a| (p[a] - o[a]) as f32);
+            // a bounded search: most of a long map lies beyond the compared reach, where
+            // an unbounded nearest-neighbour search visits much of the tree
+            let hits = tree.query(&q).within::<SquaredEuclidean<f32>>(reach * reach).unsorted().execute();
+            let Some(nn) = hits.iter().min_by(|a, b| a.distance.total_cmp(&b.distance).then(a.item.cmp(&b.item)))
+            else {
+                return (f64::NAN, 0.0);
+            };
+            let k = &cores[nn.item as usize];
+            (k.distance_m, if k.significant() { 1.0 } else { 0.0 })
+        })
+        .unzip()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -95,8 +95,8 @@ pub struct Change {
     pub to_dem: Dem,
     pub bodies_from: Vec<Body>,
     /// Thickness above the baseline on each epoch's DEM grid (nodata below the threshold).
-    pub thickness_from: crate::io::raster::Grid,
-    pub thickness_to: crate::io::raster::Grid,
+    pub thickness_from: crate::raster::Grid,
+    pub thickness_to: crate::raster::Grid,
     pub bodies_to: Vec<Body>,
     pub deposits: Vec<deposits::Deposit>,
     pub cores: Vec<CoreChange>,
@@ -105,6 +105,31 @@ pub struct Change {
     pub wall: WallChange,
     /// The later epoch's points, aligned.
     pub to_aligned: Vec<[f64; 3]>,
+}
+
+impl Change {
+    /// The later epoch's loose-deposit thickness on its DEM's grid, for r.avaflow's
+    /// maximum entrainment depth: each deposit body's thickness above the channel's
+    /// baseline, 0 elsewhere on the DEM, nodata off it.
+    pub fn entrainment(&self) -> crate::raster::Grid {
+        let dem = &self.to_dem.z;
+        let mut g = crate::raster::Grid { data: vec![dem.nodata; dem.data.len()], ..dem.clone() };
+        for (k, v) in dem.data.iter().enumerate() {
+            if !dem.is_nodata(*v) {
+                g.data[k] = 0.0;
+            }
+        }
+        let t = &self.thickness_to;
+        for b in &self.bodies_to {
+            for &k in &b.cells {
+                let v = t.data[k];
+                if !t.is_nodata(v) && v > 0.0 {
+                    g.data[k] = v;
+                }
+            }
+        }
+        g
+    }
 }
 
 impl From<&Params> for DepositParams {

@@ -10,48 +10,9 @@
 //! geodesically farthest from it, routed along the ridge of the distance transform
 //! (Dijkstra, cost falling with distance from the banks), then smoothed.
 
+use crate::raster::Gray;
 use std::cmp::Reverse;
 use std::collections::{BinaryHeap, VecDeque};
-
-/// A luminance image with its north-up georeferencing.
-#[derive(Debug, Clone)]
-pub struct Gray {
-    pub width: usize,
-    pub height: usize,
-    pub geotransform: [f64; 6],
-    pub data: Vec<f32>,
-}
-
-impl Gray {
-    /// Luminance of an RGB(A) or single-band image (ITU-R BT.601 weights).
-    pub fn from_bands(width: usize, height: usize, geotransform: [f64; 6], bands: &[Vec<f32>]) -> Gray {
-        let data = if bands.len() >= 3 {
-            (0..width * height).map(|i| 0.299 * bands[0][i] + 0.587 * bands[1][i] + 0.114 * bands[2][i]).collect()
-        } else {
-            bands[0].clone()
-        };
-        Gray { width, height, geotransform, data }
-    }
-
-    pub fn pixel_m(&self) -> f64 {
-        self.geotransform[1].abs()
-    }
-
-    /// Pixel (col, row) holding a world point, if inside.
-    pub fn pixel_of(&self, x: f64, y: f64) -> Option<(usize, usize)> {
-        let g = self.geotransform;
-        let c = ((x - g[0]) / g[1]).floor();
-        let r = ((y - g[3]) / g[5]).floor();
-        (c >= 0.0 && r >= 0.0 && (c as usize) < self.width && (r as usize) < self.height)
-            .then_some((c as usize, r as usize))
-    }
-
-    /// World centre of a pixel.
-    pub fn world_of(&self, c: usize, r: usize) -> [f64; 2] {
-        let g = self.geotransform;
-        [g[0] + (c as f64 + 0.5) * g[1], g[3] + (r as f64 + 0.5) * g[5]]
-    }
-}
 
 /// Mean of every pixel's `(2·half + 1)²` window, clipped at the edges, from an
 /// integral image (summed-area table).

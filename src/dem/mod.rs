@@ -15,7 +15,7 @@
 //! 70 M cells, 280 MB of f32, held once).
 
 use crate::cloud::PointCloud;
-use crate::io::raster::Grid;
+use crate::raster::Grid;
 use rayon::prelude::*;
 
 /// The value written for cells without data.

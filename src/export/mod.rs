@@ -9,7 +9,7 @@
 //! replaces the surrounding DEM, blended over `feather_m` inward from its edge so
 //! the seam is no step a flow would see.
 
-use crate::io::raster::Grid;
+use crate::raster::Grid;
 
 /// Nodata of the exported rasters (as the DEM's).
 pub const NODATA: f32 = crate::dem::NODATA;

@@ -8,6 +8,7 @@
 //! RAMMS and EDDA read.
 
 use super::{IoError, Result, atomic};
+use crate::raster::{Gray, Grid};
 use gdal::raster::{Buffer, RasterCreationOptions};
 use gdal::spatial_ref::SpatialRef;
 use gdal::{Dataset, DriverManager};
@@ -16,53 +17,6 @@ use std::path::{Path, PathBuf};
 
 fn gdal_err(path: &Path) -> impl FnOnce(gdal::errors::GdalError) -> IoError + '_ {
     move |source| IoError::Gdal { path: path.to_path_buf(), source }
-}
-
-/// A regular north-up grid of `f32` cells, row 0 at the north edge.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Grid {
-    pub width: usize,
-    pub height: usize,
-    /// West edge (m).
-    pub x0: f64,
-    /// North edge (m).
-    pub y0: f64,
-    /// Cell size (m), square cells.
-    pub cell_m: f64,
-    /// Row-major values, `width × height`.
-    pub data: Vec<f32>,
-    /// The value marking "no data".
-    pub nodata: f32,
-}
-
-impl Grid {
-    /// A grid filled with `nodata`.
-    pub fn new(width: usize, height: usize, x0: f64, y0: f64, cell_m: f64, nodata: f32) -> Grid {
-        Grid { width, height, x0, y0, cell_m, data: vec![nodata; width * height], nodata }
-    }
-
-    /// GDAL's geotransform of this grid.
-    pub fn geotransform(&self) -> [f64; 6] {
-        [self.x0, self.cell_m, 0.0, self.y0, 0.0, -self.cell_m]
-    }
-
-    /// World x, y of the centre of a cell.
-    pub fn centre(&self, col: usize, row: usize) -> (f64, f64) {
-        (self.x0 + (col as f64 + 0.5) * self.cell_m, self.y0 - (row as f64 + 0.5) * self.cell_m)
-    }
-
-    pub fn get(&self, col: usize, row: usize) -> f32 {
-        self.data[row * self.width + col]
-    }
-
-    pub fn is_nodata(&self, v: f32) -> bool {
-        v.is_nan() || v == self.nodata
-    }
-
-    /// Values other than nodata.
-    pub fn valid(&self) -> impl Iterator<Item = f32> + '_ {
-        self.data.iter().copied().filter(|&v| !self.is_nodata(v))
-    }
 }
 
 /// What `gdalinfo` would say first about a raster.
@@ -185,6 +139,13 @@ pub struct Dom {
     pub info: RasterInfo,
     /// One row-major buffer per band.
     pub bands: Vec<Vec<f32>>,
+}
+
+impl Dom {
+    /// The orthophoto's luminance, as the channel finder and the figures take it.
+    pub fn gray(&self) -> Gray {
+        Gray::from_bands(self.info.width, self.info.height, self.info.geotransform, &self.bands)
+    }
 }
 
 /// Checks that a raster can serve as a DOM: a projected CRS in metres, north up.

@@ -9,138 +9,23 @@
 //! map with the M3C2 distance of its nearest core point, for CloudCompare). Every
 //! product is written after every stage has succeeded.
 
-use super::{PipelineError, epoch_dir, reuse, tables};
+use super::{PipelineError, reuse, tables};
 use crate::catalogue::Catalogue;
-use crate::change::{
-    self, Change, EpochData, SectionVolumes, WallChange,
-    align::Alignment,
-    dod::{Budget, ReachBudget},
-};
+use crate::change::{self, Change, EpochData};
 use crate::cloud::PointCloud;
-use crate::correct::channel::Gray;
 use crate::io::atomic;
 use crate::io::las::{Fields, LasWriteOptions, read_las, read_las_fields, write_las};
-use crate::io::raster::{Grid, read_dom, write_ascii_grid, write_geotiff};
+use crate::io::raster::{read_dom, write_ascii_grid, write_geotiff};
 use crate::io::table::{write_csv, write_parquet};
-use kiddo::{ImmutableKdTree, SquaredEuclidean};
+pub use crate::products::{CHANGE_MAP, ReportStation, Summary, comparison_dir};
+use crate::products::{
+    FIG_ALONG, FIG_DOD, FIG_PROFILE, FIG_TRAJECTORIES, FIG_WALLS, M3C2_CORES, MAP_CORRECTED, MAP_SMOOTHED,
+    MAP_TO_ALIGNED, SUMMARY_JSON, TRAJECTORY_SMOOTHED, epoch_dir, read_json, report_sections, section_figure,
+};
+use crate::raster::Grid;
 use polars::prelude::{Column, DataFrame};
-use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
-
-use crate::geom::nan_if_null;
-
-/// `summary.json` (contract keys first). Where `registration.ok` is false, the
-/// volumes are `null` and no deposit is listed: they would be misregistration.
-#[derive(Debug, Clone, Serialize, serde::Deserialize)]
-pub struct Summary {
-    pub from: String,
-    pub to: String,
-    #[serde(deserialize_with = "nan_if_null")]
-    pub erosion_m3: f64,
-    #[serde(deserialize_with = "nan_if_null")]
-    pub deposition_m3: f64,
-    #[serde(deserialize_with = "nan_if_null")]
-    pub net_m3: f64,
-    #[serde(deserialize_with = "nan_if_null")]
-    pub lod_m: f64,
-    pub station_range_m: [f64; 2],
-    pub deposits: Vec<change::deposits::Deposit>,
-    /// How well the epochs were registered, reach by reach (contract section 3).
-    pub registration: change::align::Registration,
-    #[serde(deserialize_with = "nan_if_null")]
-    pub erosion_uncertainty_m3: f64,
-    #[serde(deserialize_with = "nan_if_null")]
-    pub deposition_uncertainty_m3: f64,
-    #[serde(deserialize_with = "nan_if_null")]
-    pub net_uncertainty_m3: f64,
-    /// The DoD's budget in full (the volumes above come from it; null when the
-    /// epochs could not be registered).
-    pub dod: Option<Budget>,
-    /// The DoD's budget reach by reach along the chainage.
-    pub budget_along_chainage: Vec<ReachBudget>,
-    /// Volumes between the matched sections, as a cross-check.
-    pub volumes_from_sections: Option<SectionVolumes>,
-    pub alignment: Alignment,
-    pub wall_change: WallChange,
-    pub sections: usize,
-    /// Deposits present in the later epoch and their volume: the loose material the
-    /// next flow can entrain (`entrainment.tif` holds their thickness).
-    pub loose_deposits_to: usize,
-    #[serde(deserialize_with = "nan_if_null")]
-    pub loose_volume_to_m3: f64,
-    /// The stations the report shows in cross section: the largest changes and the
-    /// named ones.
-    pub report_stations: Vec<ReportStation>,
-}
-
-/// A station the report shows in cross section.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
-pub struct ReportStation {
-    pub station_m: f64,
-    pub erosion_area_m2: f64,
-    pub deposition_area_m2: f64,
-    pub named: bool,
-}
-
-/// Sections of the largest change shown in the report.
-const REPORT_LARGEST: usize = 3;
-
-/// Indices of the matched sections the report shows: the `REPORT_LARGEST` of the
-/// largest erosion plus deposition area, then the named stations, in station order.
-fn report_sections(c: &Change) -> Vec<usize> {
-    let mut by_change: Vec<usize> = (0..c.sections.len()).collect();
-    let area = |i: usize| c.sections[i].erosion_area_m2 + c.sections[i].deposition_area_m2;
-    by_change.sort_by(|&a, &b| area(b).total_cmp(&area(a)).then(a.cmp(&b)));
-    let mut pick: Vec<usize> = by_change.into_iter().filter(|&i| area(i) > 0.0).take(REPORT_LARGEST).collect();
-    pick.extend((0..c.from_sections.len()).filter(|&i| c.from_sections[i].station.named));
-    pick.sort_unstable();
-    pick.dedup();
-    pick
-}
-
-impl Summary {
-    pub fn of(c: &Change) -> Summary {
-        let b = c.dod.budget;
-        let ok = c.registration.ok;
-        let v = |x: f64| if ok { x } else { f64::NAN };
-        let deposits = if ok { c.deposits.clone() } else { Vec::new() };
-        Summary {
-            from: c.from.clone(),
-            to: c.to.clone(),
-            erosion_m3: v(b.erosion_m3),
-            deposition_m3: v(b.deposition_m3),
-            net_m3: v(b.net_m3),
-            lod_m: b.lod_m,
-            station_range_m: c.station_range_m,
-            registration: c.registration.clone(),
-            erosion_uncertainty_m3: v(b.erosion_uncertainty_m3),
-            deposition_uncertainty_m3: v(b.deposition_uncertainty_m3),
-            net_uncertainty_m3: v(b.net_uncertainty_m3),
-            dod: ok.then_some(b),
-            budget_along_chainage: if ok { c.dod.along.clone() } else { Vec::new() },
-            volumes_from_sections: ok.then_some(c.section_volumes),
-            alignment: c.alignment.clone(),
-            wall_change: c.wall,
-            sections: c.sections.len(),
-            loose_deposits_to: deposits.iter().filter(|d| d.centroid_to.is_some()).count(),
-            loose_volume_to_m3: v(deposits.iter().filter(|d| d.centroid_to.is_some()).map(|d| d.volume_to_m3).sum()),
-            deposits,
-            report_stations: report_sections(c)
-                .into_iter()
-                .map(|i| {
-                    let s = &c.sections[i];
-                    ReportStation {
-                        station_m: s.station_m,
-                        erosion_area_m2: s.erosion_area_m2,
-                        deposition_area_m2: s.deposition_area_m2,
-                        named: c.from_sections[i].station.named,
-                    }
-                })
-                .collect(),
-        }
-    }
-}
 
 /// What a comparison produced.
 pub struct CompareOutput {
@@ -149,11 +34,10 @@ pub struct CompareOutput {
     pub seconds: f64,
     /// The products were there already, from the same epochs and parameters.
     pub reused: bool,
-}
-
-/// The folder of a comparison's products.
-pub fn comparison_dir(out: &Path, from: &str, to: &str) -> PathBuf {
-    out.join("comparisons").join(crate::catalogue::comparison_folder(from, to))
+    /// What the products were made from, for the record that lets a later run
+    /// reuse them ([`reuse::record`], once everything in the folder is written);
+    /// `None` when an epoch has no record of its own.
+    pub key: Option<reuse::Key>,
 }
 
 /// A processed epoch as `compare` reads it back: the corrected map's points and
@@ -173,9 +57,6 @@ pub struct CompareOptions {
     pub full_clouds: bool,
 }
 
-/// The reference's smoothed map with the M3C2 distance of its nearest core point.
-pub const CHANGE_MAP: &str = "map_change.laz";
-
 /// Reads a processed epoch's products under `out` (an error if it is not processed).
 pub fn load(out: &Path, id: &str) -> Result<Loaded, PipelineError> {
     let dir = epoch_dir(out, id);
@@ -184,8 +65,8 @@ pub fn load(out: &Path, id: &str) -> Result<Loaded, PipelineError> {
         if f.exists() { Ok(f) } else { Err(PipelineError::NotProcessed { epoch: id.into(), file: f }) }
     };
     let io_err = |source| PipelineError::Io { epoch: id.into(), source };
-    let map = read_las_fields(&need("map_corrected.laz")?, Fields::XYZ).map_err(io_err)?;
-    let path = tables::read_path(&need("trajectory_smoothed.csv")?).map_err(io_err)?;
+    let map = read_las_fields(&need(MAP_CORRECTED)?, Fields::XYZ).map_err(io_err)?;
+    let path = tables::read_path(&need(TRAJECTORY_SMOOTHED)?).map_err(io_err)?;
     Ok(Loaded { xyz: map.cloud.xyz, path })
 }
 
@@ -205,9 +86,10 @@ fn comparison_key(out: &Path, cat: &Catalogue, from: &str, to: &str) -> Option<r
     Some(reuse::Key::of(inputs, params))
 }
 
-/// Compares two processed epochs and writes the products and `report.html`, unless
-/// they are there already from the same epochs' products and parameters (and not
-/// `force`).
+/// Compares two processed epochs and writes the products, unless they are there
+/// already from the same epochs' products and parameters (and not `force`). The
+/// comparison's `report.html` and its reuse record are the orchestrator's
+/// ([`super::compare_and_report`]).
 pub fn compare_epochs(
     cat: &Catalogue,
     from_id: &str,
@@ -236,8 +118,8 @@ pub fn compare_epochs(
         && reuse::fresh(&dir, key)
         && (!opts.full_clouds || dir.join(CHANGE_MAP).exists())
     {
-        let summary = crate::report::read_json(&dir.join("summary.json")).map_err(io_err)?;
-        return Ok(CompareOutput { dir, summary, seconds: started.elapsed().as_secs_f64(), reused: true });
+        let summary = read_json(&dir.join(SUMMARY_JSON)).map_err(io_err)?;
+        return Ok(CompareOutput { dir, summary, seconds: started.elapsed().as_secs_f64(), reused: true, key: None });
     }
     progress(&format!("reading epochs {from_id} and {to_id}"));
     let a = load(out, from_id)?;
@@ -265,7 +147,7 @@ pub fn compare_epochs(
             write_geotiff(&dir.join(format!("{name}.tif")), g, &cat.site.crs_wkt).map_err(io_err)?;
         }
     }
-    let entrainment = entrainment(&c);
+    let entrainment = c.entrainment();
     write_geotiff(&dir.join("entrainment.tif"), &entrainment, &cat.site.crs_wkt).map_err(io_err)?;
     write_ascii_grid(&dir.join("entrainment.asc"), &entrainment, &cat.site.crs_wkt).map_err(io_err)?;
     let mut lod = Grid {
@@ -276,11 +158,11 @@ pub fn compare_epochs(
     write_geotiff(&dir.join("dod_lod.tif"), &lod, &cat.site.crs_wkt).map_err(io_err)?;
     // the point clouds two at a time: LAZ compression runs on one core a file
     let las = LasWriteOptions { point_format: None, crs_wkt: Some(cat.site.crs_wkt.clone()) };
-    let smoothed_path = epoch_dir(out, from_id).join("map_smoothed.laz");
+    let smoothed_path = epoch_dir(out, from_id).join(MAP_SMOOTHED);
     let (clouds, change_map) = rayon::join(
         || {
-            write_las(&dir.join("m3c2.laz"), &core_cloud(&c), &las)?;
-            write_las(&dir.join("map_to_aligned.laz"), &PointCloud::from_xyz(c.to_aligned.clone()), &las)
+            write_las(&dir.join(M3C2_CORES), &core_cloud(&c), &las)?;
+            write_las(&dir.join(MAP_TO_ALIGNED), &PointCloud::from_xyz(c.to_aligned.clone()), &las)
         },
         || {
             if !opts.full_clouds || !smoothed_path.exists() {
@@ -302,14 +184,9 @@ pub fn compare_epochs(
     progress("drawing the report's figures");
     report_figures(&dir, &c, [from_epoch, to_epoch], &a.path, &b_ref.path).map_err(io_err)?;
     let json = serde_json::to_string_pretty(&summary).expect("summary serialises");
-    let f = dir.join("summary.json");
+    let f = dir.join(SUMMARY_JSON);
     atomic::write_bytes(&f, json).map_err(io_err)?;
-    let pair = [(from_id.to_string(), to_id.to_string())];
-    crate::report::write_report(cat, out, &dir.join("report.html"), &pair).map_err(io_err)?;
-    if let Some(key) = &key {
-        reuse::record(&dir, key).map_err(io_err)?;
-    }
-    Ok(CompareOutput { dir, summary, seconds: started.elapsed().as_secs_f64(), reused: false })
+    Ok(CompareOutput { dir, summary, seconds: started.elapsed().as_secs_f64(), reused: false, key })
 }
 
 /// The report's figures (see [`crate::report::figures`]).
@@ -320,12 +197,12 @@ fn report_figures(
     from_path: &[[f64; 3]],
     to_path: &[[f64; 3]],
 ) -> crate::io::Result<()> {
-    use crate::report::{self, figures};
+    use crate::report::figures;
     // the reference's orthophoto, or the later epoch's (a georeferenced epoch may have none)
     let gray = match epochs.iter().find_map(|e| e.dom.as_ref()) {
         Some(p) => {
             let dom = read_dom(p)?;
-            Some(Gray::from_bands(dom.info.width, dom.info.height, dom.info.geotransform, &dom.bands))
+            Some(dom.gray())
         }
         None => None,
     };
@@ -333,48 +210,20 @@ fn report_figures(
     let loc = crate::chainage::Locator::new(&chain);
     let station = |p: [f64; 3]| loc.locate(p[0], p[1]).0;
     let to_aligned: Vec<[f64; 3]> = to_path.iter().map(|q| c.alignment.apply_located(*q, &station)).collect();
-    figures::trajectories(
-        &dir.join(report::FIG_TRAJECTORIES),
-        gray.as_ref(),
-        (&c.from, from_path),
-        (&c.to, &to_aligned),
-    )?;
-    figures::long_profile(&dir.join(report::FIG_PROFILE), c)?;
-    figures::dod_map(&dir.join(report::FIG_DOD), c, from_path)?;
-    figures::budget_along(&dir.join(report::FIG_ALONG), (&c.from, &c.to), &c.dod.along)?;
-    figures::walls(&dir.join(report::FIG_WALLS), c, from_path)?;
+    figures::trajectories(&dir.join(FIG_TRAJECTORIES), gray.as_ref(), (&c.from, from_path), (&c.to, &to_aligned))?;
+    figures::long_profile(&dir.join(FIG_PROFILE), c)?;
+    figures::dod_map(&dir.join(FIG_DOD), c, from_path)?;
+    figures::budget_along(&dir.join(FIG_ALONG), (&c.from, &c.to), &c.dod.along)?;
+    figures::walls(&dir.join(FIG_WALLS), c, from_path)?;
     // overlays of this run's stations only: an earlier run's would be taken for this one's
     let picked = report_sections(c);
-    let names: Vec<String> = picked.iter().map(|&i| report::section_figure(c.sections[i].station_m)).collect();
+    let names: Vec<String> = picked.iter().map(|&i| section_figure(c.sections[i].station_m)).collect();
     super::figures::remove_stale_plots(dir, "fig_section_", &names);
     for (&i, name) in picked.iter().zip(&names) {
         let ids = (c.from.as_str(), c.to.as_str());
         figures::section_overlay(&dir.join(name), ids, &c.from_sections[i], &c.to_sections[i], &c.sections[i])?;
     }
     Ok(())
-}
-
-/// The later epoch's loose-deposit thickness on its DEM's grid, for r.avaflow's
-/// maximum entrainment depth: each deposit body's thickness above the channel's
-/// baseline, 0 elsewhere on the DEM, nodata off it.
-fn entrainment(c: &Change) -> Grid {
-    let dem = &c.to_dem.z;
-    let mut g = Grid { data: vec![dem.nodata; dem.data.len()], ..dem.clone() };
-    for (k, v) in dem.data.iter().enumerate() {
-        if !dem.is_nodata(*v) {
-            g.data[k] = 0.0;
-        }
-    }
-    let t = &c.thickness_to;
-    for b in &c.bodies_to {
-        for &k in &b.cells {
-            let v = t.data[k];
-            if !t.is_nodata(v) && v > 0.0 {
-                g.data[k] = v;
-            }
-        }
-    }
-    g
 }
 
 /// `sections.csv`: one row a matched section.
@@ -479,32 +328,11 @@ fn core_cloud(c: &Change) -> PointCloud {
 /// The reference's smoothed map with its nearest core point's M3C2 distance (NaN
 /// beyond a core spacing).
 fn with_core_change(mut cloud: PointCloud, c: &Change) -> PointCloud {
-    use rayon::prelude::*;
-    let n = cloud.len();
     if c.cores.is_empty() {
-        cloud.scalars.insert("m3c2_distance_m".into(), vec![f64::NAN; n]);
+        cloud.scalars.insert("m3c2_distance_m".into(), vec![f64::NAN; cloud.len()]);
         return cloud;
     }
-    let o = c.cores[0].xyz;
-    let rel: Vec<[f32; 3]> = c.cores.iter().map(|k| std::array::from_fn(|a| (k.xyz[a] - o[a]) as f32)).collect();
-    let tree: ImmutableKdTree<f32, 3> = ImmutableKdTree::new_from_slice(&rel).expect("points");
-    let reach = (1.5 * c.core_spacing_m) as f32;
-    let (dist, sig): (Vec<f64>, Vec<f64>) = cloud
-        .xyz
-        .par_iter()
-        .map(|p| {
-            let q: [f32; 3] = std::array::from_fn(|a| (p[a] - o[a]) as f32);
-            // a bounded search: most of a long map lies beyond the compared reach, where
-            // an unbounded nearest-neighbour search visits much of the tree
-            let hits = tree.query(&q).within::<SquaredEuclidean<f32>>(reach * reach).unsorted().execute();
-            let Some(nn) = hits.iter().min_by(|a, b| a.distance.total_cmp(&b.distance).then(a.item.cmp(&b.item)))
-            else {
-                return (f64::NAN, 0.0);
-            };
-            let k = &c.cores[nn.item as usize];
-            (k.distance_m, if k.significant() { 1.0 } else { 0.0 })
-        })
-        .unzip();
+    let (dist, sig) = change::m3c2::nearest_core(&cloud.xyz, &c.cores, 1.5 * c.core_spacing_m);
     cloud.scalars.insert("m3c2_distance_m".into(), dist);
     cloud.scalars.insert("m3c2_significant".into(), sig);
     cloud

@@ -4,8 +4,9 @@
 //! `change::gcd`; reading, checking and writing happen here.
 
 use crate::change::gcd::{self, Budget, ErrorModel, Sigma};
-use crate::io::raster::{Grid, read_grid, same_crs, write_geotiff};
+use crate::io::raster::{read_grid, same_crs, write_geotiff};
 use crate::io::{IoError, atomic};
+use crate::raster::Grid;
 use std::path::{Path, PathBuf};
 
 /// One DEM's σ as the command line gives it: a number (m) or a raster.

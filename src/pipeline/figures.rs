@@ -1,11 +1,12 @@
 //! The figures of an epoch's products: PNGs for people to look at.
 
-use crate::correct::{Correction, channel::Gray};
+use crate::correct::Correction;
 use crate::dem;
-use crate::io::raster::Grid;
 use crate::io::trajectory::Trajectory;
 use crate::io::{self, IoError, atomic};
-use crate::plot::{MetricChart, err, legend_upper_left, map_chart, metric_chart, write_png};
+use crate::plot::{diverging, draw_dom, err, legend_upper_left, map_chart, metric_chart, write_png};
+use crate::raster::Gray;
+use crate::raster::Grid;
 use crate::sections::Section;
 use plotters::prelude::*;
 use std::path::Path;
@@ -80,27 +81,6 @@ pub fn plot_correction(
     })
 }
 
-/// The orthophoto's luminance under a map chart spanning `[x0, x1, y0, y1]`, at
-/// about 600 blocks across.
-pub fn draw_dom(chart: &mut MetricChart<'_, '_>, dom: &Gray, [x0, x1, y0, y1]: [f64; 4]) -> Result<(), String> {
-    let g = dom.geotransform;
-    let step = ((x1 - x0) / 600.0 / g[1]).ceil().max(1.0) as usize;
-    let mut cells = Vec::new();
-    for r in (0..dom.height).step_by(step) {
-        for c in (0..dom.width).step_by(step) {
-            let [x, y] = dom.world_of(c, r);
-            if x < x0 || x > x1 || y < y0 || y > y1 {
-                continue;
-            }
-            let v = dom.data[r * dom.width + c].clamp(0.0, 255.0) as u8;
-            let h = step as f64 * g[1] / 2.0;
-            cells.push(Rectangle::new([(x - h, y + h), (x + h, y - h)], RGBColor(v, v, v).filled()));
-        }
-    }
-    chart.draw_series(cells).map_err(err)?;
-    Ok(())
-}
-
 /// `section_<station>.png`: a cross section's raw projected points and its
 /// reconstructed profile (as the paper's Figure 7), with the flow level and the
 /// section's measurements.
@@ -148,16 +128,6 @@ pub fn plot_section(path: &Path, sec: &Section, id: &str) -> io::Result<()> {
         }
         legend_upper_left(&mut chart)
     })
-}
-
-/// A diverging colour for `v / limit` in [−1, 1], as GCD draws a DoD: red for
-/// lowering (erosion, retreat), white for none, blue for raising (deposition).
-pub fn diverging(f: f64) -> [u8; 3] {
-    let f = f.clamp(-1.0, 1.0);
-    let (lo, hi) = ([178.0, 24.0, 43.0], [33.0, 102.0, 172.0]);
-    let end = if f < 0.0 { lo } else { hi };
-    let a = f.abs();
-    std::array::from_fn(|k| (255.0 + a * (end[k] - 255.0)) as u8)
 }
 
 /// A grid drawn one pixel a cell in a diverging scale of ± `limit`, nodata light grey.

@@ -86,7 +86,7 @@ pub fn check_output_folder(out: &Path) -> Result<(), GuardError> {
 /// overwritten or removed by a product: when it lies, after resolving symbolic
 /// links, in a folder of products under `out` or is the report.
 pub fn check_inputs_outside_products(cat: &Catalogue, out: &Path) -> Result<(), GuardError> {
-    let mut products: Vec<PathBuf> = vec![out.join("report.html")];
+    let mut products: Vec<PathBuf> = vec![out.join(crate::products::REPORT_HTML)];
     for e in &cat.epochs {
         products.push(super::epoch_dir(out, &e.id));
         products.push(out.join("exports").join(&e.id));

@@ -22,16 +22,20 @@ use crate::catalogue::{Catalogue, Epoch};
 use crate::chainage::Chainage;
 use crate::cloud::PointCloud;
 use crate::colour::{self, ColourParams, ColourStats};
-use crate::correct::{self, CorrectError, Correction, channel::Gray};
+use crate::correct::{self, CorrectError, Correction};
 use crate::dem::{self, DemParams};
 use crate::io::barometer::{Barometer, read_barometer};
 use crate::io::las::{LasWriteOptions, write_las};
-use crate::io::raster::{Grid, write_ascii_grid, write_geotiff};
 use crate::io::raster::{read_dom, same_crs};
+use crate::io::raster::{write_ascii_grid, write_geotiff};
 use crate::io::table::{write_csv, write_parquet};
 use crate::io::trajectory::{Trajectory, read_trajectory, write_trajectory_csv};
 use crate::io::{self, IoError, atomic};
 use crate::params::Params;
+use crate::products::{CORRECTION_JSON, EPOCH_JSON, MAP_CORRECTED, MAP_SMOOTHED, TRAJECTORY_SMOOTHED};
+pub use crate::products::{EpochSummary, epoch_dir};
+use crate::raster::Gray;
+use crate::raster::Grid;
 use crate::sections::{self, Section, SectionParams};
 use crate::smooth::{self, WevgParams};
 use std::path::{Path, PathBuf};
@@ -69,30 +73,28 @@ pub struct EpochOutput {
     pub stage_seconds: Vec<(&'static str, f64)>,
 }
 
-/// `epoch.json`: what processing found, for scripts and the report (no timings, so
-/// the same inputs give the same file).
-#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
-pub struct EpochSummary {
-    pub id: String,
-    pub date: String,
-    pub points: usize,
-    /// Horizontal length of the corrected, smoothed trajectory (m): the chainage range.
-    pub path_length_m: f64,
-    pub colour: ColourStats,
-    pub dem: dem::DemStats,
-    pub sections: usize,
-    pub named_sections: Vec<f64>,
-    /// Named stations beyond the trajectory, not cut.
-    pub stations_not_cut: Vec<f64>,
-    /// What reading the inputs dropped or ignored (NaN points, bytes past the
-    /// declared points), one line each naming the file.
-    #[serde(default)]
-    pub input_notes: Vec<String>,
-}
-
-/// The folder of an epoch's products.
-pub fn epoch_dir(out: &Path, id: &str) -> PathBuf {
-    out.join("epochs").join(id)
+/// `compare` as the commands run it: the comparison's products
+/// ([`compare::compare_epochs`]), its `report.html` made from them, then the record
+/// that lets a later run reuse both.
+pub fn compare_and_report(
+    cat: &Catalogue,
+    from: &str,
+    to: &str,
+    out: &Path,
+    opts: &compare::CompareOptions,
+    progress: &dyn Fn(&str),
+) -> Result<compare::CompareOutput, PipelineError> {
+    let r = compare::compare_epochs(cat, from, to, out, opts, progress)?;
+    let io_err = |source| PipelineError::Io { epoch: from.into(), source };
+    let html = r.dir.join(crate::products::REPORT_HTML);
+    if !r.reused || !html.exists() {
+        let pair = [(from.to_string(), to.to_string())];
+        crate::report::write_report(cat, out, &html, &pair).map_err(io_err)?;
+    }
+    if let Some(key) = &r.key {
+        reuse::record(&r.dir, key).map_err(io_err)?;
+    }
+    Ok(r)
 }
 
 /// What an epoch's products are made from: its input files, its parameters, the
@@ -152,7 +154,7 @@ pub fn read_inputs(cat: &Catalogue, e: &Epoch) -> Result<EpochInputs, PipelineEr
                     crs: cat.site.crs.clone(),
                 });
             }
-            Some(Gray::from_bands(dom.info.width, dom.info.height, dom.info.geotransform, &dom.bands))
+            Some(dom.gray())
         }
         None => None,
     };
@@ -285,8 +287,8 @@ pub fn process_epoch(
     // the two maps at once: LAZ compression runs on one core a file
     let las_opts = LasWriteOptions { point_format: None, crs_wkt: Some(cat.site.crs_wkt.clone()) };
     let (a, b) = rayon::join(
-        || write_las(&dir.join("map_corrected.laz"), &corrected_map, &las_opts),
-        || write_las(&dir.join("map_smoothed.laz"), &smoothed, &las_opts),
+        || write_las(&dir.join(MAP_CORRECTED), &corrected_map, &las_opts),
+        || write_las(&dir.join(MAP_SMOOTHED), &smoothed, &las_opts),
     );
     a.map_err(io_err)?;
     b.map_err(io_err)?;
@@ -297,7 +299,7 @@ pub fn process_epoch(
     write_geotiff(&dir.join("dem.tif"), &dem_grid, &cat.site.crs_wkt).map_err(io_err)?;
     write_ascii_grid(&dir.join("dem.asc"), &dem_grid, &cat.site.crs_wkt).map_err(io_err)?;
     figures::write_hillshade(&dir.join("hillshade.png"), &dem_grid).map_err(io_err)?;
-    write_csv(&dir.join("trajectory_smoothed.csv"), &mut tables::path_table(&path)).map_err(io_err)?;
+    write_csv(&dir.join(TRAJECTORY_SMOOTHED), &mut tables::path_table(&path)).map_err(io_err)?;
     for (name, mut df) in
         [("sections", tables::section_points(&sections)), ("section_stations", tables::section_stations(&sections))]
     {
@@ -311,7 +313,7 @@ pub fn process_epoch(
         plotted.push(name);
     }
     figures::remove_stale_plots(&dir, "section_", &plotted);
-    write("correction.json", &json).map_err(io_err)?;
+    write(CORRECTION_JSON, &json).map_err(io_err)?;
     let summary = EpochSummary {
         id: e.id.clone(),
         date: e.date.to_string(),
@@ -324,7 +326,7 @@ pub fn process_epoch(
         stations_not_cut: beyond,
         input_notes: notes,
     };
-    write("epoch.json", &serde_json::to_string_pretty(&summary).expect("summary serialises")).map_err(io_err)?;
+    write(EPOCH_JSON, &serde_json::to_string_pretty(&summary).expect("summary serialises")).map_err(io_err)?;
     reuse::record(&dir, &key).map_err(io_err)?;
     Ok(Some(EpochOutput {
         id: e.id.clone(),

@@ -5,10 +5,9 @@ use crate::chainage::{Chainage, Locator};
 use crate::change::Change;
 use crate::change::dod::ReachBudget;
 use crate::change::sections::SectionChange;
-use crate::correct::channel::Gray;
 use crate::io;
-use crate::pipeline::figures::{diverging, draw_dom};
-use crate::plot::{MetricChart, err, legend_upper_left, map_chart, metric_chart, write_png};
+use crate::plot::{MetricChart, diverging, draw_dom, err, legend_upper_left, map_chart, metric_chart, write_png};
+use crate::raster::Gray;
 use crate::sections::Section;
 use plotters::prelude::*;
 use std::path::Path;
@@ -236,7 +235,7 @@ pub fn dod_map(path: &Path, c: &Change, from_path: &[[f64; 3]]) -> io::Result<()
 /// says whether it labelled anything for a legend.
 pub fn dod_grid_map(
     path: &Path,
-    g: &io::raster::Grid,
+    g: &crate::raster::Grid,
     lod: &[f32],
     title: &str,
     overlay: impl FnOnce(&mut MetricChart<'_, '_>) -> Result<bool, String>,

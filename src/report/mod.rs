@@ -11,23 +11,13 @@ pub mod figures;
 
 use crate::catalogue::Catalogue;
 use crate::correct::CorrectionReport;
-use crate::io::{self, IoError, atomic};
-use crate::pipeline::compare::{ReportStation, Summary};
-use crate::pipeline::{EpochSummary, compare::comparison_dir, epoch_dir};
+use crate::io::{self, atomic};
+use crate::products::{
+    CORRECTION_JSON, EPOCH_JSON, EpochSummary, FIG_ALONG, FIG_DOD, FIG_PROFILE, FIG_TRAJECTORIES, FIG_WALLS,
+    ReportStation, SUMMARY_JSON, Summary, comparison_dir, epoch_dir, read_json, section_figure,
+};
 use std::fmt::Write;
 use std::path::{Path, PathBuf};
-
-/// Figure files of a comparison (beside its `report.html`).
-pub const FIG_TRAJECTORIES: &str = "fig_trajectories.png";
-pub const FIG_PROFILE: &str = "fig_profile.png";
-pub const FIG_DOD: &str = "fig_dod.png";
-pub const FIG_ALONG: &str = "fig_budget_along.png";
-pub const FIG_WALLS: &str = "fig_walls.png";
-
-/// The overlay figure of the section at `station_m`.
-pub fn section_figure(station_m: f64) -> String {
-    format!("fig_section_{station_m:.1}.png")
-}
 
 /// One epoch as the report shows it.
 struct EpochFacts {
@@ -42,12 +32,6 @@ struct EpochFacts {
 struct ComparisonFacts {
     rel: String,
     summary: Summary,
-}
-
-pub fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> io::Result<T> {
-    let text = std::fs::read_to_string(path).map_err(|e| IoError::Os { path: path.into(), source: e })?;
-    serde_json::from_str(&text)
-        .map_err(|e| IoError::content(path, format!("cannot be read as this tool's product: {e}")))
 }
 
 /// `to` relative to the folder `from` (both under one root), with `/` separators.
@@ -103,7 +87,7 @@ pub fn write_report(cat: &Catalogue, out: &Path, html: &Path, comparisons: &[(St
             .epochs
             .iter()
             .map(|e| e.id.as_str())
-            .filter(|id| epoch_dir(out, id).join("epoch.json").exists())
+            .filter(|id| epoch_dir(out, id).join(EPOCH_JSON).exists())
             .collect();
     }
     let mut epochs = Vec::new();
@@ -112,14 +96,14 @@ pub fn write_report(cat: &Catalogue, out: &Path, html: &Path, comparisons: &[(St
         epochs.push(EpochFacts {
             id: id.to_string(),
             rel: relative(&here, &dir),
-            summary: read_json(&dir.join("epoch.json"))?,
-            correction: read_json(&dir.join("correction.json"))?,
+            summary: read_json(&dir.join(EPOCH_JSON))?,
+            correction: read_json(&dir.join(CORRECTION_JSON))?,
         });
     }
     let mut comps = Vec::new();
     for (a, b) in comparisons {
         let dir = comparison_dir(out, a, b);
-        comps.push(ComparisonFacts { rel: relative(&here, &dir), summary: read_json(&dir.join("summary.json"))? });
+        comps.push(ComparisonFacts { rel: relative(&here, &dir), summary: read_json(&dir.join(SUMMARY_JSON))? });
     }
     let page = render(cat, &epochs, &comps);
     atomic::write_bytes(html, page)
@@ -310,7 +294,7 @@ fn correction_quality(h: &mut String, epochs: &[EpochFacts]) {
         } else if e.correction.end_point_miss_m.is_none() {
             let _ = writeln!(
                 h,
-                "<p class=\"note\">Uncertain: neither an end point nor control points constrained this correction, so positions far up the walk rest on the orthophoto's channel alone. Its centreline can lie metres off the bed where one wall is lit and the other in shade, and the corrected end then lies metres from the truth; two control points (a GNSS fix, a check dam read off the orthophoto) a third and two thirds along the walk pin it (README, Control points).</p>"
+                "<p class=\"note\">Uncertain: neither an end point nor control points constrained this correction, so positions far up the walk rest on the orthophoto's channel alone. Its centreline can lie metres off the bed where one wall is lit and the other in shade, and the corrected end then lies metres from the truth; two control points (a GNSS fix, a check dam read off the orthophoto) a third and two thirds along the walk pin it (docs/catalogue.md, control points).</p>"
             );
         }
         let _ = writeln!(
