@@ -33,7 +33,7 @@ fn main() {
             let to = read_las(&std::path::Path::new(&cmp).join("map_to_aligned.laz")).unwrap().cloud;
             let to_dem = build(&PointCloud::from_xyz(to.xyz), &DemParams { cell_m: 0.5, fill_m: 1.0 });
             let to_cells = placed_cells(&to_dem.z, &loc);
-            let (base, to_base) = baselines(&cells, &to_cells, ch.length());
+            let (base, to_base) = baselines(&cells, Some(&to_cells), ch.length());
             if std::env::var("BEDS").is_ok() {
                 for i in (s0 as usize)..=(s1 as usize) {
                     println!("bed {i}: from {:.2} to {:.2} (tilt {:.3})", base.bed[i], to_base.bed[i], base.tilt[i]);
@@ -52,7 +52,7 @@ fn main() {
             }
             base
         }
-        Err(_) => baselines(&cells, &cells, ch.length()).0,
+        Err(_) => baselines(&cells, None, ch.length()).0,
     };
     let mut bins: std::collections::BTreeMap<(usize, i64), (f64, f64, usize)> = Default::default();
     for &(k, s, n, _z) in &cells {

@@ -1,6 +1,7 @@
 //! `compare` against the synthetic truth: common chainage, the volume budget,
-//! deposits and their migration, the wall retreat under the overhang (M3C2), and
-//! an epoch compared with itself.
+//! deposits and their migration, the wall retreat under the overhang (M3C2), the
+//! products, the report (its numbers, in Chromium), the exports in GRASS, reuse,
+//! an epoch compared with itself, and a repeat survey of an unchanged gully.
 
 mod common;
 
@@ -250,50 +251,90 @@ fn compare(cat: &std::path::Path, out: &std::path::Path, from: &str, to: &str) -
     serde_json::from_str(&std::fs::read_to_string(summary).unwrap()).unwrap()
 }
 
-#[test]
-fn compare_against_truth() {
-    let dir = tempfile::tempdir().unwrap();
-    let g =
-        generate(&dir.path().join("in"), &SynthOptions::default().with_drift_model(DriftModel::Similarity), &|_| {})
-            .unwrap();
-    let out = dir.path().join("out");
-    // `run`: both epochs processed, the catalogue's comparison, the report
-    let args = [g.catalogue.as_os_str(), "--out".as_ref(), out.as_os_str(), "--full-clouds".as_ref()];
-    run(&[&["run".as_ref(), "--quiet".as_ref()], &args[..]].concat());
-    let s: Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("comparisons/2023-02__2023-11/summary.json")).unwrap())
-            .unwrap();
-    let cmp = out.join("comparisons/2023-02__2023-11");
-    let t = &g.truth.comparisons["2023-02__2023-11"];
-    let f = |k: &str| s[k].as_f64().unwrap_or_else(|| panic!("summary.json has no number {k}"));
+/// The default pair, generated and `run` once for the tests below (with
+/// `--full-clouds`), and a lock: the tests that run a command on its `--out` (which
+/// each command locks) or change its catalogue take it for writing.
+struct DefaultPair {
+    _dir: tempfile::TempDir,
+    g: ascdams::synth::Generated,
+    out: std::path::PathBuf,
+    cmp: std::path::PathBuf,
+    s: Value,
+    lock: std::sync::RwLock<()>,
+}
 
+fn default_pair() -> &'static DefaultPair {
+    static PAIR: std::sync::OnceLock<DefaultPair> = std::sync::OnceLock::new();
+    PAIR.get_or_init(|| {
+        let dir = tempfile::tempdir().unwrap();
+        let opts = SynthOptions::default().with_drift_model(DriftModel::Similarity);
+        let g = generate(&dir.path().join("in"), &opts, &|_| {}).unwrap();
+        let out = dir.path().join("out");
+        // `run`: both epochs processed, the catalogue's comparison, the report
+        run(&[&["run".as_ref(), "--quiet".as_ref()], &full_run_args(&g.catalogue, &out)[..]].concat());
+        let cmp = out.join("comparisons/2023-02__2023-11");
+        let s = serde_json::from_str(&std::fs::read_to_string(cmp.join("summary.json")).unwrap()).unwrap();
+        DefaultPair { _dir: dir, g, out, cmp, s, lock: std::sync::RwLock::new(()) }
+    })
+}
+
+fn full_run_args<'a>(cat: &'a std::path::Path, out: &'a std::path::Path) -> [&'a std::ffi::OsStr; 4] {
+    [cat.as_os_str(), "--out".as_ref(), out.as_os_str(), "--full-clouds".as_ref()]
+}
+
+impl DefaultPair {
+    fn truth(&self) -> &ascdams::synth::ComparisonTruth {
+        &self.g.truth.comparisons["2023-02__2023-11"]
+    }
+
+    fn f(&self, k: &str) -> f64 {
+        self.s[k].as_f64().unwrap_or_else(|| panic!("summary.json has no number {k}"))
+    }
+}
+
+#[test]
+fn default_pair_budget_against_truth() {
+    let p = default_pair();
+    let _read = p.lock.read().unwrap_or_else(|e| e.into_inner());
+    let (t, f) = (p.truth(), |k: &str| p.f(k));
     // the common chainage, and the volume budget from the DoD
-    budget_against_truth("default pair", &s, t);
+    budget_against_truth("default pair", &p.s, t);
     assert!(f("erosion_m3") > 0.0 && f("deposition_m3") > 0.0);
     assert!((f("net_m3") - (f("deposition_m3") - f("erosion_m3"))).abs() < 1e-6);
     for (k, truth) in [("erosion_m3", t.erosion_m3), ("deposition_m3", t.deposition_m3)] {
         let u = f(&k.replace("_m3", "_uncertainty_m3"));
         assert!((f(k) - truth).abs() <= u, "{k}: {} ± {u} vs {truth}", f(k));
     }
+}
 
-    // deposits: the figures (volumes within 15 %, the collapse's change within
-    // 10 % of its volume and its migration within 1 m)
-    deposits_against_truth(&s, t, 0.15);
+#[test]
+fn default_pair_deposits_against_truth() {
+    let p = default_pair();
+    let _read = p.lock.read().unwrap_or_else(|e| e.into_inner());
+    // the figures (volumes within 15 %, the collapse's change within 10 % of
+    // its volume and its migration within 1 m)
+    deposits_against_truth(&p.s, p.truth(), 0.15);
+}
 
+#[test]
+fn default_pair_m3c2_finds_the_undercut_bank_retreat() {
+    let p = default_pair();
+    let _read = p.lock.read().unwrap_or_else(|e| e.into_inner());
+    let t = p.truth();
     // the bank cut back under the overhang: M3C2 on the notch's back wall
-    let cores = ascdams::io::las::read_las(&cmp.join("m3c2.laz")).unwrap().cloud;
-    let gully = &g.gully;
+    let cores = ascdams::io::las::read_las(&p.cmp.join("m3c2.laz")).unwrap().cloud;
+    let gully = &p.g.gully;
     let u = gully.undercuts.iter().find(|u| u.side > 0.0).unwrap();
     let dist = &cores.scalars["m3c2_distance_m"];
     let mut back: Vec<f64> = Vec::new();
-    for (i, p) in cores.xyz.iter().enumerate() {
-        let (st, n) = gully.locate(p[0], p[1]);
+    for (i, q) in cores.xyz.iter().enumerate() {
+        let (st, n) = gully.locate(q[0], q[1]);
         if n.signum() != u.side || st < u.s0 + 8.0 || st > u.s1 - 8.0 || !dist[i].is_finite() {
             continue;
         }
         let (depth, height) = gully.notch_at(st, u.side, Epoch::From);
         let wall = gully.half_width_at(st, u.side) + depth;
-        let h = p[2] - gully.bed_z(st);
+        let h = q[2] - gully.bed_z(st);
         if (n.abs() - wall).abs() < 0.4 && h > 0.6 && h < height - 0.6 {
             back.push(dist[i]);
         }
@@ -303,37 +344,72 @@ fn compare_against_truth() {
     let median = back[back.len() / 2];
     eprintln!("M3C2 on {} back-wall core points: median {median:.3} m (true −{:.2} m)", back.len(), t.bank_retreat_m);
     assert!((median + t.bank_retreat_m).abs() < 0.1, "retreat {median} vs {}", t.bank_retreat_m);
+}
 
-    // contract columns and products
-    let sections = std::fs::read_to_string(cmp.join("sections.csv")).unwrap();
+#[test]
+fn default_pair_products_and_their_columns() {
+    let p = default_pair();
+    let _read = p.lock.read().unwrap_or_else(|e| e.into_inner());
+    let sections = std::fs::read_to_string(p.cmp.join("sections.csv")).unwrap();
     assert!(sections.starts_with("station_m,x,y,erosion_area_m2,deposition_area_m2,net_area_m2"));
     for f in ["dod.tif", "deposits.csv", "sections.parquet", "profiles.parquet", "map_change.laz", "map_to_aligned.laz"]
     {
-        assert!(cmp.join(f).exists(), "{f}");
+        assert!(p.cmp.join(f).exists(), "{f}");
     }
     // --full-clouds: the reference's whole smoothed map, each point with the
     // distance of its nearest core point
-    let change = ascdams::io::las::read_las(&cmp.join("map_change.laz")).unwrap().cloud;
-    let smoothed = ascdams::io::las::read_las(&out.join("epochs/2023-02/map_smoothed.laz")).unwrap().cloud;
+    let change = ascdams::io::las::read_las(&p.cmp.join("map_change.laz")).unwrap().cloud;
+    let smoothed = ascdams::io::las::read_las(&p.out.join("epochs/2023-02/map_smoothed.laz")).unwrap().cloud;
     assert!(change.xyz == smoothed.xyz && change.rgb == smoothed.rgb);
     let near = change.scalars["m3c2_distance_m"].iter().filter(|d| d.is_finite()).count();
     assert!(near > change.len() / 2, "{near} of {} map points with a core point near", change.len());
+}
 
-    // the report and the flow-model exports
-    for html in [out.join("report.html"), cmp.join("report.html")] {
+#[test]
+fn default_pair_report_numbers_are_the_products() {
+    let p = default_pair();
+    let _read = p.lock.read().unwrap_or_else(|e| e.into_inner());
+    for html in [p.out.join("report.html"), p.cmp.join("report.html")] {
         report_numbers_are_the_products(&html);
+    }
+}
+
+#[test]
+fn default_pair_report_opens_in_chromium() {
+    let p = default_pair();
+    let _read = p.lock.read().unwrap_or_else(|e| e.into_inner());
+    for html in [p.out.join("report.html"), p.cmp.join("report.html")] {
         report_opens_in_chromium(&html);
     }
-    exports_open_in_grass(&g.catalogue, &out, &s);
+}
+
+#[test]
+fn default_pair_exports_open_in_grass() {
+    let p = default_pair();
+    let _write = p.lock.write().unwrap_or_else(|e| e.into_inner());
+    exports_open_in_grass(&p.g.catalogue, &p.out, &p.s);
+}
+
+#[test]
+fn default_pair_reuse_and_rerun() {
+    let p = default_pair();
+    let _write = p.lock.write().unwrap_or_else(|e| e.into_inner());
     // nothing changed: nothing runs; one epoch's parameter changed: that epoch and
     // its comparison run again, no more
-    reuse_and_rerun(&g.catalogue, &out);
+    reuse_and_rerun(&p.g.catalogue, &p.out);
+    // the catalogue as it was, and its products again, for the other tests
+    run(&[&["run".as_ref(), "--quiet".as_ref()], &full_run_args(&p.g.catalogue, &p.out)[..]].concat());
+}
 
-    // an epoch compared with itself: nothing changed (and, without --full-clouds,
-    // no map_change.laz)
-    let s = compare(&g.catalogue, &out, "2023-02", "2023-02");
-    assert!(!out.join("comparisons/2023-02__2023-02/map_change.laz").exists());
-    assert!(out.join("comparisons/2023-02__2023-02/map_to_aligned.laz").exists());
+#[test]
+fn default_pair_compared_with_itself() {
+    let p = default_pair();
+    let _write = p.lock.write().unwrap_or_else(|e| e.into_inner());
+    // an epoch compared with itself (the same id): nothing to align and nothing
+    // changed; and, without --full-clouds, no map_change.laz
+    let s = compare(&p.g.catalogue, &p.out, "2023-02", "2023-02");
+    assert!(!p.out.join("comparisons/2023-02__2023-02/map_change.laz").exists());
+    assert!(p.out.join("comparisons/2023-02__2023-02/map_to_aligned.laz").exists());
     assert_eq!(s["erosion_m3"].as_f64(), Some(0.0));
     assert_eq!(s["deposition_m3"].as_f64(), Some(0.0));
     assert!(s["net_m3"].as_f64().unwrap().abs() <= s["net_uncertainty_m3"].as_f64().unwrap());

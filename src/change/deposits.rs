@@ -558,11 +558,13 @@ fn bin_cells(cells: &[(usize, f64, f64, f64)], length_m: f64) -> Vec<Vec<(f64, f
 /// covering one side cannot tilt.
 pub fn baselines(
     from: &[(usize, f64, f64, f64)],
-    to: &[(usize, f64, f64, f64)],
+    to: Option<&[(usize, f64, f64, f64)]>,
     length_m: f64,
 ) -> (Baseline, Baseline) {
-    let (bin_from, bin_to) = (bin_cells(from, length_m), bin_cells(to, length_m));
-    let both: Vec<Vec<(f64, f64)>> = if std::ptr::eq(from, to) {
+    // `None`: an epoch compared with itself
+    let same = to.is_none();
+    let (bin_from, bin_to) = (bin_cells(from, length_m), bin_cells(to.unwrap_or(from), length_m));
+    let both: Vec<Vec<(f64, f64)>> = if same {
         bin_from.clone()
     } else {
         bin_from.iter().zip(&bin_to).map(|(a, b)| a.iter().chain(b).copied().collect()).collect()
@@ -595,9 +597,9 @@ pub fn baselines(
         })
     };
     let walls = walls_of(&bin_from);
-    let to_walls = if std::ptr::eq(from, to) { walls.clone() } else { walls_of(&bin_to) };
+    let to_walls = if same { walls.clone() } else { walls_of(&bin_to) };
     let from_base = Baseline { wall_bed: bed.clone(), bed, tilt, toe, slope, walls };
-    let to_bed = if std::ptr::eq(from, to) { from_base.bed.clone() } else { fit_bed(&bin_to, &from_base.tilt) };
+    let to_bed = if same { from_base.bed.clone() } else { fit_bed(&bin_to, &from_base.tilt) };
     let to_base = Baseline { walls: to_walls, ..from_base.on_bed(to_bed) };
     (from_base, to_base)
 }
@@ -605,24 +607,25 @@ pub fn baselines(
 /// Deposit bodies of both epochs' DEMs (one aligned grid, cells placed along the
 /// reference `path`) over their baselines (`baselines`). Per epoch: the bodies, the
 /// thickness above the baseline cell for cell (nodata where none), and the baseline.
+/// `to` is `None` for an epoch compared with itself: then both are the reference's.
 pub fn bodies_of_pair(
     from: &Grid,
-    to: &Grid,
+    to: Option<&Grid>,
     path: &Locator,
     length_m: f64,
     p: &DepositParams,
 ) -> [(Vec<Body>, Grid, Baseline); 2] {
     let from_cells = placed_cells(from, path);
-    let same = std::ptr::eq(from, to);
-    let to_cells = if same { Vec::new() } else { placed_cells(to, path) };
-    let (bf, bt) = baselines(&from_cells, if same { &from_cells } else { &to_cells }, length_m);
-    let bt = if same {
-        bt
-    } else {
-        Baseline { walls: bt.walls.clone(), ..bf.on_bed(later_bed(from, to, &from_cells, &bf, &bt)) }
+    let Some(to) = to else {
+        let (bf, bt) = baselines(&from_cells, None, length_m);
+        let (a, ga) = bodies(from, &from_cells, &bf, path, length_m, p);
+        return [(a.clone(), ga.clone(), bf), (a, ga, bt)];
     };
+    let to_cells = placed_cells(to, path);
+    let (bf, bt) = baselines(&from_cells, Some(&to_cells), length_m);
+    let bt = Baseline { walls: bt.walls.clone(), ..bf.on_bed(later_bed(from, to, &from_cells, &bf, &bt)) };
     let (a, ga) = bodies(from, &from_cells, &bf, path, length_m, p);
-    let (b, gb) = if same { (a.clone(), ga.clone()) } else { bodies(to, &to_cells, &bt, path, length_m, p) };
+    let (b, gb) = bodies(to, &to_cells, &bt, path, length_m, p);
     [(a, ga, bf), (b, gb, bt)]
 }
 
@@ -925,6 +928,10 @@ mod tests {
     }
 
     fn found(from: &Grid, to: &Grid) -> [(Vec<Body>, Grid, Baseline); 2] {
+        found_in(from, Some(to))
+    }
+
+    fn found_in(from: &Grid, to: Option<&Grid>) -> [(Vec<Body>, Grid, Baseline); 2] {
         let path: Vec<[f64; 3]> = (0..=100).map(|i| [i as f64, 0.0, 0.1 * i as f64]).collect();
         let ch = Chainage::new(&path);
         let loc = Locator::new(&ch);
@@ -960,7 +967,7 @@ mod tests {
             }
         }
         // the same epoch alone: the wall band has the talus in front of the wall, peeled
-        let [(alone, _, _), _] = found(&a, &a);
+        let [(alone, _, _), _] = found_in(&a, None);
         let v = alone[0].volume_m3;
         eprintln!("talus alone {v:.1} m³ (true {volume:.1})");
         assert!((v - volume).abs() < 0.03 * volume, "alone: talus {v:.1} m³ vs {volume:.1}");

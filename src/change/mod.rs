@@ -210,8 +210,9 @@ pub fn compare(from: &EpochData, to: &EpochData, progress: &dyn Fn(&str)) -> Res
     // the corrected trajectories are in world coordinates already: epochs that share
     // no chainage are refused before any alignment is tried on them
     common_chainage(from, to, &loc, path.length(), |q| q)?;
-    // an epoch compared with itself: nothing to align, one DEM, one baseline
-    let same = std::ptr::eq(from.xyz, to.xyz);
+    // an epoch compared with itself (the same id: a catalogue's ids are unique):
+    // nothing to align, one DEM, one baseline
+    let same = from.id == to.id;
     let (alignment, surface) =
         if same { (Alignment::identity(), None) } else { align::register(from.xyz, to.xyz, &station) };
     let moved = |q: [f64; 3]| alignment.apply_located(q, &station);
@@ -258,7 +259,7 @@ pub fn compare(from: &EpochData, to: &EpochData, progress: &dyn Fn(&str)) -> Res
 
     let dpar = DepositParams::from(p);
     let in_range = |b: &Body| b.station_m >= range[0] && b.station_m <= range[1];
-    let to_grid = if same { &from_dem.z } else { &to_dem.z };
+    let to_grid = (!same).then_some(&to_dem.z);
     let [(mut bodies_from, thickness_from, base), (mut bodies_to, thickness_to, _)] =
         deposits::bodies_of_pair(&from_dem.z, to_grid, &loc, path.length(), &dpar);
     bodies_from.retain(in_range);
