@@ -229,8 +229,7 @@ pub fn compare(from: &EpochData, to: &EpochData, progress: &dyn Fn(&str)) -> Res
 
     progress("cutting matched cross sections");
     let sp = SectionParams::from(p);
-    let half_chord = (sp.units_a as f64 * p.unit_spacing_m).max(0.5);
-    let (stations, _) = crate::sections::stations(&path, &sp, half_chord);
+    let (stations, _) = crate::sections::stations(&path, &sp);
     let stations: Vec<_> =
         stations.into_iter().filter(|s| s.station_m >= range[0] && s.station_m <= range[1]).collect();
     let from_sections = crate::sections::cut_epoch(from.xyz, from.path, &stations, &sp);

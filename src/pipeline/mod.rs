@@ -204,9 +204,7 @@ impl EpochInputs {
 /// The stations an epoch is cut at along its corrected trajectory, and the named
 /// stations that lie beyond it.
 pub fn section_stations(corr: &Correction, params: &Params) -> (Vec<sections::Station>, Vec<f64>) {
-    let sp = SectionParams::from(params);
-    let half_chord = (sp.units_a as f64 * params.unit_spacing_m * corr.warp.mean_scale()).max(0.5);
-    sections::stations(&Chainage::new(&corr.smooth_corrected), &sp, half_chord)
+    sections::stations(&Chainage::new(&corr.smooth_corrected), &SectionParams::from(params))
 }
 
 /// Processes one epoch and writes its products under `out/epochs/<id>/`, unless

@@ -118,10 +118,23 @@ impl Station {
     }
 }
 
+/// Half the chord over which a station's plane normal is taken on `path` (a
+/// corrected, densified trajectory): the `units_a` units either side of the station
+/// (Eq. 15), each as long as the path's own spacing, which carries the correction's
+/// scale; at least 0.5 m. One function for `process`, which cuts an epoch's sections,
+/// and `compare`, which cuts both epochs by the reference's planes: so the reference's
+/// planes are the same in both.
+pub fn half_chord_m(path: &Chainage, units_a: usize) -> f64 {
+    let spacing = path.length() / path.vertices().len().saturating_sub(1).max(1) as f64;
+    (units_a as f64 * spacing).max(0.5)
+}
+
 /// The stations along `path`: every `spacing_m` from 0, and the named ones (sorted;
-/// a named station on a regular one marks it named). Also returns the named stations
-/// beyond the path, which are not cut.
-pub fn stations(path: &Chainage, p: &SectionParams, half_chord_m: f64) -> (Vec<Station>, Vec<f64>) {
+/// a named station on a regular one marks it named), each with its plane normal
+/// over [`half_chord_m`]. Also returns the named stations beyond the path, which
+/// are not cut.
+pub fn stations(path: &Chainage, p: &SectionParams) -> (Vec<Station>, Vec<f64>) {
+    let half_chord_m = half_chord_m(path, p.units_a);
     let len = path.length();
     let mut at: Vec<(f64, bool)> =
         (0..=(len / p.spacing_m).floor() as usize).map(|k| (k as f64 * p.spacing_m, false)).collect();
@@ -528,6 +541,17 @@ mod tests {
             }
         }
         out
+    }
+
+    /// The chord follows the path's own spacing (the correction's scale), so an
+    /// epoch's planes are the same whoever cuts them.
+    #[test]
+    fn the_half_chord_is_the_units_of_the_path() {
+        for (spacing, a, want) in [(0.43, 2, 0.86), (0.545, 3, 1.635), (0.1, 2, 0.5)] {
+            let path: Vec<[f64; 3]> = (0..200).map(|i| [i as f64 * spacing, 0.0, 0.0]).collect();
+            let got = half_chord_m(&Chainage::new(&path), a);
+            assert!((got - want).abs() < 1e-9, "spacing {spacing}, a {a}: {got} against {want}");
+        }
     }
 
     #[test]
