@@ -89,11 +89,8 @@ enum Command {
         /// Run again even where the products are there from the same epochs and parameters.
         #[arg(long)]
         force: bool,
-        /// Also write map_change.laz: the reference's whole smoothed map with the
-        /// M3C2 distance of its nearest core point (m3c2.laz has the distances at
-        /// the core points themselves). Doubles the time spent writing.
-        #[arg(long)]
-        full_clouds: bool,
+        #[command(flatten)]
+        clouds: CloudArgs,
     },
     /// `process` every epoch, `compare` every [[comparison]], and write OUT/report.html.
     ///
@@ -111,11 +108,8 @@ enum Command {
         /// Run every stage again.
         #[arg(long)]
         force: bool,
-        /// Also write map_change.laz: the reference's whole smoothed map with the
-        /// M3C2 distance of its nearest core point (m3c2.laz has the distances at
-        /// the core points themselves). Doubles the time `compare` spends writing.
-        #[arg(long)]
-        full_clouds: bool,
+        #[command(flatten)]
+        clouds: CloudArgs,
         #[command(flatten)]
         export: ExportArgs,
     },
@@ -221,6 +215,15 @@ enum Command {
         #[command(flatten)]
         export: ExportArgs,
     },
+}
+
+#[derive(Args)]
+struct CloudArgs {
+    /// Also write map_change.laz: the reference's whole smoothed map with the
+    /// M3C2 distance of its nearest core point (m3c2.laz has the distances at the
+    /// core points themselves). Doubles the time `compare` spends writing.
+    #[arg(long)]
+    full_clouds: bool,
 }
 
 #[derive(Args)]
@@ -573,7 +576,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
             process(&cat, &epochs, &out, force, &log)?;
             Ok(ExitCode::SUCCESS)
         }
-        Command::Compare { catalogue, from, to, out, force, full_clouds } => {
+        Command::Compare { catalogue, from, to, out, force, clouds } => {
             let cat = Catalogue::load(&catalogue)?;
             for id in [&from, &to] {
                 known_epoch(&cat, &catalogue, id)?;
@@ -581,14 +584,14 @@ fn run(cli: Cli) -> Result<ExitCode> {
             let out = out.unwrap_or_else(|| cat.default_out_dir());
             guard::check_inputs_outside_products(&cat, &out)?;
             let _lock = guard::lock_output(&out)?;
-            compare(&cat, &from, &to, &out, &CompareOptions { force, full_clouds }, &log)?;
+            compare(&cat, &from, &to, &out, &CompareOptions { force, full_clouds: clouds.full_clouds }, &log)?;
             Ok(ExitCode::SUCCESS)
         }
-        Command::Run { catalogue, out, force, full_clouds, export: x } => {
+        Command::Run { catalogue, out, force, clouds, export: x } => {
             let cat = Catalogue::load(&catalogue)?;
             let out = out.unwrap_or_else(|| cat.default_out_dir());
             let _lock = guard::preflight(&cat, &out, &[])?;
-            let opts = CompareOptions { force, full_clouds };
+            let opts = CompareOptions { force, full_clouds: clouds.full_clouds };
             run_all(&cat, &out, &opts, x.base_dem.is_some().then_some(&x), &log)?;
             say(&format!("run finished in {:.1} s", started.elapsed().as_secs_f64()));
             Ok(ExitCode::SUCCESS)
