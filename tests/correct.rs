@@ -480,6 +480,33 @@ fn control_points_pin_a_drift_that_no_similarity_undoes() {
             for cp in cps {
                 assert!(cp["miss_m"].as_f64().unwrap() < 0.6, "seed {seed} {id}: {cp}");
             }
+            // each keyframe's stated horizontal uncertainty covers its error, and the
+            // points shrink it
+            let covered = |out: &Path| {
+                let dir = out.join("epochs").join(id);
+                let c: serde_json::Value =
+                    serde_json::from_slice(&std::fs::read(dir.join("correction.json")).unwrap()).unwrap();
+                let sigma: Vec<f64> = c["keyframe_horizontal_uncertainty_m"]
+                    .as_array()
+                    .unwrap_or_else(|| panic!("seed {seed} {id}: no keyframe uncertainty"))
+                    .iter()
+                    .map(|v| v.as_f64().unwrap())
+                    .collect();
+                let t = read_trajectory(&dir.join("trajectory.csv")).unwrap();
+                assert_eq!(sigma.len(), t.len());
+                let out_of = (0..t.len())
+                    .filter(|&k| {
+                        let (a, b) = (t.xyz[k], s.truth.xyz[k]);
+                        (a[0] - b[0]).hypot(a[1] - b[1]) > 3.0 * sigma[k] + 0.05
+                    })
+                    .count();
+                let max = sigma.iter().copied().fold(0.0, f64::max);
+                eprintln!("seed {seed} {id}: σ up to {max:.2} m; {out_of} of {} keyframes beyond 3σ", t.len());
+                assert!(out_of * 20 <= t.len(), "seed {seed} {id}: {out_of} of {} keyframes beyond 3σ", t.len());
+                max
+            };
+            let (free, tied) = (covered(&plain), covered(&pinned));
+            assert!(tied < 0.7 * free, "seed {seed} {id}: the points left σ at {tied:.2} m (alone {free:.2} m)");
             // the elevations pass through the points' z as well
             let t = read_trajectory(&pinned.join("epochs").join(id).join("trajectory.csv")).unwrap();
             for (q, _) in &controls[i] {

@@ -179,6 +179,22 @@ fn end_errors(out: &Path, truth: &Value) -> Vec<f64> {
         .collect()
 }
 
+/// Each epoch's end-point miss (m) and the horizontal uncertainty `correction.json`
+/// states for its last keyframe.
+fn end_miss_and_sigma(out: &Path, truth: &Value) -> Vec<(f64, f64)> {
+    ["2023-02", "2023-11"]
+        .iter()
+        .map(|id| {
+            let e = &truth["epochs"][id]["trajectory_end"];
+            let c = read(&out.join("epochs").join(id).join("correction.json"));
+            let got = &c["trajectory_end"];
+            let sigma = c["keyframe_horizontal_uncertainty_m"].as_array().expect("a keyframe uncertainty");
+            let miss = (num_at(got, 0) - num_at(e, 0)).hypot(num_at(got, 1) - num_at(e, 1));
+            (miss, sigma.last().unwrap().as_f64().unwrap())
+        })
+        .collect()
+}
+
 fn num_at(v: &Value, k: usize) -> f64 {
     v[k].as_f64().unwrap()
 }
@@ -230,5 +246,13 @@ fn gullygen_control_points_pin_the_correction() {
     );
     for (b, a) in before.iter().zip(&after) {
         assert!(*a < 0.15 && *a < 0.5 * b, "end-point error {a:.3} % with control points, {b:.3} % without");
+    }
+    // the stated uncertainty at the end covers the miss, and the points shrink it
+    let (free, tied) =
+        (end_miss_and_sigma(&dir.path().join("plain"), &truth), end_miss_and_sigma(&dir.path().join("pinned"), &truth));
+    eprintln!("gullygen paper 3: end miss and its σ (m): {free:?} alone, {tied:?} with two control points");
+    for ((mf, sf), (mt, st)) in free.iter().zip(&tied) {
+        assert!(mf <= &(3.0 * sf) && mt <= &(3.0 * st), "a miss beyond 3σ: {mf:.2} of σ {sf:.2}, {mt:.2} of σ {st:.2}");
+        assert!(*st < 0.5 * sf, "σ at the end {st:.2} m with control points, {sf:.2} m without");
     }
 }

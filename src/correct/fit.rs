@@ -141,6 +141,13 @@ pub struct HorizontalFit {
     pub fragment_m: [f64; 2],
     /// Miss of each tie (m), in the order given.
     pub tie_miss_m: Vec<f64>,
+    /// Each point of the path's horizontal standard uncertainty (m, radial): the
+    /// fit's covariance (the objective's curvature at its minimum, the objective
+    /// being a χ² of the ties, the priors and the centreline's evidence) carried to
+    /// the point, and in quadrature the scale's wander the warp cannot follow
+    /// ([`SCALE_CHANGE_PRIOR`] of the path to the nearest tied place); NaN where the
+    /// curvature does not pin the correction.
+    pub sigma_m: Vec<f64>,
 }
 
 /// The centreline as a search structure.
@@ -453,7 +460,34 @@ pub fn fit(
     };
     let (plain, drifting) = (solve(false), solve(true));
     let with_drift = drifting.1 < plain.1 * (1.0 - DRIFT_GAIN);
-    let mut warp = warp_of(if with_drift { &drifting.0 } else { &plain.0 }, with_drift);
+    let best = if with_drift { &drifting.0 } else { &plain.0 };
+    // the parameters in play: the scales, the headings (one without drift), the start
+    let mut active: Vec<usize> = (0..segs).collect();
+    active.extend(if with_drift { segs..2 * segs + 1 } else { segs..segs + 1 });
+    if free_start {
+        active.extend([2 * segs + 1, 2 * segs + 2]);
+    }
+    let h = steps(0.05);
+    let positions = |x: &[f64]| {
+        let w = warp_of(x, with_drift);
+        place(path_xy, frac, &w, base(&w))
+    };
+    let mut sigma_m = uncertainty(&|x: &[f64]| objective(x, with_drift), &positions, best, &active, &h);
+    // what the warp cannot follow: SLAM's scale wanders within a segment as it does
+    // between segments (the prior's 0.5 %), so a point is also uncertain by that
+    // much of the path between it and the nearest tied place (the start, a tie)
+    let placed_best = positions(best);
+    let mut walked = vec![0.0; placed_best.len()];
+    for i in 1..placed_best.len() {
+        let (a, b) = (placed_best[i - 1], placed_best[i]);
+        walked[i] = walked[i - 1] + (b[0] - a[0]).hypot(b[1] - a[1]);
+    }
+    let tied: Vec<f64> = std::iter::once(0.0).chain(ties.iter().map(|t| walked[t.index])).collect();
+    for (s, w) in sigma_m.iter_mut().zip(&walked) {
+        let d = tied.iter().map(|t| (w - t).abs()).fold(f64::INFINITY, f64::min);
+        *s = s.hypot(SCALE_CHANGE_PRIOR * d);
+    }
+    let mut warp = warp_of(best, with_drift);
     let turn = (warp.heading[0] + PI).rem_euclid(2.0 * PI) - PI - warp.heading[0];
     warp.heading.iter_mut().for_each(|h| *h += turn);
     let placed = place(path_xy, frac, &warp, base(&warp));
@@ -461,7 +495,63 @@ pub fn fit(
     let residual_m = (d.iter().map(|v| v.0 * v.0).sum::<f64>() / d.len() as f64).sqrt();
     let fragment_m = [d.first().map_or(0.0, |v| v.1), d.last().map_or(0.0, |v| v.1)];
     let tie_miss_m = ties.iter().map(|t| t.miss(&placed, frac, &warp)).collect();
-    HorizontalFit { warp, coarse, residual_m, fragment_m, tie_miss_m }
+    HorizontalFit { warp, coarse, residual_m, fragment_m, tie_miss_m, sigma_m }
+}
+
+/// The radial standard uncertainty of each of the positions `place(x)` gives, from
+/// the Laplace approximation at the minimum `x` of the χ² `objective`: the
+/// parameters' covariance is twice the inverse of its Hessian (central differences
+/// over the `active` parameters, steps `h`), carried to each position through its
+/// Jacobian. NaN everywhere where the Hessian is not positive definite.
+fn uncertainty(
+    objective: &dyn Fn(&[f64]) -> f64,
+    place: &dyn Fn(&[f64]) -> Vec<[f64; 2]>,
+    x: &[f64],
+    active: &[usize],
+    h: &[f64],
+) -> Vec<f64> {
+    let n = active.len();
+    let at = |moves: &[(usize, f64)]| {
+        let mut y = x.to_vec();
+        for &(k, d) in moves {
+            y[active[k]] += d * h[active[k]];
+        }
+        y
+    };
+    let f0 = objective(x);
+    let mut hess = nalgebra::DMatrix::<f64>::zeros(n, n);
+    for i in 0..n {
+        let (hi, fp, fm) = (h[active[i]], objective(&at(&[(i, 1.0)])), objective(&at(&[(i, -1.0)])));
+        hess[(i, i)] = (fp - 2.0 * f0 + fm) / (hi * hi);
+        for j in 0..i {
+            let f = |a: f64, b: f64| objective(&at(&[(i, a), (j, b)]));
+            let v = (f(1.0, 1.0) - f(1.0, -1.0) - f(-1.0, 1.0) + f(-1.0, -1.0)) / (4.0 * hi * h[active[j]]);
+            hess[(i, j)] = v;
+            hess[(j, i)] = v;
+        }
+    }
+    let placed0 = place(x);
+    let Some(chol) = hess.cholesky() else { return vec![f64::NAN; placed0.len()] };
+    let cov = chol.inverse() * 2.0;
+    // each position's derivative by each parameter
+    let jac: Vec<Vec<[f64; 2]>> = (0..n)
+        .map(|k| {
+            let (p, m) = (place(&at(&[(k, 1.0)])), place(&at(&[(k, -1.0)])));
+            let d = 2.0 * h[active[k]];
+            p.iter().zip(&m).map(|(a, b)| [(a[0] - b[0]) / d, (a[1] - b[1]) / d]).collect()
+        })
+        .collect();
+    (0..placed0.len())
+        .map(|i| {
+            let mut var = 0.0;
+            for a in 0..n {
+                for b in 0..n {
+                    var += cov[(a, b)] * (jac[a][i][0] * jac[b][i][0] + jac[a][i][1] * jac[b][i][1]);
+                }
+            }
+            var.max(0.0).sqrt()
+        })
+        .collect()
 }
 
 #[cfg(test)]

@@ -126,6 +126,10 @@ pub struct AlongSample {
     pub f_h: f64,
     /// Rotation from the SLAM frame to the CRS there (degrees counter-clockwise).
     pub rotation_deg: f64,
+    /// The corrected path's horizontal standard uncertainty there (m), as
+    /// `keyframe_horizontal_uncertainty_m` gives it.
+    #[serde(default)]
+    pub horizontal_uncertainty_m: Option<f64>,
 }
 
 /// A fitted correction: everything needed to move trajectory and map points.
@@ -189,6 +193,19 @@ pub struct CorrectionReport {
     /// correction and every 50 m); `f_h` is their mean.
     #[serde(default)]
     pub along: Vec<AlongSample>,
+    /// Each keyframe's horizontal standard uncertainty (m, radial) after the
+    /// correction, in keyframe order: what the ties (start, end, control points,
+    /// each with its accuracy), the drift priors and the orthophoto's channel leave
+    /// of the fit's freedom (the fit's covariance, from the curvature of its
+    /// objective at the minimum, carried to each keyframe). It does not know of a
+    /// bias the channel's centreline may have (one wall lit, the other in shade),
+    /// so where the channel alone constrains the walk it is a floor, not a bound.
+    /// None where the fit's curvature does not pin it (and for a georeferenced epoch).
+    #[serde(default)]
+    pub keyframe_horizontal_uncertainty_m: Option<Vec<f64>>,
+    /// The largest of them (m): at the end of the walk without an end point.
+    #[serde(default)]
+    pub horizontal_uncertainty_max_m: Option<f64>,
     pub vertical_source: vertical::VerticalSource,
     pub l_e_m: f64,
     pub delta_l_e_m: f64,
@@ -352,7 +369,9 @@ pub fn fit_correction(inp: &Inputs) -> Result<Correction, CorrectError> {
         smooth_corrected.iter_mut().zip(&smooth.frac).for_each(|(q, &u)| q[2] += dz(u));
         dense_corrected.iter_mut().zip(&dense.frac).for_each(|(q, &u)| q[2] += dz(u));
     }
-    let along = along_samples(&h.warp, &smooth.frac, &placed_smooth);
+    let sigma = h.sigma_m.iter().all(|s| s.is_finite()).then_some(&h.sigma_m);
+    let along = along_samples(&h.warp, &smooth.frac, &placed_smooth, sigma.map(Vec::as_slice));
+    let keyframe_sigma: Option<Vec<f64>> = sigma.map(|s| smooth.keyframe_at.iter().map(|&i| s[i]).collect());
     let mut corr = Correction {
         warp: h.warp.clone(),
         f_e: v.f_e,
@@ -381,6 +400,8 @@ pub fn fit_correction(inp: &Inputs) -> Result<Correction, CorrectError> {
             start_shift_m: h.warp.shift,
             control_points,
             along,
+            horizontal_uncertainty_max_m: keyframe_sigma.as_ref().map(|s| s.iter().copied().fold(0.0, f64::max)),
+            keyframe_horizontal_uncertainty_m: keyframe_sigma,
             vertical_source: v.source,
             l_e_m: v.l_e,
             delta_l_e_m: v.delta_l_e,
@@ -458,7 +479,7 @@ fn control_tie(i: usize, cp: &ControlPoint, traj: &Trajectory, smooth: &path::De
 }
 
 /// The correction's scale and rotation at the start, at its nodes and every 50 m.
-fn along_samples(warp: &Warp, frac: &[f64], placed: &[[f64; 2]]) -> Vec<AlongSample> {
+fn along_samples(warp: &Warp, frac: &[f64], placed: &[[f64; 2]], sigma: Option<&[f64]>) -> Vec<AlongSample> {
     let mut out = Vec::new();
     let mut walked = 0.0;
     let mut next = 0.0;
@@ -473,6 +494,7 @@ fn along_samples(warp: &Warp, frac: &[f64], placed: &[[f64; 2]]) -> Vec<AlongSam
                 distance_m: walked,
                 f_h: warp.scale_at(frac[i]),
                 rotation_deg: warp.rotation_at(frac[i]).to_degrees(),
+                horizontal_uncertainty_m: sigma.map(|s| s[i]),
             });
             if walked >= next {
                 next += 50.0;
@@ -524,6 +546,8 @@ pub fn identity(traj: &Trajectory, p: &Params) -> Result<Correction, CorrectErro
             start_shift_m: [0.0; 2],
             control_points: Vec::new(),
             along: Vec::new(),
+            keyframe_horizontal_uncertainty_m: None,
+            horizontal_uncertainty_max_m: None,
             vertical_source: vertical::VerticalSource::Georeferenced,
             l_e_m: 0.0,
             delta_l_e_m: 0.0,

@@ -265,6 +265,13 @@ fn correction_quality(h: &mut String, epochs: &[EpochFacts]) {
             );
         }
         let _ = writeln!(h, "</table>");
+        if let Some(sigma) = e.correction.horizontal_uncertainty_max_m {
+            let _ = writeln!(
+                h,
+                "<p>The corrected positions are uncertain horizontally by up to {} m (one standard deviation, the largest along the walk: what the start, the end point and control points with their accuracies, and the orthophoto's channel leave of the fit's freedom; <code>keyframe_horizontal_uncertainty_m</code> gives it keyframe by keyframe). A bias of the channel's centreline (one wall lit, the other in shade) is not in it.</p>",
+                n.v("horizontal_uncertainty_max_m", sigma, 1)
+            );
+        }
         if e.correction.end_point_miss_m.is_some() {
             let _ = writeln!(
                 h,
