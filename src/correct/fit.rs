@@ -476,12 +476,7 @@ pub fn fit(
     // what the warp cannot follow: SLAM's scale wanders within a segment as it does
     // between segments (the prior's 0.5 %), so a point is also uncertain by that
     // much of the path between it and the nearest tied place (the start, a tie)
-    let placed_best = positions(best);
-    let mut walked = vec![0.0; placed_best.len()];
-    for i in 1..placed_best.len() {
-        let (a, b) = (placed_best[i - 1], placed_best[i]);
-        walked[i] = walked[i - 1] + (b[0] - a[0]).hypot(b[1] - a[1]);
-    }
+    let walked = super::path::arc_length(&positions(best).iter().map(|p| [p[0], p[1], 0.0]).collect::<Vec<_>>());
     let tied: Vec<f64> = std::iter::once(0.0).chain(ties.iter().map(|t| walked[t.index])).collect();
     for (s, w) in sigma_m.iter_mut().zip(&walked) {
         let d = tied.iter().map(|t| (w - t).abs()).fold(f64::INFINITY, f64::min);

@@ -298,16 +298,18 @@ fn read_records(path: &Path, fields: Fields) -> Result<(::las::Header, Vec<u8>)>
     let header = ::las::Header::new(&mut file).map_err(las_err(path))?;
     let n = header.number_of_points();
     let rec = Layout::of(header.point_format()).record_len;
-    let short = |read: u64| {
-        IoError::format(path, "LAS", format!("header promises {n} points but {read} could be read (truncated?)"))
-    };
-    let len = usize::try_from(n).ok().and_then(|n| n.checked_mul(rec)).ok_or_else(|| short(0))?;
+    let short =
+        || IoError::format(path, "LAS", format!("header promises {n} points, more than the file holds (truncated?)"));
+    let len = usize::try_from(n).ok().and_then(|n| n.checked_mul(rec)).ok_or_else(short)?;
+    let mut bytes = vec![0u8; len];
     if !header.point_format().is_compressed {
-        let data = Reader::from_path(path).map_err(las_err(path))?.read_all().map_err(las_err(path))?;
-        if data.len() as u64 != n {
-            return Err(short(data.len() as u64));
-        }
-        return Ok((header, data.raw_bytes().to_vec()));
+        // the header leaves the file at the first record
+        use std::io::Read;
+        file.read_exact(&mut bytes).map_err(|e| match e.kind() {
+            std::io::ErrorKind::UnexpectedEof => short(),
+            _ => IoError::os(path, e),
+        })?;
+        return Ok((header, bytes));
     }
     let mut selection = ::laz::DecompressionSelection::all();
     if !fields.intensity {
@@ -327,7 +329,6 @@ fn read_records(path: &Path, fields: Fields) -> Result<(::las::Header, Vec<u8>)>
         selection = selection.skip_point_source_id().skip_nir().skip_wavepacket();
     }
     let vlr = header.laz_vlr().map_err(las_err(path))?;
-    let mut bytes = vec![0u8; len];
     ::laz::ParLasZipDecompressor::selective(file, vlr, selection)
         .and_then(|mut d| d.decompress_many(&mut bytes))
         .map_err(|e| las_err(path)(e.into()))?;
@@ -493,15 +494,13 @@ impl<'a> Encoder<'a> {
                 }
             }
             let mut at = l.extra;
-            for (_, column) in self.dims {
+            for (d, column) in self.dims {
+                let size = d.size().expect("a written type");
                 match column {
-                    Column::U32(v) => r[at..at + 4].copy_from_slice(&v[i].to_le_bytes()),
-                    Column::F64(v) => r[at..at + 8].copy_from_slice(&v[i].to_le_bytes()),
+                    Column::U32(v) => r[at..at + size].copy_from_slice(&v[i].to_le_bytes()),
+                    Column::F64(v) => r[at..at + size].copy_from_slice(&v[i].to_le_bytes()),
                 }
-                at += match column {
-                    Column::U32(_) => 4,
-                    Column::F64(_) => 8,
-                };
+                at += size;
             }
             Ok(())
         })?;
