@@ -427,7 +427,7 @@ fn process(cat: &Catalogue, ids: &[String], out: &Path, force: bool, log: &Stage
             say(&format!(
                 "epoch {}: unchanged inputs and parameters, products reused -> {}",
                 e.id,
-                ascdams::pipeline::epoch_dir(out, &e.id).display()
+                ascdams::products::epoch_dir(out, &e.id).display()
             ));
             continue;
         };

@@ -6,7 +6,8 @@ mod common;
 
 use ascdams::change::{self, EpochData};
 use ascdams::params::Params;
-use ascdams::pipeline::compare::{Summary, load};
+use ascdams::pipeline::compare::load;
+use ascdams::products::Summary;
 use ascdams::synth::{SynthOptions, generate};
 use common::bin;
 use std::path::Path;

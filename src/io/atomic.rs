@@ -38,6 +38,14 @@ pub fn write_atomic<T>(path: &Path, write: impl FnOnce(&Path) -> Result<T>) -> R
     Ok(value)
 }
 
+/// Removes a product that is no longer valid, if it is there.
+pub fn remove_if_present(path: &Path) -> Result<()> {
+    match std::fs::remove_file(path) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(IoError::os(path, e)),
+        _ => Ok(()),
+    }
+}
+
 /// Writes `bytes` (a text, a JSON document) at `path` through [`write_atomic`].
 pub fn write_bytes(path: &Path, bytes: impl AsRef<[u8]>) -> Result<()> {
     write_atomic(path, |tmp| std::fs::write(tmp, bytes.as_ref()).map_err(|e| IoError::os(tmp, e)))

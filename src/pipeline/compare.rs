@@ -17,10 +17,10 @@ use crate::io::atomic;
 use crate::io::las::{Fields, LasWriteOptions, read_las, read_las_fields, write_las};
 use crate::io::raster::{read_dom, write_ascii_grid, write_geotiff};
 use crate::io::table::{write_csv, write_parquet};
-pub use crate::products::{CHANGE_MAP, ReportStation, Summary, comparison_dir};
 use crate::products::{
-    FIG_ALONG, FIG_DOD, FIG_PROFILE, FIG_TRAJECTORIES, FIG_WALLS, M3C2_CORES, MAP_CORRECTED, MAP_SMOOTHED,
-    MAP_TO_ALIGNED, SUMMARY_JSON, TRAJECTORY_SMOOTHED, epoch_dir, read_json, report_sections, section_figure,
+    CHANGE_MAP, FIG_ALONG, FIG_DOD, FIG_PROFILE, FIG_TRAJECTORIES, FIG_WALLS, M3C2_CORES, MAP_CORRECTED, MAP_SMOOTHED,
+    MAP_TO_ALIGNED, SUMMARY_JSON, Summary, TRAJECTORY_SMOOTHED, comparison_dir, epoch_dir, read_json, report_sections,
+    section_figure,
 };
 use crate::raster::Grid;
 use polars::prelude::{Column, DataFrame};
@@ -167,12 +167,7 @@ pub fn compare_epochs(
         || {
             if !opts.full_clouds || !smoothed_path.exists() {
                 // one from an earlier run would not match the products beside it
-                return match std::fs::remove_file(dir.join(CHANGE_MAP)) {
-                    Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
-                        Err(crate::io::IoError::os(&dir.join(CHANGE_MAP), e))
-                    }
-                    _ => Ok(()),
-                };
+                return atomic::remove_if_present(&dir.join(CHANGE_MAP));
             }
             let smoothed = read_las(&smoothed_path)?.cloud;
             write_las(&dir.join(CHANGE_MAP), &with_core_change(smoothed, &c), &las)

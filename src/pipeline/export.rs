@@ -4,13 +4,13 @@
 //! latest comparison ending at this epoch) and `export.json` (their statistics, as
 //! GRASS `r.univar` gives them).
 
-use super::compare::comparison_dir;
-use super::{PipelineError, epoch_dir};
+use super::PipelineError;
 use crate::catalogue::Catalogue;
 use crate::dem::{self, DemStats};
 use crate::export::{self, FlowGrids};
 use crate::io::raster::{read_grid, same_crs, write_ascii_grid, write_geotiff};
 use crate::io::{IoError, atomic};
+use crate::products::{comparison_dir, epoch_dir};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 

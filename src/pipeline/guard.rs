@@ -88,7 +88,7 @@ pub fn check_output_folder(out: &Path) -> Result<(), GuardError> {
 pub fn check_inputs_outside_products(cat: &Catalogue, out: &Path) -> Result<(), GuardError> {
     let mut products: Vec<PathBuf> = vec![out.join(crate::products::REPORT_HTML)];
     for e in &cat.epochs {
-        products.push(super::epoch_dir(out, &e.id));
+        products.push(crate::products::epoch_dir(out, &e.id));
         products.push(out.join("exports").join(&e.id));
     }
     for a in &cat.epochs {

@@ -33,7 +33,7 @@ use crate::io::trajectory::{Trajectory, read_trajectory, write_trajectory_csv};
 use crate::io::{self, IoError, atomic};
 use crate::params::Params;
 use crate::products::{CORRECTION_JSON, EPOCH_JSON, MAP_CORRECTED, MAP_SMOOTHED, TRAJECTORY_SMOOTHED};
-pub use crate::products::{EpochSummary, epoch_dir};
+use crate::products::{EpochSummary, epoch_dir};
 use crate::raster::Gray;
 use crate::raster::Grid;
 use crate::sections::{self, Section, SectionParams};

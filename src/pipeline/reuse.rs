@@ -106,10 +106,7 @@ pub fn invalidate(dir: &Path) -> Result<()> {
             }
         }
     }
-    match std::fs::remove_file(dir.join(RECORD)) {
-        Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(IoError::os(&dir.join(RECORD), e)),
-        _ => Ok(()),
-    }
+    atomic::remove_if_present(&dir.join(RECORD))
 }
 
 /// Records `key` and the products now in `dir` (every visible file but the record).
