@@ -1,7 +1,7 @@
 //! Small geometry and statistics shared by the stages: the PCA plane of a set of
-//! points, the median.
+//! points, the median, a 2-D rotation.
 
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::{Matrix3, Rotation2, Vector2, Vector3};
 
 /// A plane fitted by PCA (total least squares): through `centre`, unit `normal`
 /// (z ≥ 0 by convention), and the RMS orthogonal distance of the points to it.
@@ -61,8 +61,20 @@ pub fn median(mut v: Vec<f64>) -> f64 {
     if v.is_empty() {
         return f64::NAN;
     }
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
+    let mid = v.len() / 2;
+    *v.select_nth_unstable_by(mid, f64::total_cmp).1
+}
+
+/// `v` turned anticlockwise by `angle` (radians).
+pub fn rotate(angle: f64, v: [f64; 2]) -> [f64; 2] {
+    let r = Rotation2::new(angle) * Vector2::new(v[0], v[1]);
+    [r.x, r.y]
+}
+
+/// `v` turned clockwise by `angle` (radians): [`rotate`] undone.
+pub fn rotate_back(angle: f64, v: [f64; 2]) -> [f64; 2] {
+    let r = Rotation2::new(angle).inverse() * Vector2::new(v[0], v[1]);
+    [r.x, r.y]
 }
 
 /// Reads a number that is `null` in JSON (serde_json writes NaN so) as NaN.

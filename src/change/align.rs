@@ -31,7 +31,7 @@
 
 use crate::geom::median;
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
-use nalgebra::{Matrix3, Matrix6, Rotation3, Vector3, Vector6};
+use nalgebra::{Matrix3, Matrix6, Rotation2, Rotation3, Vector2, Vector3, Vector6};
 use rayon::prelude::*;
 use serde::Serialize;
 use std::collections::HashMap;
@@ -371,13 +371,13 @@ struct ReachCells {
 /// (each at most 2 m), with a penalty for cells the patch does not cover.
 fn coarse_cost(rc: &ReachCells, patch: &Patch, yaw: f64, t: [f64; 2]) -> Option<(f64, f64)> {
     let (cells, o) = (&rc.cells, rc.centre);
-    let (c, s) = (yaw.cos(), yaw.sin());
+    let back = Rotation2::new(yaw).inverse();
     let mut d: Vec<f64> = Vec::with_capacity(cells.len());
     let mut d_steep: Vec<f64> = Vec::with_capacity(cells.len());
     for (p, &steep) in cells.iter().zip(&rc.steep) {
         // the later epoch's position that lands on p: R(−yaw)(p − o − t) + o
-        let (x, y) = (p[0] - o[0] - t[0], p[1] - o[1] - t[1]);
-        let z = patch.at(c * x + s * y + o[0], -s * x + c * y + o[1]);
+        let q = back * Vector2::new(p[0] - o[0] - t[0], p[1] - o[1] - t[1]);
+        let z = patch.at(q.x + o[0], q.y + o[1]);
         if z.is_finite() {
             d.push(p[2] - z);
             if steep {
@@ -388,9 +388,7 @@ fn coarse_cost(rc: &ReachCells, patch: &Patch, yaw: f64, t: [f64; 2]) -> Option<
     if d.len() * 3 < cells.len() || d.len() < 20 {
         return None;
     }
-    let pick = if d_steep.len() >= 20 { &mut d_steep } else { &mut d.clone() };
-    let mid = pick.len() / 2;
-    let dz = *pick.select_nth_unstable_by(mid, f64::total_cmp).1;
+    let dz = median(if d_steep.len() >= 20 { d_steep } else { d.clone() });
     let cover = d.len() as f64 / cells.len() as f64;
     let cost = d.iter().map(|v| (v - dz).abs().min(2.0)).sum::<f64>() / d.len() as f64 + 2.0 * (1.0 - cover);
     Some((dz, cost))
@@ -936,8 +934,8 @@ mod tests {
     fn drifted(p: [f64; 3]) -> [f64; 3] {
         let f = p[0] / 240.0;
         let yaw = (1.5 * f).to_radians();
-        let (c, s) = (yaw.cos(), yaw.sin());
-        [c * p[0] - s * p[1] + 0.3 + 0.5 * f, s * p[0] + c * p[1] - 0.2 + 3.0 * f, p[2] + 0.12 + 0.8 * f]
+        let r = crate::geom::rotate(yaw, [p[0], p[1]]);
+        [r[0] + 0.3 + 0.5 * f, r[1] - 0.2 + 3.0 * f, p[2] + 0.12 + 0.8 * f]
     }
 
     #[test]

@@ -147,9 +147,7 @@ fn baseline_sigma(residuals: &[(f64, f64)], length_m: f64) -> Vec<f64> {
     let reaches = (length_m / SIGMA_REACH_M).ceil().max(1.0) as usize;
     let spread = |v: &mut Vec<f64>| {
         let m = crate::geom::median(v.clone());
-        let mut dev: Vec<f64> = v.iter().map(|r| (r - m).abs()).collect();
-        dev.sort_by(f64::total_cmp);
-        1.4826 * crate::geom::median(dev)
+        1.4826 * crate::geom::median(v.iter().map(|r| (r - m).abs()).collect())
     };
     let mut by: Vec<Vec<f64>> = vec![Vec::new(); reaches];
     for &(s, r) in residuals {
@@ -164,13 +162,9 @@ fn baseline_sigma(residuals: &[(f64, f64)], length_m: f64) -> Vec<f64> {
 fn running_median(v: &[f64], h: usize) -> Vec<f64> {
     (0..v.len())
         .map(|i| {
-            let mut w: Vec<f64> =
-                v[i.saturating_sub(h)..(i + h + 1).min(v.len())].iter().copied().filter(|x| x.is_finite()).collect();
-            if w.is_empty() {
-                return f64::NAN;
-            }
-            w.sort_by(f64::total_cmp);
-            w[w.len() / 2]
+            crate::geom::median(
+                v[i.saturating_sub(h)..(i + h + 1).min(v.len())].iter().copied().filter(|x| x.is_finite()).collect(),
+            )
         })
         .collect()
 }
@@ -237,11 +231,8 @@ fn theil_sen(pts: &[(f64, f64)]) -> Option<(f64, f64)> {
     if slopes.is_empty() {
         return None;
     }
-    let mid = slopes.len() / 2;
-    let b = *slopes.select_nth_unstable_by(mid, f64::total_cmp).1;
-    let mut a: Vec<f64> = pts.iter().map(|p| p.1 - b * p.0).collect();
-    let mid = a.len() / 2;
-    let a = *a.select_nth_unstable_by(mid, f64::total_cmp).1;
+    let b = crate::geom::median(slopes);
+    let a = crate::geom::median(pts.iter().map(|p| p.1 - b * p.0).collect());
     Some((a, b))
 }
 
@@ -436,9 +427,7 @@ fn peeled_line(mut pts: Vec<(f64, f64)>) -> Option<(f64, f64)> {
 /// 1.4826 × the median absolute residual of cells about a wall line (the talus in
 /// front may be a good part of them, so not their RMS).
 fn robust_sigma(pts: &[(f64, f64)], t: f64, b: f64) -> f64 {
-    let mut r: Vec<f64> = pts.iter().map(|p| (p.1 - t - b * p.0).abs()).collect();
-    r.sort_by(f64::total_cmp);
-    1.4826 * r[r.len() / 2]
+    1.4826 * crate::geom::median(pts.iter().map(|p| (p.1 - t - b * p.0).abs()).collect())
 }
 
 /// The wall line of a band's cells (`(h, |n|)`, one group a metre of chainage). A

@@ -40,13 +40,13 @@ pub fn spread(sec: &Section) -> f64 {
         return f64::NAN;
     }
     let tree: ImmutableKdTree<f64, 2> = ImmutableKdTree::new_from_slice(&sec.profile).expect("points");
-    let mut d: Vec<f64> = sec
-        .raw
-        .iter()
-        .map(|p| tree.query(p).nearest_one::<SquaredEuclidean<f64>>().execute().distance.sqrt())
-        .collect();
-    d.sort_by(f64::total_cmp);
-    1.4826 * d[d.len() / 2]
+    1.4826
+        * crate::geom::median(
+            sec.raw
+                .iter()
+                .map(|p| tree.query(p).nearest_one::<SquaredEuclidean<f64>>().execute().distance.sqrt())
+                .collect(),
+        )
 }
 
 /// The z of the crossings of a closed polygon's edges with the vertical line `x`.

@@ -77,7 +77,8 @@ impl Warp {
     /// Moves an offset `d` (SLAM frame) at path fraction `u` as the correction does there.
     pub fn apply(&self, u: f64, d: [f64; 2]) -> [f64; 2] {
         let (a, f) = (self.rotation_at(u), self.scale_at(u));
-        [f * (a.cos() * d[0] - a.sin() * d[1]), f * (a.sin() * d[0] + a.cos() * d[1])]
+        let r = crate::geom::rotate(a, d);
+        [f * r[0], f * r[1]]
     }
 }
 
@@ -573,14 +574,8 @@ mod tests {
         for yaw_deg in [-170.0f64, -120.0, 0.0, 63.0, 150.0] {
             let sim = Warp::similarity(0.856, yaw_deg.to_radians(), 0.0);
             // SLAM path: the first 1000 m, inverse-transformed
-            let slam: Vec<[f64; 2]> = truth[..1000]
-                .iter()
-                .map(|p| {
-                    let a = -sim.yaw();
-                    let (x, y) = (p[0] / 0.856, p[1] / 0.856);
-                    [a.cos() * x - a.sin() * y, a.sin() * x + a.cos() * y]
-                })
-                .collect();
+            let slam: Vec<[f64; 2]> =
+                truth[..1000].iter().map(|p| crate::geom::rotate(-sim.yaw(), [p[0] / 0.856, p[1] / 0.856])).collect();
             let s = super::super::path::arc_length(&slam.iter().map(|p| [p[0], p[1], 0.0]).collect::<Vec<_>>());
             let frac: Vec<f64> = s.iter().map(|v| v / s.last().unwrap()).collect();
             let fit = fit(&slam, &frac, |_| [0.0, 0.0], &centre, &[], 0.0, 10.0);

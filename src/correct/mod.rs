@@ -600,16 +600,14 @@ impl Correction {
         let tree = ImmutableKdTree::new_from_slice(&xy).expect("a dense path has points");
         // a map in another frame than the trajectory: refuse before moving anything
         let step = (map.len() / 2000).max(1);
-        let mut d: Vec<f64> = map
-            .xyz
-            .iter()
-            .step_by(step)
-            .map(|p| tree.query(&[p[0], p[1]]).nearest_one::<SquaredEuclidean<f64>>().execute().distance.sqrt())
-            .collect();
-        d.sort_by(f64::total_cmp);
-        if let Some(&median) = d.get(d.len() / 2)
-            && median > MAX_MAP_OFFSET_M
-        {
+        let median = crate::geom::median(
+            map.xyz
+                .iter()
+                .step_by(step)
+                .map(|p| tree.query(&[p[0], p[1]]).nearest_one::<SquaredEuclidean<f64>>().execute().distance.sqrt())
+                .collect(),
+        );
+        if median > MAX_MAP_OFFSET_M {
             return Err(CorrectError::MapFarFromTrajectory { median_m: median });
         }
         crate::progress::begin(map.len());

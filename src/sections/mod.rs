@@ -426,9 +426,8 @@ pub fn measure(profile: &[[f64; 2]], points: usize, area_depth_m: f64) -> Metric
         return m;
     };
     m.thalweg = Some(profile[t]);
-    let mut bed: Vec<f64> = profile.iter().map(|p| p[1]).filter(|z| *z <= profile[t][1] + BED_BAND_M).collect();
-    bed.sort_by(f64::total_cmp);
-    let bed_z = bed[bed.len() / 2];
+    let bed_z =
+        crate::geom::median(profile.iter().map(|p| p[1]).filter(|z| *z <= profile[t][1] + BED_BAND_M).collect());
     m.bed_z_m = Some(bed_z);
     let toe = |dir: isize| wall_toe(profile, t, dir, bed_z);
     if let (Some(l), Some(r)) = (toe(-1), toe(1)) {

@@ -167,7 +167,8 @@ impl DriftProfile {
         for k in 1..slam.len() {
             let (a, f) = (self.yaw_rad[k], self.f_h[k]);
             let (dx, dy, dz) = (slam[k][0] - slam[k - 1][0], slam[k][1] - slam[k - 1][1], slam[k][2] - slam[k - 1][2]);
-            p = [p[0] + f * (a.cos() * dx - a.sin() * dy), p[1] + f * (a.sin() * dx + a.cos() * dy), p[2] + f_e * dz];
+            let d = crate::geom::rotate(a, [dx, dy]);
+            p = [p[0] + f * d[0], p[1] + f * d[1], p[2] + f_e * dz];
             out.push(p);
         }
         out
@@ -266,11 +267,8 @@ pub fn walk(
         let (a, f_h) = (profile.yaw_rad[k], profile.f_h[k]);
         let (dx, dy, dz) =
             (truth[k][0] - truth[k - 1][0], truth[k][1] - truth[k - 1][1], truth[k][2] - truth[k - 1][2]);
-        q = [
-            q[0] + (a.cos() * dx + a.sin() * dy) / f_h,
-            q[1] + (-a.sin() * dx + a.cos() * dy) / f_h,
-            q[2] + dz / drift.f_e,
-        ];
+        let d = crate::geom::rotate_back(a, [dx, dy]);
+        q = [q[0] + d[0] / f_h, q[1] + d[1] / f_h, q[2] + dz / drift.f_e];
         slam.push(q);
     }
 
