@@ -88,3 +88,106 @@ impl Gray {
         [g[0] + (c as f64 + 0.5) * g[1], g[3] + (r as f64 + 0.5) * g[5]]
     }
 }
+
+/// Binary masks (row-major `width × height`, `true` inside) through imageproc: the
+/// morphology, components and distance transform the orthophoto's channel and the
+/// DEM's valid cells need.
+pub mod mask {
+    use imageproc::distance_transform::{Norm, euclidean_squared_distance_transform};
+    use imageproc::image::{GrayImage, Luma};
+    use imageproc::morphology::{close, open};
+    use imageproc::region_labelling::{Connectivity, connected_components};
+
+    fn image(mask: &[bool], w: usize, h: usize) -> GrayImage {
+        GrayImage::from_raw(w as u32, h as u32, mask.iter().map(|&m| if m { 255 } else { 0 }).collect())
+            .expect("a mask of width × height")
+    }
+
+    /// Opening then closing with a 3 × 3 square: removes specks and fills pinholes.
+    pub fn clean(mask: &[bool], w: usize, h: usize) -> Vec<bool> {
+        let out = close(&open(&image(mask, w, h), Norm::LInf, 1), Norm::LInf, 1);
+        out.into_raw().into_iter().map(|v| v > 0).collect()
+    }
+
+    /// The 8-connected component of `mask` that holds pixel `seed` (empty when the
+    /// seed is outside the mask).
+    pub fn component(mask: &[bool], w: usize, h: usize, seed: usize) -> Vec<bool> {
+        if !mask[seed] {
+            return vec![false; w * h];
+        }
+        let labels = connected_components(&image(mask, w, h), Connectivity::Eight, Luma([0u8])).into_raw();
+        labels.iter().map(|&l| l == labels[seed]).collect()
+    }
+
+    /// `mask` with its holes filled: every pixel outside it that no 4-connected path
+    /// outside it joins to the image's border.
+    pub fn fill_holes(mask: &[bool], w: usize, h: usize) -> Vec<bool> {
+        let outside: Vec<bool> = mask.iter().map(|&m| !m).collect();
+        let labels = connected_components(&image(&outside, w, h), Connectivity::Four, Luma([0u8])).into_raw();
+        let border = (0..w).chain((h - 1) * w..h * w).chain((0..h).map(|r| r * w)).chain((0..h).map(|r| r * w + w - 1));
+        let mut open = vec![false; labels.iter().copied().max().unwrap_or(0) as usize + 1];
+        for i in border {
+            open[labels[i] as usize] = true;
+        }
+        mask.iter().zip(&labels).map(|(&m, &l)| m || !open[l as usize]).collect()
+    }
+
+    /// Euclidean distance (pixels) from each pixel inside the mask to the nearest
+    /// pixel outside it, beyond the image's edge counting as outside; 0 outside.
+    pub fn distance_inside(mask: &[bool], w: usize, h: usize) -> Vec<f64> {
+        // a frame of outside pixels round the image stands for beyond its edge
+        let (pw, ph) = (w + 2, h + 2);
+        let mut framed = vec![false; pw * ph];
+        for r in 0..h {
+            for c in 0..w {
+                framed[(r + 1) * pw + c + 1] = !mask[r * w + c];
+            }
+        }
+        for r in 0..ph {
+            for c in 0..pw {
+                if r == 0 || c == 0 || r == ph - 1 || c == pw - 1 {
+                    framed[r * pw + c] = true;
+                }
+            }
+        }
+        let d2 = euclidean_squared_distance_transform(&image(&framed, pw, ph)).into_raw();
+        let mut out = Vec::with_capacity(w * h);
+        for r in 0..h {
+            out.extend(d2[(r + 1) * pw + 1..(r + 1) * pw + 1 + w].iter().map(|v| v.sqrt()));
+        }
+        out
+    }
+
+    #[cfg(test)]
+    mod tests {
+        use super::*;
+
+        #[test]
+        fn a_square_with_a_hole_and_a_speck() {
+            let (w, h) = (12, 10);
+            let mut m = vec![false; w * h];
+            for r in 2..8 {
+                for c in 2..9 {
+                    m[r * w + c] = true;
+                }
+            }
+            m[4 * w + 5] = false; // a pinhole
+            m[w + 11] = true; // a speck in the corner, apart
+            let filled = fill_holes(&m, w, h);
+            assert!(filled[4 * w + 5] && !filled[0]);
+            let comp = component(&m, w, h, 3 * w + 3);
+            assert!(comp[3 * w + 3] && !comp[w + 11]);
+            assert_eq!(comp.iter().filter(|&&v| v).count(), 6 * 7 - 1);
+            let clean = clean(&m, w, h);
+            assert!(clean[4 * w + 5] && !clean[w + 11]);
+            let d = distance_inside(&filled, w, h);
+            assert_eq!(d[0], 0.0);
+            assert_eq!(d[2 * w + 2], 1.0);
+            assert_eq!(d[4 * w + 5], 3.0);
+            // the image's edge counts as outside
+            let all = distance_inside(&vec![true; w * h], w, h);
+            assert_eq!(all[0], 1.0);
+            assert_eq!(all[4 * w + 5], 5.0);
+        }
+    }
+}

@@ -10,12 +10,14 @@
 //! geodesically farthest from it, routed along the ridge of the distance transform
 //! (Dijkstra, cost falling with distance from the banks), then smoothed.
 
-use crate::raster::Gray;
+use crate::raster::{Gray, mask};
 use std::cmp::Reverse;
 use std::collections::{BinaryHeap, VecDeque};
 
 /// Mean of every pixel's `(2·half + 1)²` window, clipped at the edges, from an
-/// integral image (summed-area table).
+/// integral image (summed-area table). Written here, not imageproc's
+/// `integral_image`: that takes 8-bit pixels only, and the window means are taken of
+/// the blurred luminance, which is not 8-bit.
 fn window_means(img: &Gray, half: usize) -> Vec<f64> {
     let (w, h) = (img.width, img.height);
     let mut integral = vec![0f64; (w + 1) * (h + 1)];
@@ -51,120 +53,6 @@ pub fn box_blur(img: &Gray, r: usize) -> Gray {
     Gray { data, ..img.clone() }
 }
 
-fn morph(mask: &[bool], w: usize, h: usize, erode: bool) -> Vec<bool> {
-    let mut out = vec![false; w * h];
-    for r in 0..h {
-        for c in 0..w {
-            let mut any = false;
-            let mut all = true;
-            for dr in -1i64..=1 {
-                for dc in -1i64..=1 {
-                    let (rr, cc) = (r as i64 + dr, c as i64 + dc);
-                    let v = rr >= 0
-                        && cc >= 0
-                        && (rr as usize) < h
-                        && (cc as usize) < w
-                        && mask[rr as usize * w + cc as usize];
-                    any |= v;
-                    all &= v;
-                }
-            }
-            out[r * w + c] = if erode { all } else { any };
-        }
-    }
-    out
-}
-
-/// Opening then closing with a 3 × 3 square: removes specks and fills pinholes.
-pub fn clean(mask: &[bool], w: usize, h: usize) -> Vec<bool> {
-    let open = morph(&morph(mask, w, h, true), w, h, false);
-    morph(&morph(&open, w, h, false), w, h, true)
-}
-
-/// The 8-connected component of `mask` that holds pixel `seed`.
-pub fn component(mask: &[bool], w: usize, h: usize, seed: usize) -> Vec<bool> {
-    let mut out = vec![false; w * h];
-    if !mask[seed] {
-        return out;
-    }
-    let mut q = VecDeque::from([seed]);
-    out[seed] = true;
-    while let Some(i) = q.pop_front() {
-        let (r, c) = ((i / w) as i64, (i % w) as i64);
-        for dr in -1..=1 {
-            for dc in -1..=1 {
-                let (rr, cc) = (r + dr, c + dc);
-                if rr >= 0 && cc >= 0 && (rr as usize) < h && (cc as usize) < w {
-                    let j = rr as usize * w + cc as usize;
-                    if mask[j] && !out[j] {
-                        out[j] = true;
-                        q.push_back(j);
-                    }
-                }
-            }
-        }
-    }
-    out
-}
-
-/// `mask` with its holes filled: every pixel outside it that no 4-connected path
-/// outside it joins to the image's border (pools, boulders and dark deposits
-/// inside the channel, which would bend its centreline around them).
-pub fn fill_holes(mask: &[bool], w: usize, h: usize) -> Vec<bool> {
-    let mut outside = vec![false; w * h];
-    let mut q = VecDeque::new();
-    for i in (0..w).chain((h - 1) * w..h * w).chain((0..h).map(|r| r * w)).chain((0..h).map(|r| r * w + w - 1)) {
-        if !mask[i] && !outside[i] {
-            outside[i] = true;
-            q.push_back(i);
-        }
-    }
-    while let Some(i) = q.pop_front() {
-        let (r, c) = (i / w, i % w);
-        let near =
-            [(r > 0).then(|| i - w), (r + 1 < h).then(|| i + w), (c > 0).then(|| i - 1), (c + 1 < w).then(|| i + 1)];
-        for j in near.into_iter().flatten() {
-            if !mask[j] && !outside[j] {
-                outside[j] = true;
-                q.push_back(j);
-            }
-        }
-    }
-    outside.iter().map(|&o| !o).collect()
-}
-
-/// Chamfer (3-4) distance to the nearest pixel outside the mask, in pixels.
-pub fn distance_inside(mask: &[bool], w: usize, h: usize) -> Vec<f32> {
-    let big = 1e9f32;
-    let mut d: Vec<f32> = mask.iter().map(|&m| if m { big } else { 0.0 }).collect();
-    let at = |r: i64, c: i64| {
-        (r >= 0 && c >= 0 && (r as usize) < h && (c as usize) < w).then(|| r as usize * w + c as usize)
-    };
-    for r in 0..h as i64 {
-        for c in 0..w as i64 {
-            let i = r as usize * w + c as usize;
-            for (dr, dc, k) in [(-1, -1, 4.0), (-1, 0, 3.0), (-1, 1, 4.0), (0, -1, 3.0)] {
-                let v = at(r + dr, c + dc).map_or(0.0, |j| d[j]) + k;
-                if v < d[i] {
-                    d[i] = v;
-                }
-            }
-        }
-    }
-    for r in (0..h as i64).rev() {
-        for c in (0..w as i64).rev() {
-            let i = r as usize * w + c as usize;
-            for (dr, dc, k) in [(1, 1, 4.0), (1, 0, 3.0), (1, -1, 4.0), (0, 1, 3.0)] {
-                let v = at(r + dr, c + dc).map_or(0.0, |j| d[j]) + k;
-                if v < d[i] {
-                    d[i] = v;
-                }
-            }
-        }
-    }
-    d.iter().map(|v| v / 3.0).collect()
-}
-
 /// The extracted channel.
 #[derive(Debug, Clone)]
 pub struct Channel {
@@ -192,7 +80,7 @@ pub fn extract(img: &Gray, window_m: f64, t: f64, start_xy: [f64; 2]) -> Result<
     // a light blur first, so the bed's own texture does not punch holes in it
     let blurred = box_blur(img, ((1.5 / px).round() as usize).max(1));
     let raw = bradley_roth(&blurred, window.max(3), t);
-    let mask = clean(&raw, w, h);
+    let mask = mask::clean(&raw, w, h);
     let channel_pixels = mask.iter().filter(|&&m| m).count();
     let (c0, r0) = img.pixel_of(start_xy[0], start_xy[1]).ok_or(ChannelError::StartOutside)?;
     // the channel pixel nearest the start, within 20 m
@@ -212,8 +100,8 @@ pub fn extract(img: &Gray, window_m: f64, t: f64, start_xy: [f64; 2]) -> Result<
         }
     }
     let seed = seed.ok_or(ChannelError::NoChannelNearStart { searched_m: 20.0 })?;
-    let comp = fill_holes(&component(&mask, w, h, seed), w, h);
-    let dist = distance_inside(&comp, w, h);
+    let comp = mask::fill_holes(&mask::component(&mask, w, h, seed), w, h);
+    let dist = mask::distance_inside(&comp, w, h);
 
     // geodesic (BFS) distance from the seed: the far end of the channel
     let mut geo = vec![u32::MAX; w * h];
@@ -266,7 +154,7 @@ pub fn extract(img: &Gray, window_m: f64, t: f64, start_xy: [f64; 2]) -> Result<
                     continue;
                 }
                 let step = if dr != 0 && dc != 0 { std::f64::consts::SQRT_2 } else { 1.0 };
-                let nc = c_i + step / (dist[j] as f64 + 0.5).powi(2);
+                let nc = c_i + step / (dist[j] + 0.5).powi(2);
                 if nc < cost[j] {
                     cost[j] = nc;
                     prev[j] = i;

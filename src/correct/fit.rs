@@ -17,6 +17,8 @@
 //!    catalogue gives a referred end point, the squared miss of the end point, which
 //!    then dominates.
 
+use argmin::core::{CostFunction, Executor};
+use argmin::solver::neldermead::NelderMead;
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use std::f64::consts::PI;
 
@@ -212,55 +214,37 @@ pub fn match_fragment(path_xy: &[[f64; 2]], centre: &Centreline) -> (f64, f64, f
     best
 }
 
-/// Nelder–Mead downhill simplex from `x0` with initial steps `step`.
+/// An objective over a parameter vector, as argmin's solvers take it.
+struct Objective<F>(F);
+
+impl<F: Fn(&[f64]) -> f64> CostFunction for Objective<F> {
+    type Param = Vec<f64>;
+    type Output = f64;
+    fn cost(&self, x: &Vec<f64>) -> Result<f64, argmin::core::Error> {
+        Ok((self.0)(x))
+    }
+}
+
+/// Nelder–Mead downhill simplex (argmin's) from `x0` with initial steps `step`, for
+/// at most `iters` iterations or until the simplex's costs agree to 1e-10.
 fn nelder_mead(f: impl Fn(&[f64]) -> f64, x0: &[f64], step: &[f64], iters: usize) -> (Vec<f64>, f64) {
-    let n = x0.len();
-    let mut simplex: Vec<(Vec<f64>, f64)> = vec![(x0.to_vec(), f(x0))];
-    for k in 0..n {
+    let mut simplex = vec![x0.to_vec()];
+    for k in 0..x0.len() {
         let mut x = x0.to_vec();
         x[k] += step[k];
-        let v = f(&x);
-        simplex.push((x, v));
+        simplex.push(x);
     }
-    for _ in 0..iters {
-        simplex.sort_by(|a, b| a.1.total_cmp(&b.1));
-        let mut centroid = vec![0.0; n];
-        for (x, _) in &simplex[..n] {
-            for k in 0..n {
-                centroid[k] += x[k] / n as f64;
-            }
-        }
-        let worst = simplex[n].clone();
-        let along = |t: f64| -> Vec<f64> { (0..n).map(|k| centroid[k] + t * (worst.0[k] - centroid[k])).collect() };
-        let xr = along(-1.0);
-        let fr = f(&xr);
-        if fr < simplex[0].1 {
-            let xe = along(-2.0);
-            let fe = f(&xe);
-            simplex[n] = if fe < fr { (xe, fe) } else { (xr, fr) };
-        } else if fr < simplex[n - 1].1 {
-            simplex[n] = (xr, fr);
-        } else {
-            let xc = along(0.5);
-            let fc = f(&xc);
-            if fc < worst.1 {
-                simplex[n] = (xc, fc);
-            } else {
-                let best = simplex[0].0.clone();
-                for s in simplex.iter_mut().skip(1) {
-                    s.0 = (0..n).map(|k| best[k] + 0.5 * (s.0[k] - best[k])).collect();
-                    s.1 = f(&s.0);
-                }
-            }
-        }
-        let spread =
-            simplex.iter().map(|s| s.1).fold(f64::MIN, f64::max) - simplex.iter().map(|s| s.1).fold(f64::MAX, f64::min);
-        if spread < 1e-10 {
-            break;
-        }
+    let solver = NelderMead::new(simplex).with_sd_tolerance(1e-10).expect("a tolerance of 1e-10 is valid");
+    let run = Executor::new(Objective(&f), solver)
+        .configure(|s| s.max_iters(iters as u64))
+        .timer(false)
+        .run()
+        .expect("the objective cannot fail");
+    let state = run.state();
+    match &state.best_param {
+        Some(x) => (x.clone(), state.best_cost),
+        None => (x0.to_vec(), f(x0)),
     }
-    simplex.sort_by(|a, b| a.1.total_cmp(&b.1));
-    simplex.swap_remove(0)
 }
 
 /// Distance (m) beyond which a path sample counts as an outlier.

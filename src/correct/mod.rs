@@ -571,8 +571,8 @@ impl Correction {
         let t = self.dense.xyz[j];
         let c = self.dense_corrected[j];
         let a = self.warp.rotation_at(self.dense.frac[j]);
-        let (dx, dy) = (q[0] - t[0], q[1] - t[1]);
-        [c[0] + a.cos() * dx - a.sin() * dy, c[1] + a.sin() * dx + a.cos() * dy, c[2] + (q[2] - t[2])]
+        let d = crate::geom::rotate(a, [q[0] - t[0], q[1] - t[1]]);
+        [c[0] + d[0], c[1] + d[1], c[2] + (q[2] - t[2])]
     }
 
     /// The corrected keyframes: each keyframe is a unit point, corrected with it (an

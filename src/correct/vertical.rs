@@ -25,11 +25,7 @@ pub fn isa_altitude_m(p_pa: f64) -> f64 {
 /// `half_s` seconds; across a gap, the medians of the last and first 5 s (at least
 /// 50 samples) before and after it, interpolated in time (up to 60 s away). `None` when no sample is that near.
 pub fn altitude_at(b: &Barometer, t: f64, half_s: f64) -> Option<f64> {
-    let median = |v: &[f64]| {
-        let mut v = v.to_vec();
-        v.sort_by(f64::total_cmp);
-        if v.len() % 2 == 1 { v[v.len() / 2] } else { 0.5 * (v[v.len() / 2 - 1] + v[v.len() / 2]) }
-    };
+    let median = |v: &[f64]| crate::geom::median(v.to_vec());
     let lo = b.time.partition_point(|&x| x < t - half_s);
     let mid = b.time.partition_point(|&x| x < t);
     let hi = b.time.partition_point(|&x| x <= t + half_s);

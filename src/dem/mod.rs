@@ -75,29 +75,6 @@ pub fn stats(g: &Grid) -> DemStats {
 /// Height above a cell's floor plane beyond which a point is not floor (m).
 const ABOVE_FLOOR_M: f64 = 0.3;
 
-/// Least-squares plane `z = a + b x + c y` and its RMS residual.
-fn plane(pts: &[[f64; 3]]) -> ([f64; 3], f64) {
-    let n = pts.len() as f64;
-    let (mut sx, mut sy, mut sz, mut sxx, mut syy, mut sxy, mut sxz, mut syz) =
-        (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
-    for p in pts {
-        sx += p[0];
-        sy += p[1];
-        sz += p[2];
-        sxx += p[0] * p[0];
-        syy += p[1] * p[1];
-        sxy += p[0] * p[1];
-        sxz += p[0] * p[2];
-        syz += p[1] * p[2];
-    }
-    let m = nalgebra::Matrix3::new(n, sx, sy, sx, sxx, sxy, sy, sxy, syy);
-    let c =
-        m.lu().solve(&nalgebra::Vector3::new(sz, sxz, syz)).unwrap_or_else(|| nalgebra::Vector3::new(sz / n, 0.0, 0.0));
-    let c = [c[0], c[1], c[2]];
-    let rms = (pts.iter().map(|p| (p[2] - c[0] - c[1] * p[0] - c[2] * p[1]).powi(2)).sum::<f64>() / n).sqrt();
-    (c, rms)
-}
-
 /// RMS orthogonal residual (m) of a PCA plane up to which a cell holds one surface:
 /// the scanner's noise and scan-to-scan jitter, even on a wall near vertical (where a
 /// vertical residual would be many times larger).
@@ -153,10 +130,17 @@ fn cell_floor(pts: &mut Vec<[f64; 3]>) -> Floor {
         if pts.len() < 3 {
             break;
         }
-        let (c, rms) = plane(pts);
-        (value, sigma) = (clamp(c[0], pts), rms);
+        // the layer's plane; a face seen edge-on keeps the level found so far
+        let Some(pl) = crate::geom::pca_plane(pts.iter().copied()) else { break };
+        let [nx, ny, nz] = pl.normal;
+        if nz < 0.1 {
+            break;
+        }
+        let at = |x: f64, y: f64| pl.centre[2] - (nx * (x - pl.centre[0]) + ny * (y - pl.centre[1])) / nz;
+        let rms = (pts.iter().map(|p| (p[2] - at(p[0], p[1])).powi(2)).sum::<f64>() / pts.len() as f64).sqrt();
+        (value, sigma) = (clamp(at(0.0, 0.0), pts), rms);
         let before = pts.len();
-        pts.retain(|p| p[2] - (c[0] + c[1] * p[0] + c[2] * p[1]) <= ABOVE_FLOOR_M);
+        pts.retain(|p| p[2] - at(p[0], p[1]) <= ABOVE_FLOOR_M);
         if pts.len() == before {
             break;
         }

@@ -9,7 +9,7 @@
 //! replaces the surrounding DEM, blended over `feather_m` inward from its edge so
 //! the seam is no step a flow would see.
 
-use crate::raster::Grid;
+use crate::raster::{Grid, mask};
 
 /// Nodata of the exported rasters (as the DEM's).
 pub const NODATA: f32 = crate::dem::NODATA;
@@ -120,42 +120,6 @@ pub fn resample(src: &Grid, target: &Grid) -> Grid {
     out
 }
 
-/// Distance (m) from each valid cell to the nearest invalid cell or the grid's edge
-/// (a two-pass chamfer transform, 3-4 weights).
-fn inner_distance(valid: &[bool], w: usize, h: usize, cell_m: f64) -> Vec<f64> {
-    let big = f64::MAX / 4.0;
-    let mut d: Vec<f64> = valid.iter().map(|&v| if v { big } else { 0.0 }).collect();
-    let (a, b) = (1.0, std::f64::consts::SQRT_2);
-    let get = |d: &[f64], r: i64, c: i64| {
-        if r < 0 || c < 0 || r >= h as i64 || c >= w as i64 { 0.0 } else { d[r as usize * w + c as usize] }
-    };
-    for r in 0..h as i64 {
-        for c in 0..w as i64 {
-            let k = r as usize * w + c as usize;
-            if d[k] > 0.0 {
-                let m = (get(&d, r, c - 1) + a)
-                    .min(get(&d, r - 1, c) + a)
-                    .min(get(&d, r - 1, c - 1) + b)
-                    .min(get(&d, r - 1, c + 1) + b);
-                d[k] = d[k].min(m);
-            }
-        }
-    }
-    for r in (0..h as i64).rev() {
-        for c in (0..w as i64).rev() {
-            let k = r as usize * w + c as usize;
-            if d[k] > 0.0 {
-                let m = (get(&d, r, c + 1) + a)
-                    .min(get(&d, r + 1, c) + a)
-                    .min(get(&d, r + 1, c + 1) + b)
-                    .min(get(&d, r + 1, c - 1) + b);
-                d[k] = d[k].min(m);
-            }
-        }
-    }
-    d.iter().map(|v| v * cell_m).collect()
-}
-
 /// The flow-model grids of `cell_m`: the channel DEM alone (on its own extent), or
 /// burnt into `base` (on the base's extent), with the entrainment thickness.
 pub fn flow_grids(
@@ -172,7 +136,9 @@ pub fn flow_grids(
         None => ch.clone(),
     };
     let valid: Vec<bool> = ch.data.iter().map(|v| !ch.is_nodata(*v)).collect();
-    let dist = inner_distance(&valid, target.width, target.height, cell_m);
+    // distance (m) from each valid cell to the nearest invalid cell or the grid's edge
+    let dist: Vec<f64> =
+        mask::distance_inside(&valid, target.width, target.height).into_iter().map(|d| d * cell_m).collect();
     let mut channel_cells = 0;
     for k in 0..dem.data.len() {
         if !valid[k] {

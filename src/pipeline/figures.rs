@@ -48,8 +48,8 @@ pub fn plot_correction(
         .xyz
         .iter()
         .map(|q| {
-            let (dx, dy) = (q[0] - o[0], q[1] - o[1]);
-            (corr.start[0] + rot.cos() * dx - rot.sin() * dy, corr.start[1] + rot.sin() * dx + rot.cos() * dy)
+            let d = crate::geom::rotate(rot, [q[0] - o[0], q[1] - o[1]]);
+            (corr.start[0] + d[0], corr.start[1] + d[1])
         })
         .collect();
     let cor_xy: Vec<(f64, f64)> = corrected.xyz.iter().map(|p| (p[0], p[1])).collect();

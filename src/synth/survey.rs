@@ -428,13 +428,9 @@ impl<'a> Anchor<'a> {
     /// A unit is rigid: the LiDAR ranges at true scale; only its keyframe's pose
     /// carries the drift, so the unit is rotated back by its keyframe's yaw.
     fn rigid(&self, k: usize, p: [f64; 3], err: [f64; 3]) -> [f64; 3] {
-        let a = -self.yaws[k];
         let r = [p[0] + err[0] - self.truth[k][0], p[1] + err[1] - self.truth[k][1], p[2] + err[2] - self.truth[k][2]];
-        [
-            self.slam[k][0] + a.cos() * r[0] - a.sin() * r[1],
-            self.slam[k][1] + a.sin() * r[0] + a.cos() * r[1],
-            self.slam[k][2] + r[2],
-        ]
+        let d = crate::geom::rotate(-self.yaws[k], [r[0], r[1]]);
+        [self.slam[k][0] + d[0], self.slam[k][1] + d[1], self.slam[k][2] + r[2]]
     }
 
     fn to_slam(&self, p: [f64; 3], err: [f64; 3]) -> [f64; 3] {
