@@ -13,7 +13,9 @@
 #   `steep` (7, 8, 9) and `nobaro` (1) cases through `ascdams run`, scored by its own
 #   score.py (`change` and `dbadc`), and `paper`/`steep` again with two control
 #   points a third and two thirds along each walk (benches/gullygen_control.py),
-#   through `process` and `score.py dbadc`.
+#   through `process` and `score.py dbadc`;
+# - for each, benches/score_flags.py: the end's miss against the uncertainty the
+#   correction states there, and which bodies the report flags `baseline_poor`.
 # Every finding is printed; the log of each case is in $WORK/<case>.score.
 # Python with numpy and laspy is needed for gullygen (PY, default target/python's).
 set -uo pipefail
@@ -37,7 +39,7 @@ score_synth() { # name, synth flags...
     echo "== $name: run failed"; tail -3 "$s.log"; return
   fi
   echo "== synth $name ($*)"
-  python3 benches/score_synth.py "$s" "$s.out" | tee "$s.score"
+  { python3 benches/score_synth.py "$s" "$s.out"; python3 benches/score_flags.py "$s" "$s.out"; } | tee "$s.score"
 }
 
 score_synth seed1 --seed 1
@@ -55,13 +57,15 @@ if [ -f "$GG/gullygen.py" ]; then
     fi
     echo "== gullygen $kind seed $seed"
     { "$PY" "$GG/score.py" dbadc "$d" "$d.out" 2023-02,2023-11 | grep end-point
-      "$PY" "$GG/score.py" change "$d" "$d.out"; } | tee "$d.score"
+      "$PY" "$GG/score.py" change "$d" "$d.out"
+      python3 benches/score_flags.py "$d" "$d.out"; } | tee "$d.score"
     if [ "$kind" != nobaro ]; then
       "$PY" benches/gullygen_control.py "$d" "$d.cp" 0.333,0.667
       rm -rf "$d.cp.out"
       "$BIN" --quiet process "$d.cp/catalogue.toml" --out "$d.cp.out" > "$d.cp.log" 2>&1 || { echo "control points: process failed"; continue; }
       echo "-- with two control points"
-      "$PY" "$GG/score.py" dbadc "$d.cp" "$d.cp.out" 2023-02,2023-11 | grep end-point | tee "$d.cp.score"
+      { "$PY" "$GG/score.py" dbadc "$d.cp" "$d.cp.out" 2023-02,2023-11 | grep end-point
+        python3 benches/score_flags.py "$d.cp" "$d.cp.out"; } | tee "$d.cp.score"
     fi
   done
 else

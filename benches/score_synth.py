@@ -13,7 +13,7 @@ import csv, glob, json, math, os, sys
 
 
 def rel(a, b):
-    return 100 * abs(a - b) / max(abs(b), 1e-9)
+    return 100 * abs(a - b) / abs(b) if b else float('nan')
 
 
 def dbadc(synth, out, epoch, t):
@@ -42,7 +42,9 @@ def change(out, truth):
         return False
     net, ero, dep = (rel(s[k], truth[k]) for k in ('net_m3', 'erosion_m3', 'deposition_m3'))
     print(f"net {s['net_m3']:.1f} (truth {truth['net_m3']:.1f}, {net:.1f}%), erosion {s['erosion_m3']:.1f} (truth {truth['erosion_m3']:.1f}, {ero:.1f}%), deposition {s['deposition_m3']:.1f} (truth {truth['deposition_m3']:.1f}, {dep:.1f}%)")
-    ok = (net <= 10 or abs(s['net_m3'] - truth['net_m3']) <= 30) and ero <= 15 and dep <= 15
+    # (a repeat survey: no true change; within 30 m3 each)
+    close = lambda k, pct: rel(s[k], truth[k]) <= pct or abs(s[k] - truth[k]) <= 30
+    ok = close('net_m3', 10) and close('erosion_m3', 15) and close('deposition_m3', 15)
     found = [f for f in s['deposits'] if f.get('station_m') is not None]
     right = wanted = 0
     for d in truth['deposits']:
