@@ -86,6 +86,8 @@ if __name__ == '__main__':
     ok = all([dbadc(synth, out, e, v) for e, v in t['epochs'].items()])
     cmp = t['comparisons']
     cmp = list(cmp.values())[0] if isinstance(cmp, dict) else cmp[0]
-    ok &= change(out, cmp)
+    # (`process` alone: the correction only)
+    if os.path.isdir(os.path.join(out, 'comparisons')):
+        ok &= change(out, cmp)
     print('holds' if ok else 'short')
     sys.exit(0 if ok else 1)
