@@ -130,17 +130,10 @@ fn cell_floor(pts: &mut Vec<[f64; 3]>) -> Floor {
         if pts.len() < 3 {
             break;
         }
-        // the layer's plane; a face seen edge-on keeps the level found so far
-        let Some(pl) = crate::geom::pca_plane(pts.iter().copied()) else { break };
-        let [nx, ny, nz] = pl.normal;
-        if nz < 0.1 {
-            break;
-        }
-        let at = |x: f64, y: f64| pl.centre[2] - (nx * (x - pl.centre[0]) + ny * (y - pl.centre[1])) / nz;
-        let rms = (pts.iter().map(|p| (p[2] - at(p[0], p[1])).powi(2)).sum::<f64>() / pts.len() as f64).sqrt();
-        (value, sigma) = (clamp(at(0.0, 0.0), pts), rms);
+        let (c, rms) = crate::geom::height_plane(pts);
+        (value, sigma) = (clamp(c[0], pts), rms);
         let before = pts.len();
-        pts.retain(|p| p[2] - at(p[0], p[1]) <= ABOVE_FLOOR_M);
+        pts.retain(|p| p[2] - (c[0] + c[1] * p[0] + c[2] * p[1]) <= ABOVE_FLOOR_M);
         if pts.len() == before {
             break;
         }
