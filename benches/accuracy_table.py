@@ -37,7 +37,7 @@ cases += [('gullygen', f'{k}{s}', f'gullygen `{k}` {s}') for k, ss in (('paper',
 
 print('### The correction (DBADC)\n')
 print('End-point error in % of the start–end displacement (February / November); synth catalogues and gullygen `nobaro` give the end point, the other gullygen cases have a barometer and no end point. "σ at the end" is the horizontal uncertainty the correction states for its last keyframe, beside the true miss there.\n')
-print('| case | end-point error (%) | elevation RMSE (m) | miss / σ at the end (m) | one control point halfway (%) | two, a third and two thirds along (%) |')
+print('| case | end-point error (%) | elevation RMSE (m) | miss at the end (σ stated there), m | one control point halfway (%) | two, a third and two thirds along (%) |')
 print('|---|---|---|---|---|---|')
 for gen, name, label in cases + [('synth', f'noend{s}', f'`synth --seed {s}`, end point removed') for s in (1, 3, 7)]:
     t = read(name)
@@ -46,7 +46,7 @@ for gen, name, label in cases + [('synth', f'noend{s}', f'`synth --seed {s}`, en
     e, sg = ends(t), sigmas(t)
     one, two = read(name + '.cp1'), read(name + '.cp')
     print(f"| {label} | {pair({k: v[0] for k, v in e.items()})} | {pair({k: v[1] for k, v in e.items()})} | "
-          f"{pair(sg, lambda v: f'{v[0]:.1f} / {v[1]:.1f}')} | "
+          f"{pair(sg, lambda v: f'{v[0]:.1f} (σ {v[1]:.1f})')} | "
           f"{pair({k: v[0] for k, v in ends(one).items()}) if one else ''} | {pair({k: v[0] for k, v in ends(two).items()}) if two else ''} |")
 
 print('\n### The change (compare)\n')
