@@ -100,6 +100,8 @@ pub fn extract(img: &Gray, window_m: f64, t: f64, start_xy: [f64; 2]) -> Result<
         }
     }
     let seed = seed.ok_or(ChannelError::NoChannelNearStart { searched_m: 20.0 })?;
+    // holes filled: pools, boulders and dark deposits inside the channel would bend
+    // its centreline around them
     let comp = mask::fill_holes(&mask::component(&mask, w, h, seed), w, h);
     let dist = mask::distance_inside(&comp, w, h);
 

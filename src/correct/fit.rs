@@ -221,7 +221,10 @@ impl<F: Fn(&[f64]) -> f64> CostFunction for Objective<F> {
     type Param = Vec<f64>;
     type Output = f64;
     fn cost(&self, x: &Vec<f64>) -> Result<f64, argmin::core::Error> {
-        Ok((self.0)(x))
+        // argmin's simplex cannot order a NaN (it stops with an error): a parameter
+        // vector the objective cannot evaluate is as bad as any can be
+        let v = (self.0)(x);
+        Ok(if v.is_nan() { f64::INFINITY } else { v })
     }
 }
 
@@ -239,7 +242,7 @@ fn nelder_mead(f: impl Fn(&[f64]) -> f64, x0: &[f64], step: &[f64], iters: usize
         .configure(|s| s.max_iters(iters as u64))
         .timer(false)
         .run()
-        .expect("the objective cannot fail");
+        .expect("a cost that is never NaN keeps the simplex ordered");
     let state = run.state();
     match &state.best_param {
         Some(x) => (x.clone(), state.best_cost),
