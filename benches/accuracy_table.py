@@ -32,14 +32,14 @@ def pair(d, f=lambda v: f'{v:.2f}'):
     return ' / '.join(f(d[e]) if e in d and d[e] is not None else '–' for e in EPOCHS)
 
 
-cases = [('synth', f'seed{s}', f'`synth --seed {s}`') for s in (1, 3, 7)] + [('synth', 'repeat1', '`synth --seed 1 --no-change`')]
-cases += [('gullygen', f'{k}{s}', f'gullygen `{k}` {s}') for k, ss in (('paper', (1, 2, 3)), ('steep', (7, 8, 9)), ('nobaro', (1,))) for s in ss]
+cases = [(f'seed{s}', f'`synth --seed {s}`') for s in (1, 3, 7)] + [('repeat1', '`synth --seed 1 --no-change`')]
+cases += [(f'{k}{s}', f'gullygen `{k}` {s}') for k, ss in (('paper', (1, 2, 3)), ('steep', (7, 8, 9)), ('nobaro', (1,))) for s in ss]
 
 print('### The correction (DBADC)\n')
-print('End-point error in % of the start–end displacement (February / November); synth catalogues and gullygen `nobaro` give the end point, the other gullygen cases have a barometer and no end point. "σ at the end" is the horizontal uncertainty the correction states for its last keyframe, beside the true miss there.\n')
+print('End-point error in % of the start–end displacement (February / November); synth catalogues and gullygen `nobaro` give the end point, the other gullygen cases have a barometer and no end point. The miss at the end is the distance of the corrected last keyframe from the true one, beside the horizontal uncertainty (1σ) the correction states there.\n')
 print('| case | end-point error (%) | elevation RMSE (m) | miss at the end (σ stated there), m | one control point halfway (%) | two, a third and two thirds along (%) |')
 print('|---|---|---|---|---|---|')
-for gen, name, label in cases + [('synth', f'noend{s}', f'`synth --seed {s}`, end point removed') for s in (1, 3, 7)]:
+for name, label in cases + [(f'noend{s}', f'`synth --seed {s}`, end point removed') for s in (1, 3, 7)]:
     t = read(name)
     if t is None:
         continue
@@ -53,7 +53,7 @@ print('\n### The change (compare)\n')
 print('Tool (truth) in m³. "Deposits right": true deposits over 100 m³ found with their volume within 15 % in each epoch and their migration within 1 m; "false bodies": bodies over 100 m³ that are no deposit, outside the aggradation reach (of them, how many the report flags `baseline_poor`). Registration: median |distance| between the aligned epochs over the compared range, and the worst 50-m reach\'s median.\n')
 print('| case | net | erosion | deposition | deposits right | false bodies (flagged) | true deposits flagged | registration median / worst reach (m) |')
 print('|---|---|---|---|---|---|---|---|')
-for gen, name, label in cases:
+for name, label in cases:
     t = read(name)
     if t is None:
         continue

@@ -9,6 +9,8 @@ an `ascdams synth` pair or a gullygen case:
 """
 import glob, json, math, os, sys
 
+from score_synth import truth_comparison
+
 case, out = sys.argv[1:3]
 t = json.load(open(os.path.join(case, 'truth.json')))
 for e, te in t['epochs'].items():
@@ -17,7 +19,7 @@ for e, te in t['epochs'].items():
     end, true = c['trajectory_end'], te['trajectory_end']
     miss = math.hypot(end[0] - true[0], end[1] - true[1])
     print(f"{e}: end miss {miss:.2f} m, stated sigma there {sig[-1]:.2f} m ({miss / sig[-1]:.1f} sigma)")
-truth = t['comparison'] if 'comparison' in t else (list(t['comparisons'].values())[0] if isinstance(t['comparisons'], dict) else t['comparisons'][0])
+truth = truth_comparison(t)
 found = glob.glob(os.path.join(out, 'comparisons', '*', 'summary.json'))
 if not found:
     sys.exit(0)

@@ -12,6 +12,15 @@ Prints one line per finding; the last line is the verdict. Exit 0 when all hold.
 import csv, glob, json, math, os, sys
 
 
+def truth_comparison(t):
+    """The comparison's truth of a truth.json: synth's (`comparisons`) or gullygen's
+    (`comparison`)."""
+    if 'comparison' in t:
+        return t['comparison']
+    c = t['comparisons']
+    return list(c.values())[0] if isinstance(c, dict) else c[0]
+
+
 def rel(a, b):
     return 100 * abs(a - b) / abs(b) if b else float('nan')
 
@@ -84,10 +93,8 @@ if __name__ == '__main__':
     synth, out = sys.argv[1:]
     t = json.load(open(os.path.join(synth, 'truth.json')))
     ok = all([dbadc(synth, out, e, v) for e, v in t['epochs'].items()])
-    cmp = t['comparisons']
-    cmp = list(cmp.values())[0] if isinstance(cmp, dict) else cmp[0]
     # (`process` alone: the correction only)
     if os.path.isdir(os.path.join(out, 'comparisons')):
-        ok &= change(out, cmp)
+        ok &= change(out, truth_comparison(t))
     print('holds' if ok else 'short')
     sys.exit(0 if ok else 1)

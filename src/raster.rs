@@ -137,17 +137,10 @@ pub mod mask {
     pub fn distance_inside(mask: &[bool], w: usize, h: usize) -> Vec<f64> {
         // a frame of outside pixels round the image stands for beyond its edge
         let (pw, ph) = (w + 2, h + 2);
-        let mut framed = vec![false; pw * ph];
+        let mut framed = vec![true; pw * ph];
         for r in 0..h {
             for c in 0..w {
                 framed[(r + 1) * pw + c + 1] = !mask[r * w + c];
-            }
-        }
-        for r in 0..ph {
-            for c in 0..pw {
-                if r == 0 || c == 0 || r == ph - 1 || c == pw - 1 {
-                    framed[r * pw + c] = true;
-                }
             }
         }
         let d2 = euclidean_squared_distance_transform(&image(&framed, pw, ph)).into_raw();

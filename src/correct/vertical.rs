@@ -25,7 +25,6 @@ pub fn isa_altitude_m(p_pa: f64) -> f64 {
 /// `half_s` seconds; across a gap, the medians of the last and first 5 s (at least
 /// 50 samples) before and after it, interpolated in time (up to 60 s away). `None` when no sample is that near.
 pub fn altitude_at(b: &Barometer, t: f64, half_s: f64) -> Option<f64> {
-    let median = |v: &[f64]| crate::geom::median(v.to_vec());
     let lo = b.time.partition_point(|&x| x < t - half_s);
     let mid = b.time.partition_point(|&x| x < t);
     let hi = b.time.partition_point(|&x| x <= t + half_s);
@@ -35,7 +34,7 @@ pub fn altitude_at(b: &Barometer, t: f64, half_s: f64) -> Option<f64> {
         let lo = b.time.partition_point(|&x| x < t - h);
         let hi = b.time.partition_point(|&x| x <= t + h);
         if mid - lo >= 3 && hi - mid >= 3 {
-            return Some(isa_altitude_m(median(&b.pressure_pa[lo..hi])));
+            return Some(isa_altitude_m(crate::geom::median(b.pressure_pa[lo..hi].to_vec())));
         }
     }
     // each side of a gap: the samples of its last (first) BRIDGE_S seconds, at
@@ -60,7 +59,7 @@ pub fn altitude_at(b: &Barometer, t: f64, half_s: f64) -> Option<f64> {
     let side = |r: std::ops::Range<usize>| {
         (r.len() >= MIN_SIDE).then(|| {
             let tm = b.time[r.clone()].iter().sum::<f64>() / r.len() as f64;
-            (tm, median(&b.pressure_pa[r]))
+            (tm, crate::geom::median(b.pressure_pa[r].to_vec()))
         })
     };
     let p = match (side(before), side(after)) {

@@ -109,6 +109,9 @@ pub fn write_report(cat: &Catalogue, out: &Path, html: &Path, comparisons: &[(St
     atomic::write_bytes(html, page)
 }
 
+/// Who wrote the report, as its last line says.
+const TOOL: &str = concat!(env!("CARGO_PKG_NAME"), " ", env!("CARGO_PKG_VERSION"));
+
 const STYLE: &str = r#"
 body { font-family: "DejaVu Sans", Arial, sans-serif; max-width: 1150px; margin: 2em auto; padding: 0 1em; color: #222; line-height: 1.45; }
 h1 { border-bottom: 3px solid #b2182b; padding-bottom: .2em; }
@@ -178,13 +181,10 @@ impl Figure {
 struct Page {
     site: String,
     crs: String,
-    style: &'static str,
-    script: &'static str,
     hazards: Vec<HazardView>,
     epochs: Vec<EpochRow>,
     corrections: Vec<CorrectionView>,
     comparisons: Vec<ComparisonView>,
-    tool: String,
 }
 
 /// A row of the table of epochs.
@@ -280,13 +280,10 @@ fn render(cat: &Catalogue, epochs: &[EpochFacts], comps: &[ComparisonFacts]) -> 
     let page = Page {
         site: esc(&cat.site.name),
         crs: esc(&cat.site.crs),
-        style: STYLE,
-        script: SCRIPT,
         hazards: comps.iter().map(hazard).collect(),
         epochs: epochs.iter().map(|e| epoch_row(cat, e)).collect(),
         corrections: epochs.iter().map(correction_view).collect(),
         comparisons: comps.iter().map(comparison).collect(),
-        tool: format!("{} {}", env!("CARGO_PKG_NAME"), env!("CARGO_PKG_VERSION")),
     };
     // (a template's last newline is not rendered)
     page.render().expect("the report's template renders from plain strings") + "\n"
