@@ -63,7 +63,7 @@ fn process_stages(c: &mut Criterion) {
     let (cat, _) = data(points());
     let e = epoch(&cat, FROM);
     let inputs = pipeline::read_inputs(&cat, e).expect("inputs");
-    let corr = inputs.correct(&cat, e).expect("correction");
+    let corr = inputs.correct(&cat, e).expect("correction").expect("a SLAM epoch's");
     let corrected = corr.correct_map(&inputs.map).expect("corrected map");
     let wp = WevgParams::from(&e.params);
     let smoothed = smooth::wevg(&corrected, &wp);
@@ -76,7 +76,14 @@ fn process_stages(c: &mut Criterion) {
     g.throughput(Throughput::Elements(inputs.map.len() as u64));
     g.bench_function("LAZ read", |b| b.iter(|| ascdams::io::read_map(&e.map).expect("map")));
     g.bench_function("DBADC", |b| {
-        b.iter(|| inputs.correct(&cat, e).expect("correction").correct_map(&inputs.map).expect("corrected map"))
+        b.iter(|| {
+            inputs
+                .correct(&cat, e)
+                .expect("correction")
+                .expect("a SLAM epoch's")
+                .correct_map(&inputs.map)
+                .expect("corrected map")
+        })
     });
     g.bench_function("WEVG", |b| b.iter(|| smooth::wevg(black_box(&corrected), &wp)));
     g.bench_function("colouring", |b| b.iter(|| colour::recolour(black_box(&smoothed), &cp)));

@@ -6,6 +6,7 @@ use crate::cloud::Bounds;
 use crate::correct::MIN_KEYFRAMES;
 use crate::io::{self, barometer, las, pcd, raster, trajectory};
 use std::fmt;
+use std::path::Path;
 
 #[derive(Debug, Clone)]
 pub struct MapFacts {
@@ -121,12 +122,15 @@ fn check_epoch(cat: &Catalogue, e: &Epoch, problems: &mut Vec<String>, depth: De
         Ok(m) => facts.map = Some(m),
         Err(err) => problem(err.to_string()),
     }
-    let traj = match trajectory::read_trajectory(&e.trajectory) {
-        Ok(t) if t.len() < MIN_KEYFRAMES => {
-            problem(format!("{}: {} keyframes; at least {MIN_KEYFRAMES} are needed", e.trajectory.display(), t.len()));
+    // a georeferenced epoch may have none (no chainage of its own)
+    let traj_path = e.trajectory.as_deref().unwrap_or(Path::new(""));
+    let traj = match e.trajectory.as_deref().map(trajectory::read_trajectory) {
+        None => None,
+        Some(Ok(t)) if t.len() < MIN_KEYFRAMES => {
+            problem(format!("{}: {} keyframes; at least {MIN_KEYFRAMES} are needed", traj_path.display(), t.len()));
             None
         }
-        Ok(t) => {
+        Some(Ok(t)) => {
             facts.trajectory = Some(TrajectoryFacts {
                 keyframes: t.len(),
                 length_m: t.horizontal_length(),
@@ -140,7 +144,7 @@ fn check_epoch(cat: &Catalogue, e: &Epoch, problems: &mut Vec<String>, depth: De
             }
             Some(t)
         }
-        Err(err) => {
+        Some(Err(err)) => {
             problem(err.to_string());
             None
         }
@@ -153,7 +157,7 @@ fn check_epoch(cat: &Catalogue, e: &Epoch, problems: &mut Vec<String>, depth: De
                     match &t.time {
                         None => problem(format!(
                             "{}: the trajectory has no times, so the barometer cannot be matched to it (use transformations.pcd, TUM or a CSV with time)",
-                            e.trajectory.display()
+                            traj_path.display()
                         )),
                         Some(tt) => {
                             let (t0, t1) = (tt[0], *tt.last().unwrap());

@@ -432,7 +432,7 @@ fn process(cat: &Catalogue, ids: &[String], out: &Path, force: bool, log: &Stage
             continue;
         };
         log.finish();
-        let c = &r.correction.report;
+        let c = &r.correction_report;
         say(&format!(
             "epoch {}: f_h {:.4}, f_e {:.4}, yaw {:.2}°, heading drift {:.2}°, DOM fit residual {:.2} m, {} points in {:.1} s -> {}",
             r.id,

@@ -71,8 +71,9 @@ pub struct EpochSummary {
     pub id: String,
     pub date: String,
     pub points: usize,
-    /// Horizontal length of the corrected, smoothed trajectory (m): the chainage range.
-    pub path_length_m: f64,
+    /// Horizontal length of the corrected, smoothed trajectory (m): the chainage
+    /// range; null for a georeferenced epoch without a trajectory.
+    pub path_length_m: Option<f64>,
     pub colour: ColourStats,
     pub dem: dem::DemStats,
     pub sections: usize,
@@ -127,6 +128,10 @@ pub struct Summary {
     /// The stations the report shows in cross section: the largest changes and the
     /// named ones.
     pub report_stations: Vec<ReportStation>,
+    /// The epoch whose corrected, smoothed trajectory the chainage (`station_m`)
+    /// runs along: `from`, or `to` where `from` (georeferenced) has none.
+    #[serde(default)]
+    pub chainage_epoch: String,
 }
 
 /// A station the report shows in cross section.
@@ -193,6 +198,7 @@ impl Summary {
                     }
                 })
                 .collect(),
+            chainage_epoch: c.chainage_epoch.clone(),
         }
     }
 }

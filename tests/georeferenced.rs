@@ -1,8 +1,8 @@
 //! Georeferenced epochs (contract section 1, `georeferenced = true`): no DBADC, the
-//! map and trajectory taken as they are. A SLAM epoch against a georeferenced one,
-//! and two georeferenced epochs, run end to end; since the georeferenced epochs
-//! are the SLAM epochs' own corrected products, their comparisons must give the
-//! SLAM pair's figures.
+//! map and trajectory taken as they are. A SLAM epoch against a georeferenced one
+//! (with and without a trajectory, on either side), and two georeferenced epochs,
+//! run end to end; since the georeferenced epochs are the SLAM epochs' own
+//! corrected products, their comparisons must give the SLAM pair's figures.
 
 mod common;
 
@@ -30,6 +30,18 @@ fn entry(id: &str, processed: &Path) -> String {
     )
 }
 
+/// The same without its trajectory: a map alone, as a UAV or TLS survey comes.
+fn map_only(id: &str, processed: &Path) -> String {
+    format!(
+        "\n[[epoch]]\nid = \"{id}\"\ndate = \"2023-11-08\"\nmap = \"{}\"\ngeoreferenced = true\n",
+        processed.join("map_corrected.laz").display()
+    )
+}
+
+fn json(path: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
 #[test]
 fn a_slam_epoch_against_a_georeferenced_one_and_two_georeferenced_epochs() {
     let dir = tempfile::tempdir().unwrap();
@@ -49,8 +61,13 @@ fn a_slam_epoch_against_a_georeferenced_one_and_two_georeferenced_epochs() {
     }
     let text = std::fs::read_to_string(&g.catalogue).unwrap();
     let head = &text[..text.find("[[comparison]]").unwrap()];
-    let mixed =
-        format!("{head}{}\n[[comparison]]\nfrom = \"2023-02\"\nto = \"uls\"\n", entry("uls", &kept.join("2023-11")));
+    // the maps alone on either side: the chainage runs along the SLAM epoch's path
+    let mixed = format!(
+        "{head}{}{}{}\n[[comparison]]\nfrom = \"2023-02\"\nto = \"uls\"\n\n[[comparison]]\nfrom = \"2023-02\"\nto = \"nov-map\"\n\n[[comparison]]\nfrom = \"feb-map\"\nto = \"2023-11\"\n",
+        entry("uls", &kept.join("2023-11")),
+        map_only("feb-map", &kept.join("2023-02")),
+        map_only("nov-map", &kept.join("2023-11"))
+    );
     let cat = dir.path().join("in/mixed.toml");
     std::fs::write(&cat, mixed).unwrap();
     let out = dir.path().join("mixed");
@@ -71,6 +88,27 @@ fn a_slam_epoch_against_a_georeferenced_one_and_two_georeferenced_epochs() {
     let html = std::fs::read_to_string(out.join("report.html")).unwrap();
     assert!(html.contains("Georeferenced: the map and the trajectory"), "the report says so");
 
+    // an epoch without a trajectory: no chainage of its own, no sections, and the
+    // products that stand for a trajectory say so (null, or a header alone)
+    let nov = out.join("epochs/nov-map");
+    let corr = json(&nov.join("correction.json"));
+    assert_eq!(corr["georeferenced"], Value::Bool(true));
+    assert!(corr["trajectory_start"].is_null() && corr["trajectory_end"].is_null(), "{corr}");
+    let summary_nov = json(&nov.join("epoch.json"));
+    assert!(summary_nov["path_length_m"].is_null(), "{summary_nov}");
+    assert_eq!(summary_nov["sections"].as_u64(), Some(0));
+    assert_eq!(std::fs::read_to_string(nov.join("trajectory.csv")).unwrap().trim(), "time,x,y,z");
+    assert!(!nov.join("correction.png").exists(), "no correction to draw");
+    let written = ascdams::io::read_map(&nov.join("map_corrected.laz")).unwrap();
+    assert_eq!(given.len(), written.len(), "the map is taken as it is");
+    for (pair, along) in [(("2023-02", "nov-map"), "2023-02"), (("feb-map", "2023-11"), "2023-11")] {
+        let s = summary(&out, pair.0, pair.1);
+        assert_eq!(s["chainage_epoch"].as_str(), Some(along), "{pair:?}");
+    }
+    let html = std::fs::read_to_string(out.join("comparisons/feb-map__2023-11/report.html")).unwrap();
+    assert!(html.contains("runs along 2023-11&#39;s corrected") || html.contains("runs along 2023-11's corrected"));
+    assert!(html.contains("It came without a trajectory"), "the report says the map has none");
+
     // both georeferenced
     let both = format!(
         "[site]\nname = \"Georeferenced pair\"\ncrs = \"EPSG:32648\"\n{}{}\n[[comparison]]\nfrom = \"tls\"\nto = \"uls\"\n",
@@ -85,6 +123,8 @@ fn a_slam_epoch_against_a_georeferenced_one_and_two_georeferenced_epochs() {
     for (name, s) in [
         ("SLAM against georeferenced", summary(&out, "2023-02", "uls")),
         ("both georeferenced", summary(&out2, "tls", "uls")),
+        ("SLAM against a map without trajectory", summary(&out, "2023-02", "nov-map")),
+        ("a map without trajectory against SLAM", summary(&out, "feb-map", "2023-11")),
     ] {
         eprintln!(
             "{name}: erosion {} deposition {} net {} (the SLAM pair: {} {} {}); registration ok {}",
@@ -102,4 +142,57 @@ fn a_slam_epoch_against_a_georeferenced_one_and_two_georeferenced_epochs() {
             assert!((a - b).abs() <= 0.03 * b.max(10.0), "{name} {k}: {a} vs {b}");
         }
     }
+}
+
+/// Two epochs without a trajectory have no chainage to compare along: `check`
+/// refuses the pair, naming the catalogue and the comparison, before any work.
+#[test]
+fn two_maps_without_trajectories_are_refused_at_check() {
+    let dir = tempfile::tempdir().unwrap();
+    let g = generate(&dir.path().join("in"), &SynthOptions::default().with_points(20_000), &|_| {}).unwrap();
+    let feb = g.catalogue.parent().unwrap().join("2023-02");
+    let map = std::fs::read_dir(&feb)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| p.extension().is_some_and(|x| x == "laz" || x == "las" || x == "pcd"))
+        .expect("a synth map");
+    let cat = dir.path().join("in/maps.toml");
+    let epoch = |id: &str| {
+        format!(
+            "\n[[epoch]]\nid = \"{id}\"\ndate = \"2023-11-08\"\nmap = \"{}\"\ngeoreferenced = true\n",
+            map.display()
+        )
+    };
+    let text = format!(
+        "[site]\nname = \"Maps\"\ncrs = \"EPSG:32648\"\n{}{}\n[[comparison]]\nfrom = \"a\"\nto = \"b\"\n",
+        epoch("a"),
+        epoch("b")
+    );
+    std::fs::write(&cat, text).unwrap();
+    let o = bin().arg("check").arg(&cat).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{err}");
+    assert!(
+        err.contains("maps.toml") && err.contains("comparison[0]") && err.contains("neither epoch has a `trajectory`"),
+        "{err}"
+    );
+    // each epoch alone is fine, and processes; `compare` of the two refuses, with
+    // nothing written
+    std::fs::write(&cat, format!("[site]\nname = \"Maps\"\ncrs = \"EPSG:32648\"\n{}{}", epoch("a"), epoch("b")))
+        .unwrap();
+    let o = bin().arg("check").arg(&cat).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let out = dir.path().join("out");
+    let o = bin().args(["process", "--quiet"]).arg(&cat).arg("--out").arg(&out).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = bin()
+        .args(["compare", "--quiet"])
+        .arg(&cat)
+        .args(["--from", "a", "--to", "b", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("maps.toml") && err.contains("have no trajectory"), "{err}");
+    assert!(!out.join("comparisons/a__b/summary.json").exists(), "a refused comparison writes nothing");
 }

@@ -92,8 +92,10 @@ pub struct Epoch {
     pub date: NaiveDate,
     /// SLAM global map (`.las`, `.laz`, `.pcd`), absolute path.
     pub map: PathBuf,
-    /// SLAM keyframe trajectory, absolute path.
-    pub trajectory: PathBuf,
+    /// SLAM keyframe trajectory, absolute path (optional for a georeferenced epoch:
+    /// one without has no chainage of its own, no sections, and a comparison takes
+    /// its chainage from the other epoch's trajectory).
+    pub trajectory: Option<PathBuf>,
     /// Barometer CSV, absolute path.
     pub barometer: Option<PathBuf>,
     /// Orthophoto, absolute path (optional for a georeferenced epoch).
@@ -325,6 +327,17 @@ impl Catalogue {
                     ),
                 );
             }
+            let without_path = |id: &String| {
+                raw.epoch.iter().map(|e| e.get_ref()).any(|e| e.id.get_ref() == id && e.trajectory.is_none())
+            };
+            if ok && without_path(cmp.from.get_ref()) && without_path(cmp.to.get_ref()) {
+                ok = false;
+                c.at(
+                    format!("comparison[{i}]"),
+                    &cmp.from,
+                    "neither epoch has a `trajectory`: a comparison's chainage (its stations, sections and reaches) runs along one of them; give either epoch its trajectory",
+                );
+            }
             if ok {
                 comparisons.push(Comparison { from: cmp.from.get_ref().clone(), to: cmp.to.get_ref().clone() });
             }
@@ -399,18 +412,10 @@ fn check_epoch(
         c.at(key("map"), &e.map, format!("'.{ext}' is not a map format: give a .las, .laz or .pcd file"));
     }
     let georeferenced = e.georeferenced.as_ref().is_some_and(|g| *g.get_ref());
-    let trajectory = match &e.trajectory {
-        Some(t) => c.file(dir, key("trajectory"), t),
-        None => {
-            let why = if georeferenced {
-                "no `trajectory`: a georeferenced epoch's chainage comes from it (one without is not supported yet)"
-            } else {
-                "no `trajectory`: DBADC corrects the map along it"
-            };
-            c.at(key("trajectory"), e_span, why);
-            PathBuf::new()
-        }
-    };
+    let trajectory = e.trajectory.as_ref().map(|t| c.file(dir, key("trajectory"), t));
+    if trajectory.is_none() && !georeferenced {
+        c.at(key("trajectory"), e_span, "no `trajectory`: DBADC corrects the map along it");
+    }
     let barometer = e.barometer.as_ref().map(|b| c.file(dir, key("barometer"), b));
     let dom = e.dom.as_ref().map(|d| c.file(dir, key("dom"), d));
     if e.dom.is_none() && !georeferenced {

@@ -2,8 +2,10 @@
 //! deposit prisms by hand; here automatic, with stated uncertainty):
 //!
 //! 1. [`align`]: the later epoch registered onto the reference on stable ground.
-//! 2. Common chainage: the reference's; the later trajectory is mapped onto it and
-//!    only the overlap is compared.
+//! 2. Common chainage: along the reference's trajectory (or, where the reference
+//!    has none, a georeferenced epoch, the later epoch's); the other epoch's
+//!    trajectory (or its map, without one) is mapped onto it and only the overlap
+//!    is compared.
 //! 3. [`sections`]: both epochs cut by the same planes, erosion and deposition areas
 //!    beyond a level of detection, volumes between sections (prismoidal).
 //! 4. [`dod`]: the DEM of difference with GCD's per-cell threshold and the budget.
@@ -42,7 +44,8 @@ pub struct EpochData<'a> {
     pub id: &'a str,
     /// The corrected map (site CRS).
     pub xyz: &'a [[f64; 3]],
-    /// The corrected, smoothed, densified trajectory.
+    /// The corrected, smoothed, densified trajectory (empty for a georeferenced
+    /// epoch without one).
     pub path: &'a [[f64; 3]],
     pub params: &'a Params,
 }
@@ -51,9 +54,25 @@ pub struct EpochData<'a> {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ChangeError {
     #[error(
-        "epochs {from} and {to} share no chainage: {to}'s trajectory comes within 50 m of {from}'s along {s0:.1}–{s1:.1} m of its {length:.1} m; are they surveys of the same gully?"
+        "epochs {from} and {to} share no chainage: {other}'s {what} comes within 50 m of {along}'s trajectory along {s0:.1}–{s1:.1} m of its {length:.1} m; are they surveys of the same gully?",
+        along = if *along_later { to } else { from },
+        other = if *along_later { from } else { to }
     )]
-    NoCommonChainage { from: String, to: String, s0: f64, s1: f64, length: f64 },
+    NoCommonChainage {
+        from: String,
+        to: String,
+        /// The chainage runs along the later epoch's trajectory (the reference has none).
+        along_later: bool,
+        /// What of the other epoch was placed on it: its trajectory, or its map.
+        what: &'static str,
+        s0: f64,
+        s1: f64,
+        length: f64,
+    },
+    #[error(
+        "epochs {from} and {to} have no trajectory: a comparison's chainage (its stations, sections and reaches) runs along one of them"
+    )]
+    NoTrajectory { from: String, to: String },
 }
 
 /// Volumes between matched sections (prismoidal over the regular stations).
@@ -82,6 +101,11 @@ pub struct WallChange {
 pub struct Change {
     pub from: String,
     pub to: String,
+    /// The epoch whose trajectory the chainage runs along: the reference's, or the
+    /// later epoch's where the reference has none.
+    pub chainage_epoch: String,
+    /// That trajectory (corrected, smoothed, densified).
+    pub chainage_path: Vec<[f64; 3]>,
     pub alignment: Alignment,
     /// How well the alignment worked, reach by reach (contract: `registration`).
     pub registration: Registration,
@@ -142,29 +166,47 @@ impl From<&Params> for DepositParams {
     }
 }
 
-/// The reference's chainage covered by both walks: the stations of the later
-/// trajectory's keyframes (moved by `moved`) that lie within COMMON_OFFSET_M of the
-/// reference path; an error when they span less than one section spacing.
+/// The chainage covered by both epochs: the stations on `path` (the trajectory of
+/// the epoch `along`) of the other epoch's keyframes, or where it has none of its
+/// map's points (moved by `moved`), that lie within COMMON_OFFSET_M of it (a map's
+/// outermost 0.1 % of stations at each end aside: a stray point is not coverage);
+/// an error when they span less than one section spacing.
 fn common_chainage(
-    from: &EpochData,
-    to: &EpochData,
+    (from, to): (&EpochData, &EpochData),
+    along: &str,
     loc: &Locator,
     length: f64,
-    moved: impl Fn([f64; 3]) -> [f64; 3],
+    moved: impl Fn([f64; 3]) -> [f64; 3] + Sync,
 ) -> Result<[f64; 2], ChangeError> {
-    let mut range = [f64::INFINITY, f64::NEG_INFINITY];
-    for q in to.path {
+    let other = if along == from.id && from.id != to.id { to } else { from };
+    let near = |q: &[f64; 3]| {
         let q = moved(*q);
         let (s, n) = loc.locate(q[0], q[1]);
-        if n.abs() <= COMMON_OFFSET_M {
-            range = [range[0].min(s), range[1].max(s)];
-        }
-    }
+        (n.abs() <= COMMON_OFFSET_M).then_some(s)
+    };
+    let (what, mut range) = if other.path.is_empty() {
+        // every k-th point: a few hundred thousand place a survey's extent
+        let step = (other.xyz.len() / 200_000).max(1);
+        let mut s: Vec<f64> = other.xyz.par_iter().step_by(step).filter_map(near).collect();
+        s.sort_by(f64::total_cmp);
+        let cut = s.len() / 1000;
+        let range = if s.is_empty() { [f64::INFINITY, f64::NEG_INFINITY] } else { [s[cut], s[s.len() - 1 - cut]] };
+        ("map", range)
+    } else {
+        let range = other
+            .path
+            .iter()
+            .filter_map(near)
+            .fold([f64::INFINITY, f64::NEG_INFINITY], |r, s| [r[0].min(s), r[1].max(s)]);
+        ("trajectory", range)
+    };
     range = if range[0] <= range[1] { [range[0].max(0.0), range[1].min(length)] } else { [0.0, 0.0] };
     if range[1] - range[0] < from.params.section_spacing_m {
         return Err(ChangeError::NoCommonChainage {
             from: from.id.into(),
             to: to.id.into(),
+            along_later: along != from.id,
+            what,
             s0: range[0],
             s1: range[1],
             length,
@@ -203,13 +245,20 @@ pub fn wall_cores(
 /// Compares `to` with the reference `from`.
 pub fn compare(from: &EpochData, to: &EpochData, progress: &dyn Fn(&str)) -> Result<Change, ChangeError> {
     let p = from.params;
+    // the chainage runs along the reference's trajectory, or the later epoch's where
+    // the reference (georeferenced) has none
+    let (along, chain) = match (from.path.is_empty(), to.path.is_empty()) {
+        (false, _) => (from.id, from.path),
+        (true, false) => (to.id, to.path),
+        (true, true) => return Err(ChangeError::NoTrajectory { from: from.id.into(), to: to.id.into() }),
+    };
     progress(&format!("aligning {} onto {} on stable ground", to.id, from.id));
-    let path = Chainage::new(from.path);
+    let path = Chainage::new(chain);
     let loc = Locator::new(&path);
     let station = |p: [f64; 3]| loc.locate(p[0], p[1]).0;
     // the corrected trajectories are in world coordinates already: epochs that share
     // no chainage are refused before any alignment is tried on them
-    common_chainage(from, to, &loc, path.length(), |q| q)?;
+    common_chainage((from, to), along, &loc, path.length(), |q| q)?;
     // an epoch compared with itself (the same id: a catalogue's ids are unique):
     // nothing to align, one DEM, one baseline
     let same = from.id == to.id;
@@ -217,7 +266,13 @@ pub fn compare(from: &EpochData, to: &EpochData, progress: &dyn Fn(&str)) -> Res
         if same { (Alignment::identity(), None) } else { align::register(from.xyz, to.xyz, &station) };
     let moved = |q: [f64; 3]| alignment.apply_located(q, &station);
     let to_aligned: Vec<[f64; 3]> = to.xyz.par_iter().map(|q| moved(*q)).collect();
-    let range = common_chainage(from, to, &loc, path.length(), moved)?;
+    // the later epoch's chainage path moves with it no further: the alignment is
+    // a correction of metres at most, and both epochs are cut along the same line
+    let range = if along == from.id {
+        common_chainage((from, to), along, &loc, path.length(), moved)?
+    } else {
+        common_chainage((from, to), along, &loc, path.length(), |q| q)?
+    };
     progress("checking the registration on every surface point, reach by reach");
     let registration = match &surface {
         Some(sf) => {
@@ -232,8 +287,8 @@ pub fn compare(from: &EpochData, to: &EpochData, progress: &dyn Fn(&str)) -> Res
     let (stations, _) = crate::sections::stations(&path, &sp);
     let stations: Vec<_> =
         stations.into_iter().filter(|s| s.station_m >= range[0] && s.station_m <= range[1]).collect();
-    let from_sections = crate::sections::cut_epoch(from.xyz, from.path, &stations, &sp);
-    let to_sections = crate::sections::cut_epoch(&to_aligned, from.path, &stations, &sp);
+    let from_sections = crate::sections::cut_epoch(from.xyz, chain, &stations, &sp);
+    let to_sections = crate::sections::cut_epoch(&to_aligned, chain, &stations, &sp);
     let changes: Vec<SectionChange> =
         from_sections.par_iter().zip(&to_sections).map(|(f, t)| sections::difference(f, t)).collect();
     let regular: Vec<&SectionChange> = changes
@@ -292,6 +347,8 @@ pub fn compare(from: &EpochData, to: &EpochData, progress: &dyn Fn(&str)) -> Res
     Ok(Change {
         from: from.id.into(),
         to: to.id.into(),
+        chainage_epoch: along.into(),
+        chainage_path: chain.to_vec(),
         alignment,
         registration,
         station_range_m: range,

@@ -161,8 +161,10 @@ pub struct CorrectionReport {
     pub f_h: f64,
     pub f_e: f64,
     pub yaw_deg: f64,
-    pub trajectory_start: [f64; 3],
-    pub trajectory_end: [f64; 3],
+    /// The corrected trajectory's first and last keyframes; null for a georeferenced
+    /// epoch without a trajectory.
+    pub trajectory_start: Option<[f64; 3]>,
+    pub trajectory_end: Option<[f64; 3]>,
     /// Heading drift removed over the whole path (degrees).
     pub heading_drift_deg: f64,
     /// RMS distance of the corrected path to the DOM centreline (m).
@@ -385,8 +387,8 @@ pub fn fit_correction(inp: &Inputs) -> Result<Correction, CorrectError> {
             f_h: h.warp.mean_scale(),
             f_e: v.f_e,
             yaw_deg: h.warp.yaw().to_degrees(),
-            trajectory_start: [0.0; 3],
-            trajectory_end: [0.0; 3],
+            trajectory_start: None,
+            trajectory_end: None,
             heading_drift_deg: h.warp.drift().to_degrees(),
             fit_residual_m: h.residual_m,
             channel_width_m: width_m,
@@ -417,8 +419,8 @@ pub fn fit_correction(inp: &Inputs) -> Result<Correction, CorrectError> {
         dense,
     };
     let t = corr.correct_trajectory(traj);
-    corr.report.trajectory_start = t.xyz[0];
-    corr.report.trajectory_end = *t.xyz.last().unwrap();
+    corr.report.trajectory_start = t.xyz.first().copied();
+    corr.report.trajectory_end = t.xyz.last().copied();
     corr.report.quality = quality::quality(&corr, traj, &t, inp.end, inp.barometer);
     Ok(corr)
 }
@@ -517,8 +519,7 @@ pub fn identity(traj: &Trajectory, p: &Params) -> Result<Correction, CorrectErro
     let smooth =
         path::densify(&path::lowpass(&traj.xyz, p.lowpass_wavelength_m), traj.time.as_deref(), p.unit_spacing_m);
     let dense = path::densify(&traj.xyz, traj.time.as_deref(), p.unit_spacing_m);
-    let (first, last) = (traj.xyz[0], traj.xyz[traj.len() - 1]);
-    let length = traj.horizontal_length();
+    let first = traj.xyz[0];
     Ok(Correction {
         warp: Warp::similarity(1.0, 0.0, 0.0),
         f_e: 1.0,
@@ -527,42 +528,49 @@ pub fn identity(traj: &Trajectory, p: &Params) -> Result<Correction, CorrectErro
         dense_corrected: dense.xyz.clone(),
         smooth_corrected: smooth.xyz.clone(),
         centreline: Vec::new(),
-        report: CorrectionReport {
-            f_h: 1.0,
-            f_e: 1.0,
-            yaw_deg: 0.0,
-            trajectory_start: first,
-            trajectory_end: last,
-            heading_drift_deg: 0.0,
-            fit_residual_m: 0.0,
-            channel_width_m: 0.0,
-            fragment_length_m: 0.0,
-            fragment_chainage_m: [0.0, length],
-            coarse_f_h: 1.0,
-            coarse_yaw_deg: 0.0,
-            coarse_score: 0.0,
-            end_point_miss_m: None,
-            yaw_mean_deg: 0.0,
-            start_shift_m: [0.0; 2],
-            control_points: Vec::new(),
-            along: Vec::new(),
-            keyframe_horizontal_uncertainty_m: None,
-            horizontal_uncertainty_max_m: None,
-            vertical_source: vertical::VerticalSource::Georeferenced,
-            l_e_m: 0.0,
-            delta_l_e_m: 0.0,
-            barometer_climb_m: None,
-            weather_drift_removed_m: None,
-            keyframes: traj.len(),
-            dense_points: dense.xyz.len(),
-            unit_spacing_m: p.unit_spacing_m,
-            channel_pixels: 0,
-            quality: quality::Quality::default(),
-            georeferenced: true,
-        },
+        report: georeferenced_report(Some(traj), dense.xyz.len(), p),
         smooth,
         dense,
     })
+}
+
+/// What `correction.json` says of a georeferenced epoch: the identity, and the
+/// trajectory's ends where it has one (`trajectory` None: an epoch without one).
+pub fn georeferenced_report(trajectory: Option<&Trajectory>, dense_points: usize, p: &Params) -> CorrectionReport {
+    let length = trajectory.map_or(0.0, Trajectory::horizontal_length);
+    CorrectionReport {
+        f_h: 1.0,
+        f_e: 1.0,
+        yaw_deg: 0.0,
+        trajectory_start: trajectory.and_then(|t| t.xyz.first().copied()),
+        trajectory_end: trajectory.and_then(|t| t.xyz.last().copied()),
+        heading_drift_deg: 0.0,
+        fit_residual_m: 0.0,
+        channel_width_m: 0.0,
+        fragment_length_m: 0.0,
+        fragment_chainage_m: [0.0, length],
+        coarse_f_h: 1.0,
+        coarse_yaw_deg: 0.0,
+        coarse_score: 0.0,
+        end_point_miss_m: None,
+        yaw_mean_deg: 0.0,
+        start_shift_m: [0.0; 2],
+        control_points: Vec::new(),
+        along: Vec::new(),
+        keyframe_horizontal_uncertainty_m: None,
+        horizontal_uncertainty_max_m: None,
+        vertical_source: vertical::VerticalSource::Georeferenced,
+        l_e_m: 0.0,
+        delta_l_e_m: 0.0,
+        barometer_climb_m: None,
+        weather_drift_removed_m: None,
+        keyframes: trajectory.map_or(0, Trajectory::len),
+        dense_points,
+        unit_spacing_m: p.unit_spacing_m,
+        channel_pixels: 0,
+        quality: quality::Quality::default(),
+        georeferenced: true,
+    }
 }
 
 impl Correction {

@@ -41,7 +41,7 @@ pub struct CompareOutput {
 }
 
 /// A processed epoch as `compare` reads it back: the corrected map's points and
-/// the corrected, smoothed trajectory.
+/// the corrected, smoothed trajectory (empty for an epoch without one).
 pub struct Loaded {
     pub xyz: Vec<[f64; 3]>,
     pub path: Vec<[f64; 3]>,
@@ -177,7 +177,7 @@ pub fn compare_epochs(
     change_map.map_err(io_err)?;
 
     progress("drawing the report's figures");
-    report_figures(&dir, &c, [from_epoch, to_epoch], &a.path, &b_ref.path).map_err(io_err)?;
+    report_figures(&dir, &c, [from_epoch, to_epoch], &b_ref.path).map_err(io_err)?;
     let json = serde_json::to_string_pretty(&summary).expect("summary serialises");
     let f = dir.join(SUMMARY_JSON);
     atomic::write_bytes(&f, json).map_err(io_err)?;
@@ -189,7 +189,6 @@ fn report_figures(
     dir: &Path,
     c: &Change,
     epochs: [&crate::catalogue::Epoch; 2],
-    from_path: &[[f64; 3]],
     to_path: &[[f64; 3]],
 ) -> crate::io::Result<()> {
     use crate::report::figures;
@@ -201,15 +200,22 @@ fn report_figures(
         }
         None => None,
     };
-    let chain = crate::chainage::Chainage::new(from_path);
+    let chain = crate::chainage::Chainage::new(&c.chainage_path);
     let loc = crate::chainage::Locator::new(&chain);
     let station = |p: [f64; 3]| loc.locate(p[0], p[1]).0;
     let to_aligned: Vec<[f64; 3]> = to_path.iter().map(|q| c.alignment.apply_located(*q, &station)).collect();
-    figures::trajectories(&dir.join(FIG_TRAJECTORIES), gray.as_ref(), (&c.from, from_path), (&c.to, &to_aligned))?;
+    let from_path = if c.chainage_epoch == c.from { &c.chainage_path[..] } else { &[] };
+    figures::trajectories(
+        &dir.join(FIG_TRAJECTORIES),
+        gray.as_ref(),
+        (&c.from, from_path),
+        (&c.to, &to_aligned),
+        &chain,
+    )?;
     figures::long_profile(&dir.join(FIG_PROFILE), c)?;
-    figures::dod_map(&dir.join(FIG_DOD), c, from_path)?;
+    figures::dod_map(&dir.join(FIG_DOD), c, &c.chainage_path)?;
     figures::budget_along(&dir.join(FIG_ALONG), (&c.from, &c.to), &c.dod.along)?;
-    figures::walls(&dir.join(FIG_WALLS), c, from_path)?;
+    figures::walls(&dir.join(FIG_WALLS), c, &c.chainage_path)?;
     // overlays of this run's stations only: an earlier run's would be taken for this one's
     let picked = report_sections(c);
     let names: Vec<String> = picked.iter().map(|&i| section_figure(c.sections[i].station_m)).collect();

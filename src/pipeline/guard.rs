@@ -101,7 +101,8 @@ pub fn check_inputs_outside_products(cat: &Catalogue, out: &Path) -> Result<(), 
     let products: Vec<(PathBuf, PathBuf)> = products.into_iter().map(|p| (resolved(&p), p)).collect();
     let mut inputs: Vec<&Path> = vec![&cat.path];
     for e in &cat.epochs {
-        inputs.extend([e.map.as_path(), e.trajectory.as_path()]);
+        inputs.push(&e.map);
+        inputs.extend(e.trajectory.as_deref());
         inputs.extend(e.dom.as_deref());
         inputs.extend(e.barometer.as_deref());
     }

@@ -63,7 +63,10 @@ pub enum PipelineError {
 pub struct EpochOutput {
     pub id: String,
     pub dir: PathBuf,
-    pub correction: Correction,
+    /// None for a georeferenced epoch without a trajectory.
+    pub correction: Option<Correction>,
+    /// What `correction.json` holds.
+    pub correction_report: correct::CorrectionReport,
     pub points: usize,
     pub colour: ColourStats,
     pub dem: Grid,
@@ -100,7 +103,10 @@ pub fn compare_and_report(
 /// What an epoch's products are made from: its input files, its parameters, the
 /// referred points and the site's CRS.
 pub fn epoch_key(cat: &Catalogue, e: &Epoch) -> Result<reuse::Key, IoError> {
-    let mut inputs: Vec<(&str, &Path)> = vec![("map", &e.map), ("trajectory", &e.trajectory)];
+    let mut inputs: Vec<(&str, &Path)> = vec![("map", &e.map)];
+    if let Some(t) = &e.trajectory {
+        inputs.push(("trajectory", t));
+    }
     if let Some(d) = &e.dom {
         inputs.push(("dom", d));
     }
@@ -128,7 +134,8 @@ pub fn epoch_key(cat: &Catalogue, e: &Epoch) -> Result<reuse::Key, IoError> {
 
 /// An epoch's inputs, read and checked: what its stages start from.
 pub struct EpochInputs {
-    pub trajectory: Trajectory,
+    /// None for a georeferenced epoch without one.
+    pub trajectory: Option<Trajectory>,
     pub barometer: Option<Barometer>,
     /// The orthophoto as the grey image DBADC fits the channel on (none for a
     /// georeferenced epoch without one).
@@ -142,7 +149,7 @@ pub struct EpochInputs {
 /// orthophoto in another CRS than the site's and an empty map.
 pub fn read_inputs(cat: &Catalogue, e: &Epoch) -> Result<EpochInputs, PipelineError> {
     let io_err = |source| PipelineError::Io { epoch: e.id.clone(), source };
-    let trajectory = read_trajectory(&e.trajectory).map_err(io_err)?;
+    let trajectory = e.trajectory.as_deref().map(read_trajectory).transpose().map_err(io_err)?;
     let barometer = e.barometer.as_deref().map(read_barometer).transpose().map_err(io_err)?;
     let dom = match &e.dom {
         Some(path) => {
@@ -167,13 +174,18 @@ pub fn read_inputs(cat: &Catalogue, e: &Epoch) -> Result<EpochInputs, PipelineEr
 }
 
 impl EpochInputs {
-    /// Fits the DBADC correction; an error names the input file at fault.
-    pub fn correct(&self, cat: &Catalogue, e: &Epoch) -> Result<Correction, PipelineError> {
+    /// Fits the DBADC correction; an error names the input file at fault. None for
+    /// a georeferenced epoch without a trajectory: nothing to correct, no path.
+    pub fn correct(&self, cat: &Catalogue, e: &Epoch) -> Result<Option<Correction>, PipelineError> {
+        let Some(trajectory) = &self.trajectory else {
+            assert!(e.georeferenced, "the catalogue gives a DBADC epoch its trajectory");
+            return Ok(None);
+        };
         let fitted = match (e.georeferenced, &self.dom, e.start) {
-            (true, _, _) => correct::identity(&self.trajectory, &e.params),
+            (true, _, _) => correct::identity(trajectory, &e.params),
             (false, Some(dom), Some(start)) => correct::fit_correction(&correct::Inputs {
                 dom,
-                trajectory: &self.trajectory,
+                trajectory,
                 barometer: self.barometer.as_ref(),
                 start,
                 end: e.end,
@@ -183,13 +195,14 @@ impl EpochInputs {
             }),
             _ => unreachable!("the catalogue gives a DBADC epoch its orthophoto and start"),
         };
-        fitted.map_err(|err| {
+        let traj_file = e.trajectory.as_ref().expect("read above");
+        fitted.map(Some).map_err(|err| {
             let file = match &err {
                 CorrectError::TooFewKeyframes { .. }
                 | CorrectError::FlatTrajectory { .. }
-                | CorrectError::NoTrajectoryTimes => &e.trajectory,
+                | CorrectError::NoTrajectoryTimes => traj_file,
                 CorrectError::BarometerNoOverlap { .. } | CorrectError::BarometerUncovered { .. } => {
-                    e.barometer.as_ref().unwrap_or(&e.trajectory)
+                    e.barometer.as_ref().unwrap_or(traj_file)
                 }
                 CorrectError::NoVerticalReference
                 | CorrectError::ControlNoTimes { .. }
@@ -230,20 +243,30 @@ pub fn process_epoch(
     for n in &inputs.notes {
         progress(&format!("epoch {}: {n}", e.id));
     }
-    let (keyframes, points) = (inputs.trajectory.len(), inputs.map.len());
-    progress(&format!("epoch {}: DBADC correction ({keyframes} keyframes, {points} points)", e.id));
+    let points = inputs.map.len();
+    match &inputs.trajectory {
+        Some(t) => progress(&format!("epoch {}: DBADC correction ({} keyframes, {points} points)", e.id, t.len())),
+        None => progress(&format!("epoch {}: georeferenced, no trajectory: taken as it is ({points} points)", e.id)),
+    }
     let corr = inputs.correct(cat, e)?;
-    let corrected_traj = corr.correct_trajectory(&inputs.trajectory);
-    let corrected_map = corr.correct_map(&inputs.map).map_err(|source| PipelineError::Correct {
-        epoch: e.id.clone(),
-        file: e.map.clone(),
-        source,
-    })?;
+    let EpochInputs { dom: gray, trajectory: traj, map, notes, .. } = inputs;
+    // an epoch without a trajectory (georeferenced) is taken as it is: no units, no
+    // chainage of its own, no sections
+    let (corrected_traj, corrected_map) = match (&corr, &traj) {
+        (Some(corr), Some(traj)) => {
+            let m = corr.correct_map(&map).map_err(|source| PipelineError::Correct {
+                epoch: e.id.clone(),
+                file: e.map.clone(),
+                source,
+            })?;
+            // the uncorrected map is not needed again: its memory goes to WEVG
+            drop(map);
+            (corr.correct_trajectory(traj), m)
+        }
+        _ => (Trajectory { time: None, xyz: Vec::new() }, map),
+    };
     dem::check_size(&corrected_map, &DemParams::from(&e.params))
         .map_err(|detail| io_err(IoError::Content { path: cat.path.clone(), detail }))?;
-    // the uncorrected map is not needed again: its memory goes to WEVG
-    let EpochInputs { dom: gray, trajectory: traj, map, notes, .. } = inputs;
-    drop(map);
     let mut stage_seconds = vec![("DBADC", started.elapsed().as_secs_f64())];
     let mut lap = Instant::now();
     let mut tick = |name: &'static str| {
@@ -257,9 +280,9 @@ pub fn process_epoch(
     progress(&format!("epoch {}: colouring", e.id));
     let (smoothed, colour_stats) = colour::recolour(&smoothed, &ColourParams::from(&e.params));
     tick("colouring");
-    let path = Chainage::new(&corr.smooth_corrected);
+    let path = Chainage::new(corr.as_ref().map_or(&[][..], |c| &c.smooth_corrected));
     let sp = SectionParams::from(&e.params);
-    let (stations, beyond) = section_stations(&corr, &e.params);
+    let (stations, beyond) = corr.as_ref().map_or((Vec::new(), Vec::new()), |c| section_stations(c, &e.params));
     if !beyond.is_empty() {
         progress(&format!(
             "epoch {}: named stations {beyond:?} lie beyond the trajectory's {:.1} m and are not cut",
@@ -268,7 +291,7 @@ pub fn process_epoch(
         ));
     }
     progress(&format!("epoch {}: {} cross sections", e.id, stations.len()));
-    let sections = sections::cut_epoch(&corrected_map.xyz, &corr.smooth_corrected, &stations, &sp);
+    let sections = sections::cut_epoch(&corrected_map.xyz, path.vertices(), &stations, &sp);
     tick("sections");
     progress(&format!("epoch {}: DEM at {} m", e.id, e.params.dem_cell_m));
     // from the corrected points: the cell's own floor fit averages their noise, and
@@ -279,7 +302,11 @@ pub fn process_epoch(
 
     progress(&format!("epoch {}: writing products", e.id));
     reuse::invalidate(&dir).map_err(io_err)?;
-    let json = serde_json::to_string_pretty(&corr.report).expect("report serialises");
+    let report = match &corr {
+        Some(c) => c.report.clone(),
+        None => correct::georeferenced_report(None, 0, &e.params),
+    };
+    let json = serde_json::to_string_pretty(&report).expect("report serialises");
     let write = |name: &str, text: &str| atomic::write_bytes(&dir.join(name), text);
     write_trajectory_csv(&dir.join("trajectory.csv"), &corrected_traj).map_err(io_err)?;
     // the two maps at once: LAZ compression runs on one core a file
@@ -290,8 +317,8 @@ pub fn process_epoch(
     );
     a.map_err(io_err)?;
     b.map_err(io_err)?;
-    if let Some(gray) = &gray {
-        figures::plot_correction(&dir.join("correction.png"), gray, &corr, &traj, &corrected_traj, &e.id)
+    if let (Some(gray), Some(corr), Some(traj)) = (&gray, &corr, &traj) {
+        figures::plot_correction(&dir.join("correction.png"), gray, corr, traj, &corrected_traj, &e.id)
             .map_err(io_err)?;
     }
     write_geotiff(&dir.join("dem.tif"), &dem_grid, &cat.site.crs_wkt).map_err(io_err)?;
@@ -316,7 +343,7 @@ pub fn process_epoch(
         id: e.id.clone(),
         date: e.date.to_string(),
         points: corrected_map.len(),
-        path_length_m: path.length(),
+        path_length_m: corr.is_some().then(|| path.length()),
         colour: colour_stats,
         dem: dem::stats(&dem_grid),
         sections: sections.len(),
@@ -331,6 +358,7 @@ pub fn process_epoch(
         dir,
         points: corrected_map.len(),
         correction: corr,
+        correction_report: report,
         colour: colour_stats,
         dem: dem_grid,
         sections,

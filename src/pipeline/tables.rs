@@ -90,7 +90,8 @@ pub fn path_table(path: &crate::chainage::Chainage) -> DataFrame {
     .expect("columns of one length")
 }
 
-/// Reads `trajectory_smoothed.csv` back: its vertices.
+/// Reads `trajectory_smoothed.csv` back: its vertices (none for an epoch without a
+/// trajectory).
 pub fn read_path(path: &std::path::Path) -> crate::io::Result<Vec<[f64; 3]>> {
     use crate::io::IoError;
     #[derive(serde::Deserialize)]
@@ -106,8 +107,9 @@ pub fn read_path(path: &std::path::Path) -> crate::io::Result<Vec<[f64; 3]>> {
             row.map_err(|e| IoError::Line { path: path.to_path_buf(), line: i as u64 + 2, detail: e.to_string() })?;
         out.push([row.x, row.y, row.z]);
     }
-    if out.len() < 2 {
-        return Err(IoError::content(path, "the smoothed trajectory has fewer than 2 points"));
+    // none: an epoch without a trajectory (georeferenced) writes the header only
+    if out.len() == 1 {
+        return Err(IoError::content(path, "the smoothed trajectory has one point: a path needs two"));
     }
     Ok(out)
 }

@@ -57,15 +57,15 @@ fn draw_stations(
 }
 
 /// Both epochs' corrected trajectories over the orthophoto (where an epoch has
-/// one), with the reference's chainage.
+/// one; an epoch without a trajectory draws none), with the chainage's stations.
 pub fn trajectories(
     path: &Path,
     dom: Option<&Gray>,
     (from_id, from): (&str, &[[f64; 3]]),
     (to_id, to): (&str, &[[f64; 3]]),
+    chain: &Chainage,
 ) -> io::Result<()> {
     let b = bounds(from.iter().chain(to), 0.05, 30.0);
-    let chain = Chainage::new(from);
     write_png(path, (1200, map_height(b, 1200)), |root| {
         let title = if dom.is_some() { "Corrected trajectories over the orthophoto" } else { "Trajectories" };
         let mut chart = map_chart(root, title, b[0]..b[1], b[2]..b[3])?;
@@ -73,13 +73,15 @@ pub fn trajectories(
             draw_dom(&mut chart, dom, b)?;
         }
         for (id, pts, colour) in [(from_id, from, FROM), (to_id, to, TO)] {
+            // an epoch without a trajectory (georeferenced) draws no line
+            let label = if pts.is_empty() { format!("epoch {id} (no trajectory)") } else { format!("epoch {id}") };
             chart
                 .draw_series(LineSeries::new(pts.iter().map(|p| (p[0], p[1])), colour.stroke_width(3)))
                 .map_err(err)?
-                .label(format!("epoch {id}"))
+                .label(label)
                 .legend(line_legend(colour, 3));
         }
-        draw_stations(&mut chart, &chain, 100.0, [0.0, chain.length()])?;
+        draw_stations(&mut chart, chain, 100.0, [0.0, chain.length()])?;
         legend_upper_left(&mut chart)
     })
 }

@@ -198,6 +198,8 @@ struct EpochRow {
 struct CorrectionView {
     id: String,
     georeferenced: bool,
+    /// A georeferenced epoch with a trajectory (its own chainage and sections).
+    has_trajectory: bool,
     f_h: String,
     f_e: String,
     yaw: String,
@@ -274,6 +276,9 @@ struct ComparisonView {
     sections: Vec<SectionFigure>,
     walls: Vec<String>,
     walls_figure: Figure,
+    /// Where the chainage runs along the later epoch's trajectory (the reference
+    /// has none), the sentence that says so.
+    chainage_note: Option<String>,
 }
 
 fn render(cat: &Catalogue, epochs: &[EpochFacts], comps: &[ComparisonFacts]) -> String {
@@ -297,7 +302,7 @@ fn epoch_row(cat: &Catalogue, e: &EpochFacts) -> EpochRow {
         id: esc(&e.id),
         date: esc(&date),
         cells: vec![
-            n.v("path_length_m", e.summary.path_length_m, 1),
+            n.show("path_length_m", e.summary.path_length_m, 1, "no trajectory"),
             n.v("points", e.summary.points as f64, 0),
             c.v("keyframes", e.correction.keyframes as f64, 0),
             n.v("sections", e.summary.sections as f64, 0),
@@ -347,6 +352,7 @@ fn correction_view(e: &EpochFacts) -> CorrectionView {
     CorrectionView {
         id: esc(&e.id),
         georeferenced: c.georeferenced,
+        has_trajectory: c.trajectory_start.is_some(),
         f_h: n.v("f_h", c.f_h, 4),
         f_e: n.v("f_e", c.f_e, 4),
         yaw: n.v("yaw_deg", c.yaw_deg, 2),
@@ -623,14 +629,30 @@ fn comparison(c: &ComparisonFacts) -> ComparisonView {
         })
         .collect();
     let w = &s.wall_change;
+    // (an older summary has no `chainage_epoch`: its chainage is the reference's)
+    let chainage_note = (!s.chainage_epoch.is_empty() && s.chainage_epoch != s.from).then(|| {
+        format!(
+            "The reference epoch {} has no trajectory (it is georeferenced): the chainage, and with it every station, section and reach below, runs along {}'s corrected, smoothed trajectory.",
+            esc(&s.from),
+            esc(&s.chainage_epoch)
+        )
+    });
+    let trajectories_caption = match &chainage_note {
+        None => {
+            "Both epochs' corrected trajectories over the orthophoto, with the reference epoch's chainage every 100 m."
+                .to_string()
+        }
+        Some(_) => format!(
+            "The corrected trajectory over the orthophoto, with its chainage every 100 m (epoch {} has none).",
+            esc(&s.from)
+        ),
+    };
     ComparisonView {
         from: esc(&s.from),
         to: esc(&s.to),
         rel: esc(&c.rel),
-        trajectories: fig(
-            FIG_TRAJECTORIES,
-            "Both epochs' corrected trajectories over the orthophoto, with the reference epoch's chainage every 100 m.",
-        ),
+        trajectories: fig(FIG_TRAJECTORIES, &trajectories_caption),
+        chainage_note,
         reaches: a.reaches.len(),
         alignment: vec![
             n.v("alignment.yaw_deg", a.yaw_deg, 3),

@@ -239,6 +239,10 @@ pub fn assign_units(xyz: &[[f64; 3]], path: &[[f64; 3]]) -> Vec<u32> {
 /// vertex `j` of the smoothed, densified `path` nearest the station. Stations run in
 /// parallel; the result is in station order.
 pub fn cut_epoch(xyz: &[[f64; 3]], path: &[[f64; 3]], stations: &[Station], p: &SectionParams) -> Vec<Section> {
+    // (none for an epoch without a trajectory, whose path is empty)
+    if stations.is_empty() {
+        return Vec::new();
+    }
     let groups = Units::new(&assign_units(xyz, path), path.len());
     stations
         .par_iter()
