@@ -4,6 +4,7 @@
 #
 #   benches/m3c2_cli.sh                      # 5 M + 5 M points, 500 k core points
 #   POINTS=1000000 CORES=100000 benches/m3c2_cli.sh
+#   TILED=2000000 benches/m3c2_cli.sh        # also tile by tile, about 2 M points a tile
 #
 # The clouds: a rough valley floor and walls (sampled at random, 1 cm noise), the
 # second with a 0.5 m lobe of deposition and a 0.8 m cut; UTM coordinates. py4dgeo
@@ -61,3 +62,18 @@ print(f"median |difference| {np.median(d):.2e} m, 95th percentile {np.percentile
 PY
 )
 echo "| $POINTS + $POINTS points, $CORES core points | ascdams m3c2: $ours | py4dgeo 1.2: $theirs | $agree |"
+if [ -n "${TILED:-}" ]; then
+  tiled=$(timed target/release/ascdams m3c2 "$WORK/a.laz" "$WORK/b.laz" --cores "$WORK/cores.csv" \
+    --normal-radius 1.0 --cyl-radius 0.5 --cyl-halflen 2.5 --out "$WORK/tiled.csv" --max-points "$TILED")
+  tiles=$(grep -c "M3C2 tile" "$WORK/last.log" || true)
+  same=$(python3 - "$WORK" <<'PY'
+import sys, numpy as np
+w = sys.argv[1]
+a = np.genfromtxt(f"{w}/ours.csv", delimiter=",", names=True)["distance"]
+b = np.genfromtxt(f"{w}/tiled.csv", delimiter=",", names=True)["distance"]
+both = np.isfinite(a) & np.isfinite(b)
+print(f"largest |difference| from the whole run {np.abs(a[both] - b[both]).max():.1e} m, defined in one run only {(np.isfinite(a) ^ np.isfinite(b)).sum()}")
+PY
+)
+  echo "| tile by tile, --max-points $TILED ($tiles tiles) | ascdams m3c2: $tiled | | $same |"
+fi

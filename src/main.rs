@@ -165,6 +165,12 @@ enum Command {
         /// Output: .csv, or .laz / .las.
         #[arg(long)]
         out: PathBuf,
+        /// Clouds of more points than this (both together) are measured tile by
+        /// tile, about this many points in memory at a time (70 bytes a point), in
+        /// scratch files beside --out; LAS/LAZ clouds are then streamed, PCD and
+        /// text read whole first.
+        #[arg(long, default_value_t = ascdams::pipeline::m3c2::DEFAULT_MAX_POINTS)]
+        max_points: usize,
     },
     /// DEM of difference of any two DEMs, thresholded and budgeted as GCD does.
     ///
@@ -628,6 +634,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
             reg_error,
             orient,
             out,
+            max_points,
         } => {
             use ascdams::pipeline::m3c2::{Cores, M3c2Job, Orient, run_m3c2};
             let orient = Orient::parse(&orient).map_err(anyhow::Error::msg)?;
@@ -652,9 +659,10 @@ fn run(cli: Cli) -> Result<ExitCode> {
                 registration_error_m: reg_error,
                 orient,
                 out: out.clone(),
+                max_points,
             };
             log.stage("M3C2");
-            let r = run_m3c2(&job)?;
+            let r = run_m3c2(&job, &|m| log.stage(m))?;
             log.finish();
             say(&format!(
                 "M3C2: {} core points, {} with a distance ({} significant), median distance {:.4} m -> {}",

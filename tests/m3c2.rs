@@ -222,3 +222,59 @@ fn clouds_that_cannot_be_compared_are_refused_with_nothing_written() {
         assert!(!out.exists(), "written after: {err}");
     }
 }
+
+/// Clouds of more points than `--max-points` are spilled to tiles and measured a
+/// tile at a time; every core point still finds the neighbours it has in the whole
+/// clouds, so the output is the in-memory run's, row for row.
+#[test]
+fn clouds_beyond_the_memory_budget_are_measured_tile_by_tile_to_the_same_result() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = epochs(dir.path());
+    let run = |out: &Path, extra: &[&str]| {
+        let o = bin()
+            .arg("m3c2")
+            .arg(&a)
+            .arg(&b)
+            .args(["--normal-radius", "1.0,2.0", "--cyl-radius", "0.5", "--cyl-halflen", "3.0", "--out"])
+            .arg(out)
+            .args(extra)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8_lossy(&o.stderr).to_string()
+    };
+    let results = dir.path().join("results");
+    std::fs::create_dir(&results).unwrap();
+    let (whole, tiled) = (results.join("whole.csv"), results.join("tiled.csv"));
+    let log = run(&whole, &["--core-spacing", "1.0"]);
+    assert!(!log.contains("tile"), "{log}");
+    let log = run(&tiled, &["--core-spacing", "1.0", "--max-points", "40000"]);
+    let tiles = log.lines().filter(|l| l.contains("M3C2 tile")).count();
+    assert!(tiles >= 4, "measured in {tiles} tiles: {log}");
+    let (w, t) = (columns(&whole), columns(&tiled));
+    let n = w["x"].len();
+    assert!(n > 5000 && t["x"].len() == n, "{n} core points, {} tiled", t["x"].len());
+    for col in ["x", "y", "z", "n1", "n2", "significant"] {
+        assert_eq!(w[col], t[col], "column {col}");
+    }
+    let num = |s: &str| s.parse::<f64>().ok();
+    for col in ["distance", "uncertainty", "nx", "ny", "nz"] {
+        for (i, (p, q)) in w[col].iter().zip(&t[col]).enumerate() {
+            match (num(p), num(q)) {
+                (Some(x), Some(y)) => assert!((x - y).abs() <= 2e-6, "{col} row {i}: {x} vs {y}"),
+                (None, None) => {}
+                _ => panic!("{col} row {i}: '{p}' against '{q}'"),
+            }
+        }
+    }
+    assert!(w["distance"].iter().filter(|d| !d.is_empty()).count() > n / 4, "distances measured");
+    // given core points, in their order
+    let given = results.join("given.csv");
+    run(&given, &["--cores", whole.to_str().unwrap(), "--max-points", "40000"]);
+    let g = columns(&given);
+    assert_eq!(g["n1"], w["n1"]);
+    assert_eq!(g["x"], w["x"]);
+    // the scratch files are gone
+    let left: Vec<_> = std::fs::read_dir(&results).unwrap().map(|e| e.unwrap().file_name()).collect();
+    assert_eq!(left.len(), 3, "{left:?}");
+}

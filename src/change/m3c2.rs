@@ -176,55 +176,127 @@ pub fn m3c2_multiscale(
     normal_radii: &[f64],
     p: &M3c2Params,
 ) -> Vec<CoreChange> {
-    let origin = cores.first().copied().unwrap_or([0.0; 3]);
-    let (a, b) = (Cloud::new(from, origin), Cloud::new(to, origin));
+    let pair = Indexed::new(from, to, origin_of(cores));
     crate::progress::begin(cores.len());
-    let out = cores
-        .par_iter()
-        .enumerate()
-        .map(|(i, &c)| {
-            crate::progress::tick(i);
-            let (mut n, mut radius) = ([0.0, 0.0, 1.0], normal_radii.first().copied().unwrap_or(f64::NAN));
-            if let [r] = normal_radii {
-                n = pca_normal(a.ball(c, *r).iter().copied());
-            } else {
-                let mut flattest = f64::NEG_INFINITY;
-                for &r in normal_radii {
-                    let near = a.ball(c, r);
-                    if let Some(plane) = crate::geom::pca_plane(near.iter().copied())
-                        && plane.planarity() > flattest
-                    {
-                        (flattest, n, radius) = (plane.planarity(), plane.normal, r);
-                    }
-                }
-            }
-            let f = facing(c);
-            let towards = [f[0] - c[0], f[1] - c[1], f[2] - c[2]];
-            if n[0] * towards[0] + n[1] * towards[1] + n[2] * towards[2] < 0.0 {
-                n = n.map(|v| -v);
-            }
-            let (m1, s1, n1) = a.cylinder(c, n, p.cylinder_radius_m, p.max_distance_m);
-            let (m2, s2, n2) = b.cylinder(c, n, p.cylinder_radius_m, p.max_distance_m);
-            let lod = if n1 > 0 && n2 > 0 {
-                1.96 * ((s1 * s1 / n1 as f64 + s2 * s2 / n2 as f64).sqrt() + p.registration_m)
-            } else {
-                f64::NAN
-            };
-            CoreChange {
-                xyz: c,
-                normal: n,
-                distance_m: m2 - m1,
-                lod_m: lod,
-                n_from: n1,
-                n_to: n2,
-                sigma_from: s1,
-                sigma_to: s2,
-                normal_radius_m: radius,
-            }
-        })
-        .collect();
+    let out = pair.measure(cores, facing, normal_radii, p);
     crate::progress::end();
     out
+}
+
+/// The origin of the f32 search coordinates for `cores`: the first core point.
+pub fn origin_of(cores: &[[f64; 3]]) -> [f64; 3] {
+    cores.first().copied().unwrap_or([0.0; 3])
+}
+
+/// Both clouds indexed for M3C2's searches, in f32 coordinates relative to one
+/// origin. A part of the clouds (a tile with its margin) indexed with the origin
+/// of the whole gives each core point the neighbours it has in the whole; only
+/// the order their sums run in may differ.
+pub struct Indexed {
+    a: Cloud,
+    b: Cloud,
+}
+
+impl Indexed {
+    pub fn new(from: &[[f64; 3]], to: &[[f64; 3]], origin: [f64; 3]) -> Indexed {
+        Indexed { a: Cloud::new(from, origin), b: Cloud::new(to, origin) }
+    }
+
+    /// [`m3c2_multiscale`] at `cores`, counting them on the running progress stage.
+    pub fn measure(
+        &self,
+        cores: &[[f64; 3]],
+        facing: &(dyn Fn([f64; 3]) -> [f64; 3] + Sync),
+        normal_radii: &[f64],
+        p: &M3c2Params,
+    ) -> Vec<CoreChange> {
+        let (a, b) = (&self.a, &self.b);
+        // in an order that keeps neighbouring core points together, so that each
+        // thread's searches stay in one part of the trees (in the order given, core
+        // points picked at random take twice as long); each core point's result is
+        // its own, so the order changes none
+        let order = spatial_order(cores, SPATIAL_CELL_M);
+        let measured: Vec<CoreChange> = order
+            .par_iter()
+            .enumerate()
+            .map(|(k, &i)| {
+                let c = cores[i];
+                crate::progress::tick(k);
+                let (mut n, mut radius) = ([0.0, 0.0, 1.0], normal_radii.first().copied().unwrap_or(f64::NAN));
+                if let [r] = normal_radii {
+                    n = pca_normal(a.ball(c, *r).iter().copied());
+                } else {
+                    let mut flattest = f64::NEG_INFINITY;
+                    for &r in normal_radii {
+                        let near = a.ball(c, r);
+                        if let Some(plane) = crate::geom::pca_plane(near.iter().copied())
+                            && plane.planarity() > flattest
+                        {
+                            (flattest, n, radius) = (plane.planarity(), plane.normal, r);
+                        }
+                    }
+                }
+                let f = facing(c);
+                let towards = [f[0] - c[0], f[1] - c[1], f[2] - c[2]];
+                if n[0] * towards[0] + n[1] * towards[1] + n[2] * towards[2] < 0.0 {
+                    n = n.map(|v| -v);
+                }
+                let (m1, s1, n1) = a.cylinder(c, n, p.cylinder_radius_m, p.max_distance_m);
+                let (m2, s2, n2) = b.cylinder(c, n, p.cylinder_radius_m, p.max_distance_m);
+                let lod = if n1 > 0 && n2 > 0 {
+                    1.96 * ((s1 * s1 / n1 as f64 + s2 * s2 / n2 as f64).sqrt() + p.registration_m)
+                } else {
+                    f64::NAN
+                };
+                CoreChange {
+                    xyz: c,
+                    normal: n,
+                    distance_m: m2 - m1,
+                    lod_m: lod,
+                    n_from: n1,
+                    n_to: n2,
+                    sigma_from: s1,
+                    sigma_to: s2,
+                    normal_radius_m: radius,
+                }
+            })
+            .collect();
+        crate::progress::add(cores.len() % crate::progress::BATCH);
+        let mut out = measured.clone();
+        for (r, &i) in measured.into_iter().zip(&order) {
+            out[i] = r;
+        }
+        out
+    }
+}
+
+/// The cell of [`spatial_order`] (m): about a cylinder's length.
+const SPATIAL_CELL_M: f64 = 2.0;
+
+/// The indices of `pts` along a Morton (Z-order) curve over XY cells of `cell`,
+/// ties in index order.
+fn spatial_order(pts: &[[f64; 3]], cell: f64) -> Vec<usize> {
+    let lo = pts.iter().fold([f64::INFINITY; 2], |m, p| [m[0].min(p[0]), m[1].min(p[1])]);
+    // every second bit of a 64-bit word from the 32 bits of v
+    let spread = |v: u64| {
+        let mut v = v & 0xffff_ffff;
+        v = (v | (v << 16)) & 0x0000_ffff_0000_ffff;
+        v = (v | (v << 8)) & 0x00ff_00ff_00ff_00ff;
+        v = (v | (v << 4)) & 0x0f0f_0f0f_0f0f_0f0f;
+        v = (v | (v << 2)) & 0x3333_3333_3333_3333;
+        (v | (v << 1)) & 0x5555_5555_5555_5555
+    };
+    let mut keyed: Vec<(u64, usize)> = pts
+        .par_iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let cx = ((p[0] - lo[0]) / cell).clamp(0.0, u32::MAX as f64) as u64;
+            let cy = ((p[1] - lo[1]) / cell).clamp(0.0, u32::MAX as f64) as u64;
+            (spread(cx) | (spread(cy) << 1), i)
+        })
+        .collect();
+    keyed.par_sort_unstable();
+    keyed.into_iter().map(|(_, i)| i).collect()
 }
 
 /// For each of `xyz`, the M3C2 distance of its nearest core point within
@@ -254,6 +326,21 @@ pub fn nearest_core(xyz: &[[f64; 3]], cores: &[CoreChange], reach_m: f64) -> (Ve
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_spatial_order_is_a_permutation_that_keeps_neighbours_together() {
+        let pts: Vec<[f64; 3]> = (0..64).map(|i| [((i * 37) % 64) as f64 * 3.0, ((i * 11) % 8) as f64, 0.0]).collect();
+        let order = spatial_order(&pts, 2.0);
+        let mut seen = order.clone();
+        seen.sort();
+        assert_eq!(seen, (0..64).collect::<Vec<_>>());
+        // consecutive points of the curve lie closer than consecutive points given
+        let step = |ix: &[usize]| -> f64 {
+            ix.windows(2).map(|w| (pts[w[0]][0] - pts[w[1]][0]).hypot(pts[w[0]][1] - pts[w[1]][1])).sum()
+        };
+        let given: Vec<usize> = (0..64).collect();
+        assert!(step(&order) < 0.5 * step(&given), "{} {}", step(&order), step(&given));
+    }
 
     #[test]
     fn a_wall_cut_back_reads_as_retreat() {

@@ -290,49 +290,126 @@ pub fn read_las_fields(path: &Path, fields: Fields) -> Result<LasFile> {
     })
 }
 
+/// The point records of an open LAS or LAZ file, read in order.
+enum Records {
+    Plain(std::io::BufReader<std::fs::File>),
+    Laz(Box<::laz::ParLasZipDecompressor<std::io::BufReader<std::fs::File>>>),
+}
+
+impl Records {
+    /// Opens `path` at its first record: its header, and the records to come. For
+    /// a LAZ, the fields `fields` leaves out are not decompressed where the point
+    /// format allows (their bytes are left zero).
+    fn open(path: &Path, fields: Fields) -> Result<(::las::Header, Records)> {
+        let mut file = std::io::BufReader::new(std::fs::File::open(path).map_err(|e| IoError::os(path, e))?);
+        let header = ::las::Header::new(&mut file).map_err(las_err(path))?;
+        if !header.point_format().is_compressed {
+            // the header leaves the file at the first record
+            return Ok((header, Records::Plain(file)));
+        }
+        let mut selection = ::laz::DecompressionSelection::all();
+        if !fields.intensity {
+            selection = selection.skip_intensity();
+        }
+        if !fields.rgb {
+            selection = selection.skip_rgb();
+        }
+        if !fields.time {
+            selection = selection.skip_gps_time();
+        }
+        if !fields.extra {
+            selection = selection.skip_extra_bytes();
+        }
+        if fields != Fields::ALL {
+            selection = selection.skip_classification().skip_flags().skip_scan_angle().skip_user_data();
+            selection = selection.skip_point_source_id().skip_nir().skip_wavepacket();
+        }
+        let vlr = header.laz_vlr().map_err(las_err(path))?;
+        let d = ::laz::ParLasZipDecompressor::selective(file, vlr, selection).map_err(|e| las_err(path)(e.into()))?;
+        Ok((header, Records::Laz(Box::new(d))))
+    }
+
+    /// Fills `bytes` with the next records (LAZ chunks decompressed in parallel).
+    fn read(&mut self, path: &Path, bytes: &mut [u8], short: impl Fn() -> IoError) -> Result<()> {
+        match self {
+            Records::Plain(file) => {
+                use std::io::Read;
+                file.read_exact(bytes).map_err(|e| match e.kind() {
+                    std::io::ErrorKind::UnexpectedEof => short(),
+                    _ => IoError::os(path, e),
+                })
+            }
+            Records::Laz(d) => d.decompress_many(bytes).map_err(|e| las_err(path)(e.into())),
+        }
+    }
+}
+
+/// The error of a header that promises more points than the file holds.
+fn promises_more(path: &Path, n: u64) -> impl Fn() -> IoError + '_ {
+    move || IoError::format(path, "LAS", format!("header promises {n} points, more than the file holds (truncated?)"))
+}
+
 /// The header and the point records of a LAS or LAZ file, checked against the
 /// header's count. For a LAZ, the fields `fields` leaves out are not decompressed
 /// where the point format allows (their bytes are left zero).
 fn read_records(path: &Path, fields: Fields) -> Result<(::las::Header, Vec<u8>)> {
-    let mut file = std::io::BufReader::new(std::fs::File::open(path).map_err(|e| IoError::os(path, e))?);
-    let header = ::las::Header::new(&mut file).map_err(las_err(path))?;
+    let (header, mut records) = Records::open(path, fields)?;
     let n = header.number_of_points();
     let rec = Layout::of(header.point_format()).record_len;
-    let short =
-        || IoError::format(path, "LAS", format!("header promises {n} points, more than the file holds (truncated?)"));
-    let len = usize::try_from(n).ok().and_then(|n| n.checked_mul(rec)).ok_or_else(short)?;
+    let short = promises_more(path, n);
+    let len = usize::try_from(n).ok().and_then(|n| n.checked_mul(rec)).ok_or_else(&short)?;
     let mut bytes = vec![0u8; len];
-    if !header.point_format().is_compressed {
-        // the header leaves the file at the first record
-        use std::io::Read;
-        file.read_exact(&mut bytes).map_err(|e| match e.kind() {
-            std::io::ErrorKind::UnexpectedEof => short(),
-            _ => IoError::os(path, e),
-        })?;
-        return Ok((header, bytes));
-    }
-    let mut selection = ::laz::DecompressionSelection::all();
-    if !fields.intensity {
-        selection = selection.skip_intensity();
-    }
-    if !fields.rgb {
-        selection = selection.skip_rgb();
-    }
-    if !fields.time {
-        selection = selection.skip_gps_time();
-    }
-    if !fields.extra {
-        selection = selection.skip_extra_bytes();
-    }
-    if fields != Fields::ALL {
-        selection = selection.skip_classification().skip_flags().skip_scan_angle().skip_user_data();
-        selection = selection.skip_point_source_id().skip_nir().skip_wavepacket();
-    }
-    let vlr = header.laz_vlr().map_err(las_err(path))?;
-    ::laz::ParLasZipDecompressor::selective(file, vlr, selection)
-        .and_then(|mut d| d.decompress_many(&mut bytes))
-        .map_err(|e| las_err(path)(e.into()))?;
+    records.read(path, &mut bytes, short)?;
     Ok((header, bytes))
+}
+
+/// Header facts a streamed read gives before its points.
+#[derive(Debug, Clone)]
+pub struct StreamHeader {
+    pub points: u64,
+    pub bounds: Option<Bounds>,
+    pub crs_wkt: Option<String>,
+}
+
+/// What a streamed read hands each batch of coordinates to.
+pub type EachBatch<'a> = dyn FnMut(&[[f64; 3]]) -> Result<()> + 'a;
+
+/// Reads the coordinates of a LAS or LAZ file `batch` points at a time, handing
+/// each batch to `each` in file order: a file of any size in the memory of one
+/// batch. `start` is told the header's facts before the first batch.
+pub fn stream_xyz(
+    path: &Path,
+    batch: usize,
+    start: &mut dyn FnMut(&StreamHeader) -> Result<()>,
+    each: &mut EachBatch,
+) -> Result<()> {
+    use rayon::prelude::*;
+    check_length(path)?;
+    let (header, mut records) = Records::open(path, Fields::XYZ)?;
+    let n = header.number_of_points();
+    let b = header.bounds();
+    start(&StreamHeader {
+        points: n,
+        bounds: (n > 0).then_some(Bounds { min: [b.min.x, b.min.y, b.min.z], max: [b.max.x, b.max.y, b.max.z] }),
+        crs_wkt: wkt_of(&header),
+    })?;
+    let rec = Layout::of(header.point_format()).record_len;
+    let t = *header.transforms();
+    let batch = batch.max(1) as u64;
+    let mut bytes = Vec::new();
+    let mut left = n;
+    while left > 0 {
+        let k = left.min(batch) as usize;
+        bytes.resize(k * rec, 0);
+        records.read(path, &mut bytes, promises_more(path, n))?;
+        let xyz: Vec<[f64; 3]> = bytes
+            .par_chunks_exact(rec)
+            .map(|r| [t.x.direct(i32_at(r, 0)), t.y.direct(i32_at(r, 4)), t.z.direct(i32_at(r, 8))])
+            .collect();
+        each(&xyz)?;
+        left -= k as u64;
+    }
+    Ok(())
 }
 
 /// How to write a LAS/LAZ file.

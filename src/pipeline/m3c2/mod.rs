@@ -1,10 +1,13 @@
 //! `ascdams m3c2 REFERENCE COMPARED` (contract section 2.1): M3C2 between any two
 //! georeferenced clouds. The stage is `change::m3c2`; reading the clouds, the core
-//! points and the orientation, and writing the CSV or LAZ, happen here.
+//! points and the orientation, and writing the CSV or LAZ, happen here. Clouds of
+//! more points than [`M3c2Job::max_points`] are measured tile by tile ([`tiles`]).
+
+pub mod tiles;
 
 use crate::change::m3c2::{CoreChange, M3c2Params, core_points, m3c2_multiscale};
-use crate::cloud::PointCloud;
-use crate::io::las::{Fields, LasWriteOptions, read_las_fields, write_las};
+use crate::cloud::{Bounds, PointCloud};
+use crate::io::las::{EachBatch, Fields, LasWriteOptions, read_las_fields, stream_xyz, summarize_las, write_las};
 use crate::io::{self, IoError, atomic, extension, raster::same_crs};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -61,6 +64,89 @@ pub struct M3c2Job {
     pub orient: Orient,
     /// `.csv` or `.laz` / `.las`.
     pub out: PathBuf,
+    /// Clouds of more points than this (both together) are measured tile by tile,
+    /// each tile with about this many points in memory.
+    pub max_points: usize,
+}
+
+/// [`M3c2Job::max_points`] unless told otherwise: about 1.4 GB of clouds, trees
+/// and results in memory (70 bytes a point: 701 MB at 5 M + 5 M points and 500 k
+/// core points, `benches/m3c2_cli.sh`). Tiles are no slower: the same bench tile
+/// by tile at 0.5–9 M points a tile took 11.3–13.3 s against 14.2 s in one piece.
+pub const DEFAULT_MAX_POINTS: usize = 20_000_000;
+
+/// A cloud to measure: a LAS/LAZ file, read when needed (streamed when tiled), or
+/// a PCD or text cloud, read whole.
+pub enum Source {
+    Las { path: PathBuf, points: u64, bounds: Option<Bounds>, crs: Option<String> },
+    Memory { path: PathBuf, xyz: Vec<[f64; 3]> },
+}
+
+impl Source {
+    /// A LAS/LAZ file by its header; any other cloud read whole.
+    pub fn open(path: &Path) -> Result<Source, IoError> {
+        match extension(path).as_str() {
+            "las" | "laz" => {
+                let s = summarize_las(path)?;
+                let crs = s.crs_wkt.filter(|w| !w.is_empty());
+                Ok(Source::Las { path: path.into(), points: s.points, bounds: s.bounds, crs })
+            }
+            _ => Ok(Source::Memory { path: path.into(), xyz: read_cloud(path)?.0 }),
+        }
+    }
+
+    pub fn path(&self) -> &Path {
+        match self {
+            Source::Las { path, .. } | Source::Memory { path, .. } => path,
+        }
+    }
+
+    pub fn points(&self) -> u64 {
+        match self {
+            Source::Las { points, .. } => *points,
+            Source::Memory { xyz, .. } => xyz.len() as u64,
+        }
+    }
+
+    /// The CRS the file records (LAS/LAZ only).
+    pub fn crs(&self) -> Option<&str> {
+        match self {
+            Source::Las { crs, .. } => crs.as_deref(),
+            Source::Memory { .. } => None,
+        }
+    }
+
+    /// The header's bounds of a LAS/LAZ, the points' of any other cloud.
+    pub fn bounds(&self) -> Option<Bounds> {
+        match self {
+            Source::Las { bounds, .. } => *bounds,
+            Source::Memory { xyz, .. } => (!xyz.is_empty()).then(|| bounds_of(xyz)),
+        }
+    }
+
+    /// The points, `batch` at a time, in file order.
+    pub fn each_batch(&self, batch: usize, each: &mut EachBatch) -> Result<(), IoError> {
+        match self {
+            Source::Las { path, .. } => stream_xyz(path, batch, &mut |_| Ok(()), each),
+            Source::Memory { xyz, .. } => xyz.chunks(batch.max(1)).try_for_each(each),
+        }
+    }
+
+    /// Every point, in memory.
+    pub fn into_xyz(self) -> Result<Vec<[f64; 3]>, IoError> {
+        match self {
+            Source::Las { path, .. } => Ok(read_las_fields(&path, Fields::XYZ)?.cloud.xyz),
+            Source::Memory { xyz, .. } => Ok(xyz),
+        }
+    }
+}
+
+/// The smallest box holding `pts` (not empty).
+fn bounds_of(pts: &[[f64; 3]]) -> Bounds {
+    let (min, max) = pts.iter().fold(([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]), |(lo, hi), p| {
+        (std::array::from_fn(|k| lo[k].min(p[k])), std::array::from_fn(|k| hi[k].max(p[k])))
+    });
+    Bounds { min, max }
 }
 
 /// What `m3c2` found, in numbers.
@@ -96,8 +182,9 @@ fn usage(s: impl Into<String>) -> M3c2Error {
     M3c2Error::Usage(s.into())
 }
 
-/// Runs M3C2 as `ascdams m3c2` does and writes `job.out`.
-pub fn run_m3c2(job: &M3c2Job) -> Result<M3c2Summary, M3c2Error> {
+/// Runs M3C2 as `ascdams m3c2` does and writes `job.out`; `progress` is told each
+/// step of a tiled run.
+pub fn run_m3c2(job: &M3c2Job, progress: &dyn Fn(&str)) -> Result<M3c2Summary, M3c2Error> {
     let positive = |v: f64, what: &str| {
         if v.is_finite() && v > 0.0 {
             Ok(())
@@ -120,14 +207,13 @@ pub fn run_m3c2(job: &M3c2Job) -> Result<M3c2Summary, M3c2Error> {
     if !matches!(kind.as_str(), "csv" | "laz" | "las") {
         return Err(usage(format!("--out {} must end in .csv, .laz or .las", job.out.display())));
     }
-    let (a, crs_a) = read_cloud(&job.reference)?;
-    let (b, crs_b) = read_cloud(&job.compared)?;
-    for (pts, p) in [(&a, &job.reference), (&b, &job.compared)] {
-        if pts.is_empty() {
-            return Err(IoError::content(p, "the cloud has no points").into());
+    let (a, b) = (Source::open(&job.reference)?, Source::open(&job.compared)?);
+    for src in [&a, &b] {
+        if src.points() == 0 {
+            return Err(IoError::content(src.path(), "the cloud has no points").into());
         }
     }
-    if let (Some(x), Some(y)) = (&crs_a, &crs_b)
+    if let (Some(x), Some(y)) = (a.crs(), b.crs())
         && !same_crs(x, y)
     {
         return Err(usage(format!(
@@ -136,7 +222,8 @@ pub fn run_m3c2(job: &M3c2Job) -> Result<M3c2Summary, M3c2Error> {
             job.compared.display()
         )));
     }
-    let cores = match &job.cores {
+    let crs_a = a.crs().map(str::to_string);
+    let given = match &job.cores {
         Cores::File(p) => {
             let (c, crs_c) = read_cloud(p)?;
             if let (Some(x), Some(y)) = (&crs_a, &crs_c)
@@ -151,32 +238,31 @@ pub fn run_m3c2(job: &M3c2Job) -> Result<M3c2Summary, M3c2Error> {
             if c.is_empty() {
                 return Err(IoError::content(p, "no core points").into());
             }
-            c
+            Some(c)
         }
         Cores::Spacing(s) => {
             positive(*s, "--core-spacing")?;
-            core_points(&a, *s)
+            None
         }
     };
+    let tiled = a.points() + b.points() > job.max_points as u64;
     // core points that lie outside both clouds (beyond a cylinder's reach of their
     // bounds) are a mistake of frame or file, not change to measure
-    let reach = job.cylinder_half_length_m.max(job.cylinder_radius_m);
-    let bounds = |pts: &[[f64; 3]]| {
-        pts.iter().fold(([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]), |(lo, hi), p| {
-            (std::array::from_fn(|k| lo[k].min(p[k])), std::array::from_fn(|k| hi[k].max(p[k])))
-        })
-    };
-    let (ba, bb) = (bounds(&a), bounds(&b));
-    let inside =
-        |p: &[f64; 3]| [&ba, &bb].iter().any(|(lo, hi)| (0..3).all(|k| p[k] >= lo[k] - reach && p[k] <= hi[k] + reach));
-    if !cores.iter().any(inside) {
-        let what = match &job.cores {
-            Cores::File(p) => p.display().to_string(),
-            Cores::Spacing(_) => "the core points".into(),
+    if let Some(cores) = &given {
+        let reach = job.cylinder_half_length_m.max(job.cylinder_radius_m);
+        let boxes: Vec<Bounds> = [&a, &b].iter().filter_map(|s| s.bounds()).collect();
+        let inside = |p: &[f64; 3]| {
+            boxes.iter().any(|bb| (0..3).all(|k| p[k] >= bb.min[k] - reach && p[k] <= bb.max[k] + reach))
         };
-        return Err(usage(format!(
-            "{what}: every core point lies outside both clouds (more than {reach} m beyond their bounds): another frame or CRS?"
-        )));
+        if !cores.iter().any(inside) {
+            return Err(usage(format!(
+                "{}: every core point lies outside both clouds (more than {reach} m beyond their bounds): another frame or CRS?",
+                match &job.cores {
+                    Cores::File(p) => p.display().to_string(),
+                    Cores::Spacing(_) => unreachable!("given cores come from a file"),
+                }
+            )));
+        }
     }
     let facing: Box<dyn Fn([f64; 3]) -> [f64; 3] + Sync> = match &job.orient {
         Orient::Up => Box::new(|c: [f64; 3]| [c[0], c[1], c[2] + 1.0]),
@@ -205,7 +291,26 @@ pub fn run_m3c2(job: &M3c2Job) -> Result<M3c2Summary, M3c2Error> {
         max_distance_m: job.cylinder_half_length_m,
         registration_m: job.registration_error_m,
     };
-    let result = m3c2_multiscale(&a, &b, &cores, &*facing, &job.normal_radii, &params);
+    let result = if tiled {
+        let cores = match (given, &job.cores) {
+            (Some(c), _) => tiles::TiledCores::Given(c),
+            (None, Cores::Spacing(s)) => tiles::TiledCores::Spacing(*s),
+            (None, Cores::File(_)) => unreachable!("a file's core points are read above"),
+        };
+        let scratch = job.out.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+        let tj = tiles::TiledJob {
+            facing: &*facing,
+            normal_radii: &job.normal_radii,
+            params: &params,
+            tile_points: job.max_points,
+            scratch,
+        };
+        tiles::m3c2_tiled(&a, &b, cores, &tj, progress)?
+    } else {
+        let (a, b) = (a.into_xyz()?, b.into_xyz()?);
+        let cores = given.unwrap_or_else(|| core_points(&a, params.core_spacing_m));
+        m3c2_multiscale(&a, &b, &cores, &*facing, &job.normal_radii, &params)
+    };
     if kind == "csv" {
         write_csv(&job.out, &result)?
     } else {
