@@ -372,6 +372,16 @@ fn default_pair_report_numbers_are_the_products() {
     for html in [p.out.join("report.html"), p.cmp.join("report.html")] {
         report_numbers_are_the_products(&html);
     }
+    // a barometer and no end elevation: the weather's fit is in correction.json,
+    // and the report says what it found beside the elevations
+    for id in ["2023-02", "2023-11"] {
+        let c: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(p.out.join("epochs").join(id).join("correction.json")).unwrap())
+                .unwrap();
+        assert!(c["weather_fit"]["drift_sigma_m"].as_f64().is_some(), "{id}: {}", c["weather_fit"]);
+    }
+    let html = std::fs::read_to_string(p.out.join("report.html")).unwrap();
+    assert!(html.contains("data-key=\"weather_fit.drift_m\""), "the report states the weather's fit");
 }
 
 #[test]

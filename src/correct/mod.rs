@@ -213,6 +213,11 @@ pub struct CorrectionReport {
     pub delta_l_e_m: f64,
     pub barometer_climb_m: Option<f64>,
     pub weather_drift_removed_m: Option<f64>,
+    /// The barometer's weather drift fitted jointly with the vertical scale (a
+    /// barometer and no end elevation): what it found, with its uncertainty, and
+    /// whether the correction uses it.
+    #[serde(default)]
+    pub weather_fit: Option<vertical::WeatherFit>,
     pub keyframes: usize,
     pub dense_points: usize,
     pub unit_spacing_m: f64,
@@ -309,6 +314,7 @@ pub fn fit_correction(inp: &Inputs) -> Result<Correction, CorrectError> {
     };
 
     let zs = (traj.xyz[0][2], traj.xyz[traj.len() - 1][2]);
+    let keyframe_z: Vec<f64> = traj.xyz.iter().map(|q| q[2]).collect();
     let v = vertical::vertical(&VerticalInputs {
         barometer: inp.barometer,
         t_first_last: traj.time.as_ref().map(|t| (t[0], t[t.len() - 1])),
@@ -317,6 +323,7 @@ pub fn fit_correction(inp: &Inputs) -> Result<Correction, CorrectError> {
         end_z: inp.end.and_then(|e| e.z),
         dense_time: dense.time.as_deref(),
         continuous: p.vertical == VerticalMode::Continuous,
+        keyframes: traj.time.as_deref().map(|t| (t, &keyframe_z[..])),
     })
     .map_err(|e| match e {
         VerticalError::NoReference => CorrectError::NoVerticalReference,
@@ -409,6 +416,7 @@ pub fn fit_correction(inp: &Inputs) -> Result<Correction, CorrectError> {
             delta_l_e_m: v.delta_l_e,
             barometer_climb_m: v.barometer_climb_m,
             weather_drift_removed_m: v.drift_removed_m,
+            weather_fit: v.weather,
             keyframes: traj.len(),
             dense_points: dense.xyz.len(),
             unit_spacing_m: p.unit_spacing_m,
@@ -564,6 +572,7 @@ pub fn georeferenced_report(trajectory: Option<&Trajectory>, dense_points: usize
         delta_l_e_m: 0.0,
         barometer_climb_m: None,
         weather_drift_removed_m: None,
+        weather_fit: None,
         keyframes: trajectory.map_or(0, Trajectory::len),
         dense_points,
         unit_spacing_m: p.unit_spacing_m,

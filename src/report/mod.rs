@@ -207,6 +207,8 @@ struct CorrectionView {
     displacement: String,
     distance: String,
     elevation_reference: String,
+    /// What the barometer's weather fit found, where it was tried.
+    weather: Option<String>,
     /// (name, end-point bias, displacement error, distance error, elevation bias, RMSE)
     rows: Vec<(&'static str, [String; 5])>,
     uncertainty: Option<String>,
@@ -360,6 +362,24 @@ fn correction_view(e: &EpochFacts) -> CorrectionView {
         displacement: n.show("quality.reference_displacement_m", q.reference_displacement_m, 1, "no end point"),
         distance: n.show("quality.reference_distance_m", q.reference_distance_m, 1, "no end point"),
         elevation_reference: esc(q.elevation_reference.as_deref().unwrap_or("(none)")),
+        weather: c.weather_fit.map(|w| {
+            let drift = format!(
+                "{} ± {} m",
+                n.show("weather_fit.drift_m", Some(w.drift_m), 1, "undetermined"),
+                n.show("weather_fit.drift_sigma_m", Some(w.drift_sigma_m), 1, "∞")
+            );
+            if w.used {
+                format!("The barometer's weather drift over the walk, {drift}, was fitted apart from SLAM's vertical scale and removed.")
+            } else if w.drift_sigma_m <= crate::correct::vertical::WEATHER_MAX_SIGMA_M {
+                format!(
+                    "The barometer's weather drift over the walk, fitted apart from SLAM's vertical scale, is {drift}: not told from none, so none was removed."
+                )
+            } else {
+                format!(
+                    "The barometer's climb may hold weather: fitted apart from SLAM's vertical scale, its drift over the walk would be {drift}, too uncertain to remove (the walk climbs nearly in step with time, so a weather that is not quite linear moves the fit by metres); the elevations at the far end may be off by as much."
+                )
+            }
+        }),
         rows,
         uncertainty: c.horizontal_uncertainty_max_m.map(|s| n.v("horizontal_uncertainty_max_m", s, 1)),
         end_point_given: c.end_point_miss_m.is_some(),
