@@ -114,6 +114,8 @@ pub struct WeatherFit {
     /// and then the uncertainties too).
     #[serde(deserialize_with = "crate::geom::nan_if_null")]
     pub f_e: f64,
+    /// The jackknife's standard uncertainty of `f_e` (a weather that is not linear
+    /// not included: `drift_sigma_m` carries that).
     #[serde(deserialize_with = "crate::geom::nan_if_null")]
     pub f_e_sigma: f64,
     /// The weather's false climb over the walk, first to last keyframe (m), and its
