@@ -363,36 +363,17 @@ fn read_records(path: &Path, fields: Fields) -> Result<(::las::Header, Vec<u8>)>
     Ok((header, bytes))
 }
 
-/// Header facts a streamed read gives before its points.
-#[derive(Debug, Clone)]
-pub struct StreamHeader {
-    pub points: u64,
-    pub bounds: Option<Bounds>,
-    pub crs_wkt: Option<String>,
-}
-
 /// What a streamed read hands each batch of coordinates to.
 pub type EachBatch<'a> = dyn FnMut(&[[f64; 3]]) -> Result<()> + 'a;
 
 /// Reads the coordinates of a LAS or LAZ file `batch` points at a time, handing
 /// each batch to `each` in file order: a file of any size in the memory of one
-/// batch. `start` is told the header's facts before the first batch.
-pub fn stream_xyz(
-    path: &Path,
-    batch: usize,
-    start: &mut dyn FnMut(&StreamHeader) -> Result<()>,
-    each: &mut EachBatch,
-) -> Result<()> {
+/// batch (its header's facts: [`summarize_las`]).
+pub fn stream_xyz(path: &Path, batch: usize, each: &mut EachBatch) -> Result<()> {
     use rayon::prelude::*;
     check_length(path)?;
     let (header, mut records) = Records::open(path, Fields::XYZ)?;
     let n = header.number_of_points();
-    let b = header.bounds();
-    start(&StreamHeader {
-        points: n,
-        bounds: (n > 0).then_some(Bounds { min: [b.min.x, b.min.y, b.min.z], max: [b.max.x, b.max.y, b.max.z] }),
-        crs_wkt: wkt_of(&header),
-    })?;
     let rec = Layout::of(header.point_format()).record_len;
     let t = *header.transforms();
     let batch = batch.max(1) as u64;
@@ -778,6 +759,17 @@ mod tests {
             assert!(xyz.rgb.is_none() && xyz.time.is_none() && xyz.keyframe.is_none() && xyz.intensity.is_none());
             let some = read_las_fields(&path, Fields { rgb: true, ..Fields::XYZ }).unwrap().cloud;
             assert_eq!(some.rgb, all.rgb, "{ext}");
+            // streamed in batches that end inside a LAZ chunk (50 000 points)
+            let mut streamed = Vec::new();
+            let mut sizes = Vec::new();
+            stream_xyz(&path, 33_333, &mut |b| {
+                sizes.push(b.len());
+                streamed.extend_from_slice(b);
+                Ok(())
+            })
+            .unwrap();
+            assert!(streamed == all.xyz, "{ext}: streamed coordinates");
+            assert_eq!(sizes, vec![33_333, 33_333, 33_333, 20_001], "{ext}");
         }
     }
 

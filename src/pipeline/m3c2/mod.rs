@@ -127,7 +127,7 @@ impl Source {
     /// The points, `batch` at a time, in file order.
     pub fn each_batch(&self, batch: usize, each: &mut EachBatch) -> Result<(), IoError> {
         match self {
-            Source::Las { path, .. } => stream_xyz(path, batch, &mut |_| Ok(()), each),
+            Source::Las { path, .. } => stream_xyz(path, batch, each),
             Source::Memory { xyz, .. } => xyz.chunks(batch.max(1)).try_for_each(each),
         }
     }
