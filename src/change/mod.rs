@@ -168,7 +168,8 @@ impl From<&Params> for DepositParams {
 
 /// The chainage covered by both epochs: the stations on `path` (the trajectory of
 /// the epoch `along`) of the other epoch's keyframes, or where it has none of its
-/// map's points (moved by `moved`), that lie within COMMON_OFFSET_M of it (a map's
+/// map's points (moved by `moved` where the other is the later epoch; the
+/// reference stays), that lie within COMMON_OFFSET_M of it (a map's
 /// outermost 0.1 % of stations at each end aside: a stray point is not coverage);
 /// an error when they span less than one section spacing.
 fn common_chainage(
@@ -178,9 +179,10 @@ fn common_chainage(
     length: f64,
     moved: impl Fn([f64; 3]) -> [f64; 3] + Sync,
 ) -> Result<[f64; 2], ChangeError> {
-    let other = if along == from.id && from.id != to.id { to } else { from };
+    let later = along == from.id && from.id != to.id;
+    let other = if later { to } else { from };
     let near = |q: &[f64; 3]| {
-        let q = moved(*q);
+        let q = if later { moved(*q) } else { *q };
         let (s, n) = loc.locate(q[0], q[1]);
         (n.abs() <= COMMON_OFFSET_M).then_some(s)
     };
@@ -266,13 +268,10 @@ pub fn compare(from: &EpochData, to: &EpochData, progress: &dyn Fn(&str)) -> Res
         if same { (Alignment::identity(), None) } else { align::register(from.xyz, to.xyz, &station) };
     let moved = |q: [f64; 3]| alignment.apply_located(q, &station);
     let to_aligned: Vec<[f64; 3]> = to.xyz.par_iter().map(|q| moved(*q)).collect();
-    // the later epoch's chainage path moves with it no further: the alignment is
-    // a correction of metres at most, and both epochs are cut along the same line
-    let range = if along == from.id {
-        common_chainage((from, to), along, &loc, path.length(), moved)?
-    } else {
-        common_chainage((from, to), along, &loc, path.length(), |q| q)?
-    };
+    // (a chainage along the later epoch's path does not move with it: the
+    // alignment is a correction of metres at most, and both epochs are cut along
+    // the same line)
+    let range = common_chainage((from, to), along, &loc, path.length(), moved)?;
     progress("checking the registration on every surface point, reach by reach");
     let registration = match &surface {
         Some(sf) => {

@@ -63,8 +63,6 @@ pub enum PipelineError {
 pub struct EpochOutput {
     pub id: String,
     pub dir: PathBuf,
-    /// None for a georeferenced epoch without a trajectory.
-    pub correction: Option<Correction>,
     /// What `correction.json` holds.
     pub correction_report: correct::CorrectionReport,
     pub points: usize,
@@ -357,7 +355,6 @@ pub fn process_epoch(
         id: e.id.clone(),
         dir,
         points: corrected_map.len(),
-        correction: corr,
         correction_report: report,
         colour: colour_stats,
         dem: dem_grid,
