@@ -22,11 +22,13 @@ pub enum VerticalMode {
 #[serde(rename_all = "lowercase")]
 pub enum UnitPath {
     /// The densified keyframes as recorded (paper Eq. 9–11): a point joins the nearest.
-    #[default]
+    /// For maps whose every point carries the pose error of the keyframe nearest it.
     Keyframes,
     /// The densified keyframes smoothed in XY (elevations as recorded): the walker's
     /// sway no longer hands a point far off the path to a unit metres up or down the
-    /// walk. For maps whose drift follows the walk smoothly along it.
+    /// walk. For maps whose drift follows the walk smoothly along it, as a map that
+    /// scan-to-map matching keeps consistent does.
+    #[default]
     Smoothed,
 }
 
@@ -112,7 +114,7 @@ impl Default for Params {
         Params {
             lowpass_wavelength_m: 20.0,
             unit_spacing_m: 0.5,
-            unit_path: UnitPath::Keyframes,
+            unit_path: UnitPath::Smoothed,
             vertical: VerticalMode::Factor,
             bradley_window_m: 60.0,
             bradley_t: 0.15,
@@ -294,9 +296,9 @@ mod tests {
         assert_eq!(p.dem_cell_m, 0.1);
         assert_eq!(p.wevg_half_voxel, 4);
         assert_eq!(p.vertical, VerticalMode::Continuous);
-        assert_eq!(p.unit_path, UnitPath::Keyframes);
-        let u: toml::Table = toml::from_str("unit_path = \"smoothed\"").unwrap();
-        assert_eq!(Params::from_tables(&u, &toml::Table::new()).unwrap().unit_path, UnitPath::Smoothed);
+        assert_eq!(p.unit_path, UnitPath::Smoothed);
+        let u: toml::Table = toml::from_str("unit_path = \"keyframes\"").unwrap();
+        assert_eq!(Params::from_tables(&u, &toml::Table::new()).unwrap().unit_path, UnitPath::Keyframes);
         let bad: toml::Table = toml::from_str("unit_path = \"nearest\"").unwrap();
         assert!(Params::from_tables(&bad, &toml::Table::new()).is_err());
         assert_eq!(p.colour_k, Params::default().colour_k);

@@ -6,8 +6,7 @@
 //!
 //! `steep` is generated at reduced density (600 k February map points, 40 % of
 //! gullygen's default) to keep CI short, `paper` at full density (its vertical
-//! scale error makes a sparse DEM's noise pass the level of detection: erosion 55 %
-//! high at 600 k, 21 % at 1.5 M); the full-size figures of every case are in the
+//! scale error makes a sparse DEM noisier); the full-size figures of every case are in the
 //! issue notes (`python3 ../shared/gullygen/score.py change CASE OUT`). The
 //! tolerances are looser than the issue's aims, and catch a wrong sign, a factor of
 //! two, a misregistered epoch or a wall read as a deposit.
@@ -152,14 +151,13 @@ fn gullygen_steep_against_its_truth() {
 
 /// `paper`'s vertical scale is off by 1.9 and gullygen moves a map point with the
 /// walk line where it lies (its README's drift model): units on the recorded
-/// keyframes hand points far off the path to units metres up or down the walk,
-/// which is a vertical step across the map (erosion 59 % high at full size, 21 %
-/// with this);
-/// `unit_path = "smoothed"` is the tool's answer to that map model.
+/// keyframes would hand points far off the path to units metres up or down the
+/// walk, a vertical step across the map (erosion 59 % high at full size); the
+/// default units on the smoothed path do not.
 #[test]
 fn gullygen_paper_against_its_truth() {
     let Some(gullygen) = generator() else { return };
-    let (s, t) = run_case(&gullygen, "paper", 2, 1_500_000, "unit_path = \"smoothed\"");
+    let (s, t) = run_case(&gullygen, "paper", 2, 1_500_000, "");
     check("paper", 2, &s, &t);
 }
 

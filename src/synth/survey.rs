@@ -259,18 +259,26 @@ pub fn walk(
     }
     let profile = drift.profile(&stations, &times, phase);
 
-    // SLAM keyframes: the inverse of `DriftProfile::correct`
-    let mut slam = Vec::with_capacity(k_count);
-    let mut q = [0.0f64; 3];
-    slam.push(q);
-    for k in 1..k_count {
-        let (a, f_h) = (profile.yaw_rad[k], profile.f_h[k]);
-        let (dx, dy, dz) =
-            (truth[k][0] - truth[k - 1][0], truth[k][1] - truth[k - 1][1], truth[k][2] - truth[k - 1][2]);
-        let d = crate::geom::rotate_back(a, [dx, dy]);
-        q = [q[0] + d[0] / f_h, q[1] + d[1] / f_h, q[2] + dz / drift.f_e];
+    // SLAM keyframes: the inverse of `DriftProfile::correct`, from `first`, the
+    // first's SLAM position
+    let drifted = |path: &[[f64; 3]], first: [f64; 3]| {
+        let mut slam = Vec::with_capacity(k_count);
+        let mut q = first;
         slam.push(q);
-    }
+        for k in 1..k_count {
+            let (a, f_h) = (profile.yaw_rad[k], profile.f_h[k]);
+            let (dx, dy, dz) = (path[k][0] - path[k - 1][0], path[k][1] - path[k - 1][1], path[k][2] - path[k - 1][2]);
+            let d = crate::geom::rotate_back(a, [dx, dy]);
+            q = [q[0] + d[0] / f_h, q[1] + d[1] / f_h, q[2] + dz / drift.f_e];
+            slam.push(q);
+        }
+        slam
+    };
+    let slam = drifted(&truth, [0.0; 3]);
+    // the sway-free walking line in the SLAM frame, which the map hangs from: the
+    // same drift, from the first keyframe's sway and bob as they are (a rigid offset)
+    let off = crate::geom::rotate_back(profile.yaw_rad[0], [smooth[0][0] - truth[0][0], smooth[0][1] - truth[0][1]]);
+    let slam_smooth = drifted(&smooth, [off[0], off[1], smooth[0][2] - truth[0][2]]);
 
     // points, keyframe by keyframe, each keyframe with its own seeded generator
     let per_kf = (spec.points / k_count).max(1);
@@ -365,7 +373,7 @@ pub fn walk(
     let mut true_colour = Vec::with_capacity(n);
     let colour_noise = 6u8;
     let mut crng = ChaCha8Rng::seed_from_u64(seed ^ 0xC010_0C01);
-    let anchor = Anchor::new(&truth, &slam, &profile);
+    let anchor = Anchor::new(&smooth, &slam_smooth, &profile);
     for (k, chunk) in chunks.into_iter().enumerate() {
         for (err, p, c, seen, i, t) in chunk {
             map.xyz.push(anchor.to_slam(p, err));
@@ -403,12 +411,14 @@ pub fn walk(
     }
 }
 
-/// How a true point maps into the SLAM frame: it moves rigidly with the trajectory
-/// where it lies (interpolated between the two keyframes it falls between), the
-/// paper's hypothesis that units are internally accurate (section 3.2.2), which is
-/// what SLAM's scan-to-map matching makes of overlapping scans: one consistent map
-/// whose drift is that of the nearby trajectory. The observing scan's own pose
-/// error (sway) is added on top, rotated into the SLAM frame.
+/// How a true point maps into the SLAM frame: it moves rigidly with the walking
+/// line where it lies (the sway-free path, interpolated between the two keyframes
+/// it falls between), the paper's hypothesis that units are internally accurate
+/// (section 3.2.2), which is what SLAM's scan-to-map matching makes of overlapping
+/// scans: one consistent map whose drift is that of the nearby walk. The walker's
+/// sway is motion inside that map, so it does not tear it: a point far off the path
+/// does not change its drift as the walker steps from side to side. The observing
+/// scan's own pose error (sway) is added on top, rotated into the SLAM frame.
 struct Anchor<'a> {
     truth: &'a [[f64; 3]],
     slam: &'a [[f64; 3]],
