@@ -7,7 +7,10 @@
 //! floor DEM cannot tell change there, the 3-D change can. So are gap-filled cells;
 //! a cell of too few points for its own σ takes its epoch's median σ.
 //!
-//! Volumes: erosion and deposition over the cells beyond their level of detection,
+//! Volumes: erosion and deposition over the cells beyond their level of detection
+//! in a coherent patch of change (at least a quarter of the compared cells of their
+//! 5 × 5 window beyond theirs with the same sign, the spatial coherence of Wheaton
+//! et al. 2010),
 //! each with a 95 % uncertainty: `1.96 √Σ_blocks (a·Σ_block √(σ1² + σ2²))²`, the
 //! cells' σ summed linearly within 5-m blocks (neighbouring cells share registration
 //! and pose errors) and in quadrature between blocks, plus the residual offset left
@@ -101,6 +104,61 @@ fn slope_tan2(g: &Grid, i: usize) -> f64 {
     let (gx, gy) = (d(at(r, c - 1), at(r, c + 1)), d(at(r + 1, c), at(r - 1, c)));
     gx * gx + gy * gy
 }
+
+/// The sign of the change each of `cells` (index, dz, level of detection, …) counts
+/// as: that of a cell beyond its level of detection in a coherent patch of change,
+/// where at least a quarter of the other compared cells of its
+/// [`COHERENCE_WINDOW`]² window (and [`MIN_COHERENT`]) are beyond theirs with the
+/// same sign; else 0. Counted among the compared cells, so a sparse DEM's gaps do
+/// not hide a patch.
+///
+/// The spatial coherence of Wheaton et al. (2010), used as a filter: noise passes
+/// a 95 % threshold in isolated cells (one in forty of each sign), while erosion and
+/// deposition come in patches. On gullygen `paper` 1 (`unit_path` smoothed), the
+/// cells with at most 5 such neighbours held 123 m³ of "erosion" where the true
+/// erosion outside the deposits is none, and 121 m³ of "deposition".
+fn coherent(cells: &[(usize, f64, f64, f64, f64)], width: usize, height: usize) -> Vec<i8> {
+    // 2 where a cell is not compared
+    let mut sign = vec![2i8; width * height];
+    for &(k, dz, t, _, _) in cells {
+        sign[k] = if dz > t {
+            1
+        } else if dz < -t {
+            -1
+        } else {
+            0
+        };
+    }
+    let h = (COHERENCE_WINDOW / 2) as i64;
+    cells
+        .iter()
+        .map(|&(k, _, _, _, _)| {
+            let sg = sign[k];
+            if sg == 0 {
+                return 0;
+            }
+            let (r, c) = ((k / width) as i64, (k % width) as i64);
+            let (mut same, mut compared) = (0, 0);
+            for dr in -h..=h {
+                for dc in -h..=h {
+                    let (rr, cc) = (r + dr, c + dc);
+                    if (dr, dc) == (0, 0) || rr < 0 || cc < 0 || rr as usize >= height || cc as usize >= width {
+                        continue;
+                    }
+                    let v = sign[rr as usize * width + cc as usize];
+                    compared += usize::from(v != 2);
+                    same += usize::from(v == sg);
+                }
+            }
+            if same >= MIN_COHERENT && 4 * same >= compared { sg } else { 0 }
+        })
+        .collect()
+}
+
+/// The coherence window's side (cells); a cell's change counts where a quarter of
+/// the other compared cells in it, and at least [`MIN_COHERENT`], share its sign.
+const COHERENCE_WINDOW: usize = 5;
+const MIN_COHERENT: usize = 2;
 
 /// Differences two DEMs of the same cell size on the part of their aligned grids
 /// they share; cells outside the chainage range `[s0, s1]` of `path` are not compared.
@@ -214,23 +272,23 @@ pub fn difference(
             ReachBudget { station_from_m: s0, station_to_m: s0 + ALONG_M, erosion_m3: 0.0, deposition_m3: 0.0 }
         })
         .collect();
-    for &(k, dz, t, s2, s) in &cells {
+    let coherent = coherent(&cells, width, height);
+    for (&(k, dz, _, s2, s), &sg) in cells.iter().zip(&coherent) {
         let reach = &mut along[((s / ALONG_M).floor() as i64 - first).clamp(0, reaches as i64 - 1) as usize];
-        if dz > t {
-            reach.deposition_m3 += dz * area;
-        } else if dz < -t {
-            reach.erosion_m3 += -dz * area;
-        }
-        let side = if dz > t {
-            dep += dz * area;
-            nd += 1;
-            1
-        } else if dz < -t {
-            ero += -dz * area;
-            ne += 1;
-            0
-        } else {
-            continue;
+        let side = match sg {
+            1 => {
+                reach.deposition_m3 += dz * area;
+                dep += dz * area;
+                nd += 1;
+                1
+            }
+            -1 => {
+                reach.erosion_m3 += -dz * area;
+                ero += -dz * area;
+                ne += 1;
+                0
+            }
+            _ => continue,
         };
         blocks.entry(((k / width) / block, (k % width) / block)).or_default()[side] += s2.sqrt() * area;
     }
