@@ -20,7 +20,9 @@
 //!    band that shrinks from a metre to three robust standard deviations of the
 //!    residuals (1.4826 × their median |r|) and Tukey's biweight inside it: deposits
 //!    that moved, eroded banks and aggraded beds fall outside it as the outliers
-//!    they are.
+//!    they are. Then a direct search along the channel ([`slide`]) on the faces
+//!    that see that direction, and the fit again from its best shift: ICP alone
+//!    stays near its coarse start along a channel of walls.
 //! 3. **Blend**: a point takes the transforms of the two reaches its chainage lies
 //!    between, weighted linearly: one smooth deformation along the chainage,
 //!    rotation included.
@@ -65,6 +67,12 @@ const FLAT_WEIGHT: f64 = 0.1;
 /// The fine fit's robust band at its start (m) and at its narrowest.
 const BAND_START_M: f64 = 1.0;
 const BAND_FLOOR_M: f64 = 0.05;
+/// The along-channel search after the fine fit reaches this far either way (m), on
+/// points whose normal is within 75° of the channel's direction (|cos| ≥ 0.25).
+const SLIDE_M: f64 = 2.0;
+const SLIDE_FACING: f64 = 0.25;
+/// The search caps each residual at the fine fit's band, but at least this (m).
+const SLIDE_CAP_FLOOR_M: f64 = 0.15;
 
 /// The fitted registration: per reach, a rigid transform about the reach's centre,
 /// blended along the chainage. The top-level rigid fields summarise it as the one
@@ -209,6 +217,9 @@ pub struct Surface {
     pts: Vec<[f64; 3]>,
     normals: Vec<[f64; 3]>,
     tree: ImmutableKdTree<f64, 3>,
+    /// The median distance between neighbouring points (m): a sparse cloud's
+    /// nearest point to a true pair is this far off along the surface.
+    spacing_m: f64,
 }
 
 impl Surface {
@@ -223,7 +234,15 @@ impl Surface {
         let pts: Vec<[f64; 3]> = refs.iter().map(|p| [p[0] - centre[0], p[1] - centre[1], p[2] - centre[2]]).collect();
         let tree: ImmutableKdTree<f64, 3> = ImmutableKdTree::new_from_slice(&pts).expect("points");
         let normals = normals(&pts, &tree);
-        Some(Surface { centre, pts, normals, tree })
+        let k2 = NonZero::new(2).unwrap();
+        let step = pts.len().div_ceil(2000).max(1);
+        let spacing_m = median(
+            pts.iter()
+                .step_by(step)
+                .map(|q| tree.query(q).nearest_n::<SquaredEuclidean<f64>>(k2).execute()[1].distance.sqrt())
+                .collect(),
+        );
+        Some(Surface { centre, pts, normals, tree, spacing_m })
     }
 
     fn rel(&self, p: [f64; 3]) -> Vector3<f64> {
@@ -446,7 +465,7 @@ fn fine_fit(
             .par_iter()
             .filter_map(|p| {
                 let q = rot * (p - o) + o + t;
-                surface.pair(&q, (2.5 * band).max(0.5)).map(|(r, nv, _)| (q, r, nv))
+                surface.pair(&q, (2.5 * band).max(0.5).max(3.0 * surface.spacing_m)).map(|(r, nv, _)| (q, r, nv))
             })
             .collect();
         if pairs.len() < MIN_REACH_PAIRS {
@@ -507,6 +526,76 @@ fn fine_fit(
         }
     }
     Some((rot, t, stats))
+}
+
+/// The shift along the channel (`dir`, horizontal unit, relative frame) that best
+/// lays the reach's across-facing surfaces (risers of a step-pool bed, boulders' and
+/// bends' faces: points whose own normal `nrm` faces along `dir`) on the reference,
+/// by direct search over ±[`SLIDE_M`]: the sum of their squared point-to-plane
+/// residuals, each capped at `cap` (re-paired at every shift).
+///
+/// ICP alone cannot be trusted with this direction: walls, most of a reach's surface,
+/// are indifferent to it, and the robust band that the walls' small residuals shrink
+/// rejects exactly the faces that are misplaced along it, so the fit stays near its
+/// coarse start.
+fn slide(
+    surface: &Surface,
+    pts: &[Vector3<f64>],
+    nrm: &[Vector3<f64>],
+    o: Vector3<f64>,
+    (rot, t): (&Rotation3<f64>, &Vector3<f64>),
+    dir: Vector3<f64>,
+    cap: f64,
+) -> f64 {
+    let faces: Vec<Vector3<f64>> = pts
+        .iter()
+        .zip(nrm)
+        .filter(|(_, n)| (rot * *n).dot(&dir).abs() >= SLIDE_FACING)
+        .map(|(p, _)| rot * (p - o) + o + t)
+        .collect();
+    if faces.len() < MIN_REACH_PAIRS / 3 {
+        return 0.0;
+    }
+    // summed in the points' order, so the same whatever the thread count
+    let cost = |u: f64| -> f64 {
+        let each: Vec<f64> = faces
+            .par_iter()
+            .map(|q| match surface.pair(&(q + dir * u), (2.0 * cap).max(3.0 * surface.spacing_m)) {
+                Some((r, _, _)) => r.powi(2).min(cap * cap),
+                None => cap * cap,
+            })
+            .collect();
+        each.iter().sum()
+    };
+    let best = |about: f64, span: f64, step: f64| -> f64 {
+        let n = (span / step).round() as i64;
+        let mut b = (f64::INFINITY, about);
+        for i in -n..=n {
+            let u = about + i as f64 * step;
+            let c = cost(u);
+            // ties (a reach with no such faces) keep the smaller shift
+            if c < b.0 - 1e-12 || (c <= b.0 + 1e-12 && u.abs() < b.1.abs()) {
+                b = (c, u);
+            }
+        }
+        b.1
+    };
+    let u = best(0.0, SLIDE_M, 0.2);
+    best(u, 0.2, 0.04)
+}
+
+/// The horizontal direction in which the chainage grows at `p` (unit; x where it
+/// does not change there).
+fn along_channel(station: &(dyn Fn([f64; 3]) -> f64 + Sync), p: [f64; 3]) -> Vector3<f64> {
+    let h = 2.0;
+    let ds = |a: usize| {
+        let (mut lo, mut hi) = (p, p);
+        lo[a] -= h;
+        hi[a] += h;
+        station(hi) - station(lo)
+    };
+    let g = Vector3::new(ds(0), ds(1), 0.0);
+    if g.norm() > 1e-9 { g.normalize() } else { Vector3::x() }
 }
 
 #[derive(Debug, Clone, Copy, Default)]
@@ -603,9 +692,11 @@ fn align_on(
             }
             let p2 = patch_of(&mov2, &rc2, margin);
             let c = search(&rc2, &p2, zero, (SEARCH_DEG.to_radians(), SEARCH_M), (1.5f64.to_radians(), 2.0), 0.0);
+            // then finer on 1-m cells, where the later epoch is dense enough for them
             let rc1 = cells_of(&cells1, s);
             let p1 = patch_of(&mov1, &rc1, margin);
-            let c = search(&rc1, &p1, c, (1.5f64.to_radians(), 2.0), (0.75f64.to_radians(), 0.5), 0.0);
+            let fine = search(&rc1, &p1, c, (1.5f64.to_radians(), 2.0), (0.75f64.to_radians(), 0.5), 0.0);
+            let c = if fine.cost.is_finite() { fine } else { c };
             c.cost.is_finite().then_some(c)
         })
         .collect();
@@ -618,18 +709,31 @@ fn align_on(
                 return None;
             }
             let prior = median_coarse(&near);
-            let rc1 = cells_of(&cells1, centres[k]);
-            if rc1.cells.len() < 80 {
-                return None;
+            // on 1-m cells, or 2-m ones where the later epoch is too sparse for those
+            let mut found = None;
+            for (all, moved, least) in [(&cells1, &mov1, 80), (&cells2, &mov2, 40)] {
+                let rc = cells_of(all, centres[k]);
+                if rc.cells.len() < least {
+                    continue;
+                }
+                let p = patch_of(moved, &rc, margin);
+                let c = search(&rc, &p, prior, (1.0f64.to_radians(), 1.5), (0.5f64.to_radians(), 0.25), 0.005);
+                if c.cost.is_finite() {
+                    found = Some((c, rc));
+                    break;
+                }
             }
-            let p1 = patch_of(&mov1, &rc1, margin);
-            let c = search(&rc1, &p1, prior, (1.0f64.to_radians(), 1.5), (0.5f64.to_radians(), 0.25), 0.005);
-            c.cost.is_finite().then_some((c, rc1))
+            found
         })
         .collect();
 
     // 2. fine: ICP per reach from its coarse estimate
     let rel_mov: Vec<Vector3<f64>> = mov.iter().map(|p| surface.rel(*p)).collect();
+    // the later epoch's own normals, for the along-channel search
+    let mov_normals: Vec<Vector3<f64>> = {
+        let tree: ImmutableKdTree<f64, 3> = ImmutableKdTree::new_from_slice(mov).expect("points");
+        normals(mov, &tree).into_iter().map(Vector3::from).collect()
+    };
     let mut by_station: Vec<usize> = (0..mov.len()).collect();
     by_station.sort_by(|&a, &b| mov_st[a].total_cmp(&mov_st[b]).then(a.cmp(&b)));
     let fits: Vec<Option<(Reach, usize, usize)>> = coarse
@@ -646,16 +750,20 @@ fn align_on(
             let b = by_station.partition_point(|&i| mov_st[i] <= rc.station_m + slack);
             let mut idx: Vec<usize> = by_station[a..b].to_vec();
             idx.sort_unstable();
-            let pts: Vec<Vector3<f64>> = idx
+            let (pts, nrm): (Vec<Vector3<f64>>, Vec<Vector3<f64>>) = idx
                 .iter()
-                .map(|&i| rel_mov[i])
-                .filter(|p| {
+                .map(|&i| (rel_mov[i], mov_normals[i]))
+                .filter(|(p, _)| {
                     let q = rot0 * (*p - o) + o + t0;
                     let w = [q.x + surface.centre[0], q.y + surface.centre[1], q.z + surface.centre[2]];
                     (station(w) - rc.station_m).abs() <= REACH_HALF_M
                 })
-                .collect();
+                .unzip();
             let (rot, t, st) = fine_fit(surface, &pts, o, rot0, t0)?;
+            // then along the channel by direct search, and the fit again from there
+            let dir = along_channel(station, rc.centre);
+            let u = slide(surface, &pts, &nrm, o, (&rot, &t), dir, st.band.max(SLIDE_CAP_FLOOR_M));
+            let (rot, t, st) = if u != 0.0 { fine_fit(surface, &pts, o, rot, t + dir * u)? } else { (rot, t, st) };
             let m = *rot.matrix();
             let (yaw_deg, tilt_deg) = yaw_tilt(&m);
             let reach = Reach {
