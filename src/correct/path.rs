@@ -1,10 +1,11 @@
 //! The trajectory's low-pass and densification (paper Eq. 4–5).
 //!
-//! The low-pass is a Gaussian kernel in horizontal arc length, fitted locally
-//! linearly (a local-linear kernel smoother), so the ends are not pulled inwards
-//! as a plain moving average or a periodic FFT filter would pull them. Its
-//! amplitude response is `exp(−2π²σ²/λ²)`; `σ = 0.1874 λc` puts the half-amplitude
-//! point at the cut-off wavelength `λc`: a walker's sway (1–2 m) is gone, the
+//! The low-pass is a Gaussian kernel in horizontal arc length, fitted locally by a
+//! parabola (a local-quadratic kernel smoother), so neither the ends nor the bends
+//! are pulled inwards as a plain moving average or a periodic FFT filter would pull
+//! them. Its amplitude response is `(1 + x)·e^(−x)`, `x = 2π²σ²/λ²` (the Gaussian's
+//! `e^(−x)` for a local line); `σ = 0.2916 λc` puts the half-amplitude point at the
+//! cut-off wavelength `λc`: a walker's sway (1–2 m) is gone, the
 //! gully's bends (tens to hundreds of metres) stay. The smoothed keyframes are
 //! then densified by linear interpolation to a fixed spacing (the unit length).
 
@@ -17,10 +18,20 @@ pub fn arc_length(xyz: &[[f64; 3]]) -> Vec<f64> {
     s
 }
 
-/// Local-linear Gaussian smoothing of keyframes in arc length (cut-off `wavelength_m`).
+/// Local-quadratic Gaussian smoothing of keyframes in arc length (cut-off `wavelength_m`).
+///
+/// A local-linear (or plain kernel) smoother cuts every bend by about `σ²κ/2`: at the
+/// default cut-off (`σ` = 3.75 m for a line), 0.25 m on a walking line that bends at a radius of 28 m. The units
+/// hang from this line, and the correction scales the line by `f_h` but moves each
+/// point rigidly with its unit, so a line cut by `e` leaves the map off by
+/// `(f_h − 1)·e` across the channel, towards the inside of the bend: on `synth` 1,
+/// one epoch's walls 1.5 cm wider than the other's, which the registration trades
+/// for a 2.5 cm vertical offset of the bed. A local quadratic has no bias on a
+/// constant curvature; the sway, at wavelengths of 1–2 m, is still far outside its
+/// pass band.
 pub fn lowpass(xyz: &[[f64; 3]], wavelength_m: f64) -> Vec<[f64; 3]> {
     let s = arc_length(xyz);
-    let sigma = 0.1874 * wavelength_m;
+    let sigma = 0.2916 * wavelength_m;
     let reach = 3.0 * sigma;
     let n = xyz.len();
     let mut out = Vec::with_capacity(n);
@@ -29,27 +40,37 @@ pub fn lowpass(xyz: &[[f64; 3]], wavelength_m: f64) -> Vec<[f64; 3]> {
         while s[k] - s[lo] > reach {
             lo += 1;
         }
-        let (mut sw, mut sx, mut sxx) = (0.0, 0.0, 0.0);
-        let mut sy = [0.0; 3];
-        let mut sxy = [0.0; 3];
+        // weighted moments Σw dᵖ (p = 0..4) and Σw dᵖ y (p = 0..2), d in units of σ
+        let mut m = [0.0f64; 5];
+        let mut my = [[0.0f64; 3]; 3];
         let mut i = lo;
         while i < n && s[i] - s[k] <= reach {
-            let d = s[i] - s[k];
-            let w = (-0.5 * (d / sigma).powi(2)).exp();
-            sw += w;
-            sx += w * d;
-            sxx += w * d * d;
-            for a in 0..3 {
-                sy[a] += w * xyz[i][a];
-                sxy[a] += w * d * xyz[i][a];
+            let d = (s[i] - s[k]) / sigma;
+            let w = (-0.5 * d * d).exp();
+            let mut dp = w;
+            for (p, mp) in m.iter_mut().enumerate() {
+                *mp += dp;
+                if p < 3 {
+                    for a in 0..3 {
+                        my[p][a] += dp * xyz[i][a];
+                    }
+                }
+                dp *= d;
             }
             i += 1;
         }
-        let det = sw * sxx - sx * sx;
+        let normal = nalgebra::Matrix3::new(m[0], m[1], m[2], m[1], m[2], m[3], m[2], m[3], m[4]);
         let mut p = [0.0; 3];
+        // the fitted parabola's value at d = 0; a local line (then the mean) where
+        // too few keyframes are near to fix a parabola (the walk's very ends)
+        let quad = (normal.determinant().abs() > 1e-9 * m[0].powi(3)).then(|| normal.try_inverse()).flatten();
+        let det = m[0] * m[2] - m[1] * m[1];
         for a in 0..3 {
-            // value of the weighted line at d = 0
-            p[a] = if det.abs() > 1e-12 * sw * sw.max(1.0) { (sxx * sy[a] - sx * sxy[a]) / det } else { sy[a] / sw };
+            p[a] = match quad {
+                Some(inv) => inv[(0, 0)] * my[0][a] + inv[(0, 1)] * my[1][a] + inv[(0, 2)] * my[2][a],
+                None if det.abs() > 1e-12 * m[0] * m[0].max(1.0) => (m[2] * my[0][a] - m[1] * my[1][a]) / det,
+                None => my[0][a] / m[0],
+            };
         }
         out.push(p);
     }
@@ -123,6 +144,26 @@ mod tests {
             assert!((p[2] - 0.1 * i as f64).abs() < 0.05, "a straight ramp passes unchanged");
         }
         assert!((sm[0][0]).abs() < 0.3 && (sm[599][0] - 599.0).abs() < 0.3, "ends stay put");
+    }
+
+    #[test]
+    fn lowpass_keeps_a_tight_bend() {
+        // a walk round an arc of radius 28 m with 0.18 m of sway at 1.7 m, one
+        // keyframe a metre: a local line cuts it by σ²/2R = 0.25 m at the default
+        // cut-off, which the map inherits times (f_h − 1); the parabola must not
+        let r = 28.0;
+        let xyz: Vec<[f64; 3]> = (0..120)
+            .map(|i| {
+                let s = i as f64;
+                let rr = r + 0.18 * (2.0 * std::f64::consts::PI * s / 1.7).sin();
+                [rr * (s / r).cos(), rr * (s / r).sin(), 0.0]
+            })
+            .collect();
+        let sm = lowpass(&xyz, 20.0);
+        for (i, p) in sm.iter().enumerate().skip(20).take(80) {
+            let off = p[0].hypot(p[1]) - r;
+            assert!(off.abs() < 0.03, "at {i}: {off:+.3} m off the arc");
+        }
     }
 
     #[test]
