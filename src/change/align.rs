@@ -528,6 +528,39 @@ fn fine_fit(
     Some((rot, t, stats))
 }
 
+/// How well a reach's points lie on the reference under `(rot, t)` about `o`: the
+/// mean of their squared point-to-plane residuals, each capped at `cap`, weighted
+/// as the fine fit weighs them (flat surfaces by [`FLAT_WEIGHT`]); an unpaired
+/// point counts as capped. Summed in the points' order.
+fn capped_cost(
+    surface: &Surface,
+    pts: &[Vector3<f64>],
+    o: Vector3<f64>,
+    rot: &Rotation3<f64>,
+    t: &Vector3<f64>,
+    cap: f64,
+) -> f64 {
+    let each: Vec<(f64, f64)> = pts
+        .par_iter()
+        .map(|p| match surface.pair(&(rot * (p - o) + o + t), (2.0 * cap).max(3.0 * surface.spacing_m)) {
+            Some((r, nv, _)) => {
+                let w = if nv.z.abs() < FLAT_NZ { 1.0 } else { FLAT_WEIGHT };
+                (w * r.powi(2).min(cap * cap), w)
+            }
+            None => (cap * cap, 1.0),
+        })
+        .collect();
+    let (sum, w) = each.iter().fold((0.0, 0.0), |a, e| (a.0 + e.0, a.1 + e.1));
+    sum / w.max(1e-12)
+}
+
+/// A reach is fitted again from its neighbours' transforms where its own fit moves
+/// its centre this far (m) from where they would.
+const RESTART_M: f64 = 0.3;
+/// Fits that lay a reach's points within this fraction of the best one's capped
+/// cost are as good as it.
+const TIE: f64 = 0.02;
+
 /// The shift along the channel (`dir`, horizontal unit, relative frame) that best
 /// lays the reach's across-facing surfaces (risers of a step-pool bed, boulders' and
 /// bends' faces: points whose own normal `nrm` faces along `dir`) on the reference,
@@ -736,34 +769,90 @@ fn align_on(
     };
     let mut by_station: Vec<usize> = (0..mov.len()).collect();
     by_station.sort_by(|&a, &b| mov_st[a].total_cmp(&mov_st[b]).then(a.cmp(&b)));
-    let fits: Vec<Option<(Reach, usize, usize)>> = coarse
+    // the reach's points: the later epoch's where the coarse estimate puts them
+    // (candidates by their own chainage, within the shift of it), with their normals
+    let reach_points = |c: &Coarse, rc: &ReachCells| -> (Vec<Vector3<f64>>, Vec<Vector3<f64>>) {
+        let o = surface.rel(rc.centre);
+        let rot0 = Rotation3::from_axis_angle(&Vector3::z_axis(), c.yaw);
+        let t0 = Vector3::new(c.t[0], c.t[1], c.dz);
+        let slack = REACH_HALF_M + c.t[0].hypot(c.t[1]) + 2.0;
+        let a = by_station.partition_point(|&i| mov_st[i] < rc.station_m - slack);
+        let b = by_station.partition_point(|&i| mov_st[i] <= rc.station_m + slack);
+        let mut idx: Vec<usize> = by_station[a..b].to_vec();
+        idx.sort_unstable();
+        idx.iter()
+            .map(|&i| (rel_mov[i], mov_normals[i]))
+            .filter(|(p, _)| {
+                let q = rot0 * (*p - o) + o + t0;
+                let w = [q.x + surface.centre[0], q.y + surface.centre[1], q.z + surface.centre[2]];
+                (station(w) - rc.station_m).abs() <= REACH_HALF_M
+            })
+            .unzip()
+    };
+    // ICP, then along the channel by direct search, and ICP again from there
+    let fit_from = |pts: &[Vector3<f64>], nrm: &[Vector3<f64>], rc: &ReachCells, rot0, t0| {
+        let o = surface.rel(rc.centre);
+        let (rot, t, st) = fine_fit(surface, pts, o, rot0, t0)?;
+        let dir = along_channel(station, rc.centre);
+        let u = slide(surface, pts, nrm, o, (&rot, &t), dir, st.band.max(SLIDE_CAP_FLOOR_M));
+        if u != 0.0 { fine_fit(surface, pts, o, rot, t + dir * u) } else { Some((rot, t, st)) }
+    };
+    type Fit = (Rotation3<f64>, Vector3<f64>, FitStats);
+    // a reach's fit with its points and their normals
+    type ReachFit = (Fit, Vec<Vector3<f64>>, Vec<Vector3<f64>>);
+    let first: Vec<Option<ReachFit>> = coarse
         .par_iter()
         .map(|c| {
             let (c, rc) = c.as_ref()?;
-            let o = surface.rel(rc.centre);
+            let (pts, nrm) = reach_points(c, rc);
             let rot0 = Rotation3::from_axis_angle(&Vector3::z_axis(), c.yaw);
-            let t0 = Vector3::new(c.t[0], c.t[1], c.dz);
-            // the reach's points: the later epoch's where the coarse estimate puts them
-            // (candidates by their own chainage, within the shift of it)
-            let slack = REACH_HALF_M + c.t[0].hypot(c.t[1]) + 2.0;
-            let a = by_station.partition_point(|&i| mov_st[i] < rc.station_m - slack);
-            let b = by_station.partition_point(|&i| mov_st[i] <= rc.station_m + slack);
-            let mut idx: Vec<usize> = by_station[a..b].to_vec();
-            idx.sort_unstable();
-            let (pts, nrm): (Vec<Vector3<f64>>, Vec<Vector3<f64>>) = idx
-                .iter()
-                .map(|&i| (rel_mov[i], mov_normals[i]))
-                .filter(|(p, _)| {
-                    let q = rot0 * (*p - o) + o + t0;
-                    let w = [q.x + surface.centre[0], q.y + surface.centre[1], q.z + surface.centre[2]];
-                    (station(w) - rc.station_m).abs() <= REACH_HALF_M
-                })
-                .unzip();
-            let (rot, t, st) = fine_fit(surface, &pts, o, rot0, t0)?;
-            // then along the channel by direct search, and the fit again from there
-            let dir = along_channel(station, rc.centre);
-            let u = slide(surface, &pts, &nrm, o, (&rot, &t), dir, st.band.max(SLIDE_CAP_FLOOR_M));
-            let (rot, t, st) = if u != 0.0 { fine_fit(surface, &pts, o, rot, t + dir * u)? } else { (rot, t, st) };
+            let fit = fit_from(&pts, &nrm, rc, rot0, Vector3::new(c.t[0], c.t[1], c.dz))?;
+            Some((fit, pts, nrm))
+        })
+        .collect();
+    // a reach whose coarse start lay in another basin than its neighbours' fits: on
+    // gullygen `paper` 3 the 0.45 m aggradation led one reach's coarse search 1 m
+    // off along the one wall it has, where ICP found a minimum as low (to 1 %) as the
+    // one its neighbours imply. Where a reach's fit moves its centre more than
+    // RESTART_M from where its neighbours (two either side, the median) would, it is
+    // fitted again from each adjacent neighbour's transform, and of the fits that lay
+    // its points within TIE of the best, the one nearest the neighbours' is kept
+    let moved_by = |n: usize, o: Vector3<f64>| -> Option<Vector3<f64>> {
+        let (Some(Some((_, nrc))), Some(Some((nf, _, _)))) = (coarse.get(n), first.get(n)) else { return None };
+        let on = surface.rel(nrc.centre);
+        // the neighbour's transform about `o`: its translation there
+        Some(nf.0 * (o - on) + on - o + nf.1)
+    };
+    let fits: Vec<Option<(Reach, usize, usize)>> = (0..count)
+        .into_par_iter()
+        .map(|k| {
+            let ((c, rc), (own, pts, nrm)) = (coarse[k].as_ref()?, first[k].as_ref()?);
+            let o = surface.rel(rc.centre);
+            let near: Vec<Vector3<f64>> =
+                [k.wrapping_sub(2), k.wrapping_sub(1), k + 1, k + 2].iter().filter_map(|&n| moved_by(n, o)).collect();
+            let expected =
+                (near.len() >= 2).then(|| Vector3::from_fn(|a, _| median(near.iter().map(|v| v[a]).collect())));
+            let mut best = *own;
+            if let Some(e) = expected.filter(|e| (e - own.1).norm() > RESTART_M) {
+                let cap = own.2.band.max(SLIDE_CAP_FLOOR_M);
+                let mut cands = vec![(capped_cost(surface, pts, o, &own.0, &own.1, cap), *own)];
+                for n in [k.wrapping_sub(1), k + 1] {
+                    let (Some(t_n), Some(Some((nf, _, _)))) = (moved_by(n, o), first.get(n)) else { continue };
+                    if let Some(f) = fit_from(pts, nrm, rc, nf.0, t_n) {
+                        cands.push((capped_cost(surface, pts, o, &f.0, &f.1, cap), f));
+                    }
+                }
+                let least = cands.iter().map(|c| c.0).fold(f64::INFINITY, f64::min);
+                let tied: Vec<Fit> = cands.into_iter().filter(|c| c.0 <= least * (1.0 + TIE)).map(|c| c.1).collect();
+                // fits as good as each other this far apart: the reach does not tell
+                // which is right, and its translation is that uncertain
+                let spread = tied.iter().flat_map(|a| tied.iter().map(move |b| (a.1 - b.1).norm())).fold(0.0, f64::max);
+                if let Some(f) = tied.into_iter().min_by(|a, b| (a.1 - e).norm().total_cmp(&(b.1 - e).norm())) {
+                    best = f;
+                    best.2.weak_sigma = best.2.weak_sigma.max(spread / 2.0);
+                }
+            }
+            let (rot, t, st) = best;
             let m = *rot.matrix();
             let (yaw_deg, tilt_deg) = yaw_tilt(&m);
             let reach = Reach {
