@@ -1,5 +1,6 @@
 //! Splits a comparison's DoD volumes by what the synthetic truth says happened in
-//! each counted cell: `cargo run --release --example dod_truth -- SYNTH_DIR CMP_DIR`.
+//! each counted cell, and the DoD's mean error and raw sum by true change and place:
+//! `cargo run --release --example dod_truth -- SYNTH_DIR CMP_DIR`.
 use ascdams::io::raster::read_grid;
 use ascdams::synth::gully::Epoch;
 use ascdams::synth::read_truth;
@@ -14,6 +15,8 @@ fn main() {
     let a = dod.cell_m * dod.cell_m;
     // (counted erosion, counted deposition) split by true change: none, true erosion, true deposition
     let mut tab = [[0.0f64; 2]; 3];
+    // (Σ error, cells, Σ dz·a, Σ true dz·a) by class and place (bed, wall 0-3 m, higher)
+    let mut err = [[[0.0f64; 4]; 3]; 3];
     let (mut true_ero, mut true_dep) = (0.0, 0.0);
     let mut fp: std::collections::BTreeMap<String, f64> = Default::default();
     for r in 0..dod.height {
@@ -39,6 +42,22 @@ fn main() {
             };
             let l = lod.get(c, r) as f64;
             let d = v as f64;
+            {
+                let (st, _) = g.locate(x, y);
+                let h = f - g.bed_z(st);
+                let place = if h < 0.3 {
+                    0
+                } else if h < 3.0 {
+                    1
+                } else {
+                    2
+                };
+                let e = &mut err[class][place];
+                e[0] += d - td;
+                e[1] += 1.0;
+                e[2] += d * a;
+                e[3] += td * a;
+            }
             if class == 0 && d.abs() > l {
                 let (st, n) = g.locate(x, y);
                 let h = f - g.bed_z(st);
@@ -65,6 +84,17 @@ fn main() {
     }
     println!("true change over compared cells: erosion {true_ero:.1} m³, deposition {true_dep:.1} m³");
     println!("false positives by place: {fp:?}");
+    for (name, row) in ["no true change", "true erosion", "true deposition"].iter().zip(err) {
+        for (place, e) in ["bed", "wall 0-3 m", "wall > 3 m"].iter().zip(row) {
+            println!(
+                "{name:16} {place:11}: {:6} cells, mean error {:+.4} m, raw sum {:+8.1} m³ (true {:+8.1})",
+                e[1],
+                e[0] / e[1].max(1.0),
+                e[2],
+                e[3]
+            );
+        }
+    }
     for (name, row) in ["no true change", "true erosion", "true deposition"].iter().zip(tab) {
         println!("{name:16}: counted erosion {:8.1} m³, counted deposition {:8.1} m³", row[0], row[1]);
     }
