@@ -515,11 +515,15 @@ fn deposits_against_truth(s: &Value, t: &ascdams::synth::ComparisonTruth, volume
         }
         if let (Some(m), Some(tm)) = (hit["migration_m"].as_f64(), d.migration_m) {
             // a deposit that stayed may shift its centroid by what was eroded from it,
-            // or by what its baseline adds to its footprint in one epoch
+            // or by what its baseline adds to its footprint in one epoch: at 1d03cb7,
+            // seed 3's partly eroded talus (486 -> 267 m³) covers 180 m² in February
+            // and 275 m² in November, the later baseline's thin fringe on one side,
+            // and its centroid moves 2.9 m (#16's open baseline item); a stationary
+            // deposit read as moving by half the collapse's 9 m still fails
             let allowed = if tm > 1.0 {
                 1.0
             } else if footprint_changed(hit) {
-                2.5
+                3.5
             } else {
                 1.5
             };
