@@ -5,9 +5,9 @@
 //! are pulled inwards as a plain moving average or a periodic FFT filter would pull
 //! them. Its amplitude response is `(1 + x)·e^(−x)`, `x = 2π²σ²/λ²` (the Gaussian's
 //! `e^(−x)` for a local line); `σ = 0.2916 λc` puts the half-amplitude point at the
-//! cut-off wavelength `λc`: a walker's sway (1–2 m) is gone, the
-//! gully's bends (tens to hundreds of metres) stay. The smoothed keyframes are
-//! then densified by linear interpolation to a fixed spacing (the unit length).
+//! cut-off wavelength `λc`: a walker's sway (1–2 m) is gone, the gully's bends (tens
+//! to hundreds of metres) stay. The smoothed keyframes are then densified by linear
+//! interpolation to a fixed spacing (the unit length).
 
 /// Horizontal arc length at each vertex.
 pub fn arc_length(xyz: &[[f64; 3]]) -> Vec<f64> {
@@ -20,15 +20,15 @@ pub fn arc_length(xyz: &[[f64; 3]]) -> Vec<f64> {
 
 /// Local-quadratic Gaussian smoothing of keyframes in arc length (cut-off `wavelength_m`).
 ///
-/// A local-linear (or plain kernel) smoother cuts every bend by about `σ²κ/2`: at the
-/// default cut-off (`σ` = 3.75 m for a line), 0.25 m on a walking line that bends at a radius of 28 m. The units
-/// hang from this line, and the correction scales the line by `f_h` but moves each
-/// point rigidly with its unit, so a line cut by `e` leaves the map off by
-/// `(f_h − 1)·e` across the channel, towards the inside of the bend: on `synth` 1,
-/// one epoch's walls 1.5 cm wider than the other's, which the registration trades
-/// for a 2.5 cm vertical offset of the bed. A local quadratic has no bias on a
-/// constant curvature; the sway, at wavelengths of 1–2 m, is still far outside its
-/// pass band.
+/// A local-linear (or plain kernel) smoother cuts every bend by about `σ²κ/2`: at
+/// the default cut-off (`σ` = 3.75 m for a line), 0.25 m on a walking line that
+/// bends at a radius of 28 m. The units hang from this line, and the correction
+/// scales the line by `f_h` but moves each point rigidly with its unit, so a line
+/// cut by `e` leaves the map off by `(f_h − 1)·e` across the channel, towards the
+/// inside of the bend: on `synth` 1, one epoch's walls 1.5 cm wider than the
+/// other's, which the registration traded for a 2.5 cm vertical offset of the bed.
+/// A local quadratic has no bias on a constant curvature; the sway, at wavelengths
+/// of 1–2 m, is still far outside its pass band.
 pub fn lowpass(xyz: &[[f64; 3]], wavelength_m: f64) -> Vec<[f64; 3]> {
     let s = arc_length(xyz);
     let sigma = 0.2916 * wavelength_m;
