@@ -528,10 +528,19 @@ fn fine_fit(
     Some((rot, t, stats))
 }
 
+/// A point's squared point-to-plane residual capped at `cap` (paired within `2·cap`,
+/// or three point spacings), with its reference normal; an unpaired point counts as
+/// capped, with no normal.
+fn capped_sq(surface: &Surface, q: &Vector3<f64>, cap: f64) -> (f64, Option<Vector3<f64>>) {
+    match surface.pair(q, (2.0 * cap).max(3.0 * surface.spacing_m)) {
+        Some((r, nv, _)) => (r.powi(2).min(cap * cap), Some(nv)),
+        None => (cap * cap, None),
+    }
+}
+
 /// How well a reach's points lie on the reference under `(rot, t)` about `o`: the
-/// mean of their squared point-to-plane residuals, each capped at `cap`, weighted
-/// as the fine fit weighs them (flat surfaces by [`FLAT_WEIGHT`]); an unpaired
-/// point counts as capped. Summed in the points' order.
+/// mean of their [`capped_sq`] residuals, weighted as the fine fit weighs them
+/// (flat surfaces by [`FLAT_WEIGHT`]). Summed in the points' order.
 fn capped_cost(
     surface: &Surface,
     pts: &[Vector3<f64>],
@@ -542,12 +551,13 @@ fn capped_cost(
 ) -> f64 {
     let each: Vec<(f64, f64)> = pts
         .par_iter()
-        .map(|p| match surface.pair(&(rot * (p - o) + o + t), (2.0 * cap).max(3.0 * surface.spacing_m)) {
-            Some((r, nv, _)) => {
-                let w = if nv.z.abs() < FLAT_NZ { 1.0 } else { FLAT_WEIGHT };
-                (w * r.powi(2).min(cap * cap), w)
-            }
-            None => (cap * cap, 1.0),
+        .map(|p| {
+            let (r2, nv) = capped_sq(surface, &(rot * (p - o) + o + t), cap);
+            let w = match nv {
+                Some(nv) if nv.z.abs() >= FLAT_NZ => FLAT_WEIGHT,
+                _ => 1.0,
+            };
+            (w * r2, w)
         })
         .collect();
     let (sum, w) = each.iter().fold((0.0, 0.0), |a, e| (a.0 + e.0, a.1 + e.1));
@@ -591,13 +601,7 @@ fn slide(
     }
     // summed in the points' order, so the same whatever the thread count
     let cost = |u: f64| -> f64 {
-        let each: Vec<f64> = faces
-            .par_iter()
-            .map(|q| match surface.pair(&(q + dir * u), (2.0 * cap).max(3.0 * surface.spacing_m)) {
-                Some((r, _, _)) => r.powi(2).min(cap * cap),
-                None => cap * cap,
-            })
-            .collect();
+        let each: Vec<f64> = faces.par_iter().map(|q| capped_sq(surface, &(q + dir * u), cap).0).collect();
         each.iter().sum()
     };
     let best = |about: f64, span: f64, step: f64| -> f64 {
@@ -771,10 +775,11 @@ fn align_on(
     by_station.sort_by(|&a, &b| mov_st[a].total_cmp(&mov_st[b]).then(a.cmp(&b)));
     // the reach's points: the later epoch's where the coarse estimate puts them
     // (candidates by their own chainage, within the shift of it), with their normals
+    let start =
+        |c: &Coarse| (Rotation3::from_axis_angle(&Vector3::z_axis(), c.yaw), Vector3::new(c.t[0], c.t[1], c.dz));
     let reach_points = |c: &Coarse, rc: &ReachCells| -> (Vec<Vector3<f64>>, Vec<Vector3<f64>>) {
         let o = surface.rel(rc.centre);
-        let rot0 = Rotation3::from_axis_angle(&Vector3::z_axis(), c.yaw);
-        let t0 = Vector3::new(c.t[0], c.t[1], c.dz);
+        let (rot0, t0) = start(c);
         let slack = REACH_HALF_M + c.t[0].hypot(c.t[1]) + 2.0;
         let a = by_station.partition_point(|&i| mov_st[i] < rc.station_m - slack);
         let b = by_station.partition_point(|&i| mov_st[i] <= rc.station_m + slack);
@@ -805,8 +810,8 @@ fn align_on(
         .map(|c| {
             let (c, rc) = c.as_ref()?;
             let (pts, nrm) = reach_points(c, rc);
-            let rot0 = Rotation3::from_axis_angle(&Vector3::z_axis(), c.yaw);
-            let fit = fit_from(&pts, &nrm, rc, rot0, Vector3::new(c.t[0], c.t[1], c.dz))?;
+            let (rot0, t0) = start(c);
+            let fit = fit_from(&pts, &nrm, rc, rot0, t0)?;
             Some((fit, pts, nrm))
         })
         .collect();
