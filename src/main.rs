@@ -1,7 +1,7 @@
 //! The `ascdams` command line: parses arguments and calls the library.
 
 use anyhow::{Context, Result};
-use ascdams::pipeline::compare::CompareOptions;
+use ascdams::pipeline::compare::{CompareOptions, Held};
 use ascdams::pipeline::guard;
 use ascdams::synth::{self, EndPointMode, MapFormat, SynthOptions, TrajectoryFormat};
 use ascdams::{Catalogue, check};
@@ -426,7 +426,15 @@ fn known_epoch(cat: &Catalogue, catalogue: &Path, id: &str) -> Result<()> {
     Ok(())
 }
 
-fn process(cat: &Catalogue, ids: &[String], out: &Path, force: bool, log: &StageLog) -> Result<()> {
+/// At most this many bytes of processed maps are held in memory for `run`'s
+/// comparisons (about 85 M points); the rest are read back from their products.
+const HOLD_BYTES: usize = 2 << 30;
+
+/// Processes the epochs of `ids` (every epoch where empty). Returns the maps of the
+/// epochs processed, up to [`HOLD_BYTES`], for the comparisons that follow.
+fn process(cat: &Catalogue, ids: &[String], out: &Path, force: bool, log: &StageLog) -> Result<Held> {
+    let mut held = Held::new();
+    let mut bytes = 0;
     for e in cat.epochs.iter().filter(|e| ids.is_empty() || ids.contains(&e.id)) {
         let Some(r) = ascdams::pipeline::process_epoch(cat, e, out, force, &|m| log.stage(m))? else {
             log.finish();
@@ -461,12 +469,25 @@ fn process(cat: &Catalogue, ids: &[String], out: &Path, force: bool, log: &Stage
             r.dem.height,
             r.dem.cell_m
         ));
+        if let Some(xyz) = r.stored_xyz {
+            bytes += std::mem::size_of_val(&xyz[..]);
+            if bytes <= HOLD_BYTES {
+                held.insert(r.id, xyz);
+            }
+        }
     }
-    Ok(())
+    Ok(held)
 }
 
-fn compare(cat: &Catalogue, from: &str, to: &str, out: &Path, opts: &CompareOptions, log: &StageLog) -> Result<()> {
-    let r = ascdams::pipeline::compare_and_report(cat, from, to, out, opts, &|m| log.stage(m))?;
+fn compare(
+    cat: &Catalogue,
+    (from, to): (&str, &str),
+    out: &Path,
+    opts: &CompareOptions,
+    held: &Held,
+    log: &StageLog,
+) -> Result<()> {
+    let r = ascdams::pipeline::compare_and_report(cat, from, to, out, opts, held, &|m| log.stage(m))?;
     log.finish();
     let s = &r.summary;
     let how = if r.reused {
@@ -522,10 +543,10 @@ fn run_all(
     exports: Option<&ExportArgs>,
     log: &StageLog,
 ) -> Result<PathBuf> {
-    process(cat, &[], out, opts.force, log)?;
+    let held = process(cat, &[], out, opts.force, log)?;
     let pairs: Vec<(String, String)> = cat.comparisons.iter().map(|c| (c.from.clone(), c.to.clone())).collect();
     for (a, b) in &pairs {
-        compare(cat, a, b, out, opts, log)?;
+        compare(cat, (a, b), out, opts, &held, log)?;
     }
     if let Some(x) = exports {
         for e in &cat.epochs {
@@ -590,7 +611,8 @@ fn run(cli: Cli) -> Result<ExitCode> {
             let out = out.unwrap_or_else(|| cat.default_out_dir());
             guard::check_inputs_outside_products(&cat, &out)?;
             let _lock = guard::lock_output(&out)?;
-            compare(&cat, &from, &to, &out, &CompareOptions { force, full_clouds: clouds.full_clouds }, &log)?;
+            let opts = CompareOptions { force, full_clouds: clouds.full_clouds };
+            compare(&cat, (&from, &to), &out, &opts, &Held::new(), &log)?;
             Ok(ExitCode::SUCCESS)
         }
         Command::Run { catalogue, out, force, clouds, export: x } => {

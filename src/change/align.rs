@@ -299,6 +299,24 @@ pub fn pca_normal(pts: impl Iterator<Item = [f64; 3]> + Clone) -> [f64; 3] {
     crate::geom::pca_plane(pts).map_or([0.0, 0.0, 1.0], |p| p.normal)
 }
 
+/// A Morton curve through points ([`crate::knn::morton_order`]): the order to query
+/// the reference's tree in, so that neighbouring queries touch neighbouring memory
+/// (a map's points, sampled by stride, lie metres apart in their stored order).
+fn curve(pts: &[Vector3<f64>]) -> Vec<usize> {
+    crate::knn::morton_order(&pts.iter().map(|p| [p.x, p.y, p.z]).collect::<Vec<_>>())
+}
+
+/// `f(i)` of every point index, evaluated along `order` (a [`curve`]) and returned
+/// in the indices' own order, so that what is summed from them stays the same.
+fn along<T: Send>(order: &[usize], f: impl Fn(usize) -> T + Sync) -> Vec<T> {
+    let got: Vec<T> = order.par_iter().map(|&i| f(i)).collect();
+    let mut out: Vec<Option<T>> = std::iter::repeat_with(|| None).take(order.len()).collect();
+    for (&i, v) in order.iter().zip(got) {
+        out[i] = Some(v);
+    }
+    out.into_iter().map(|v| v.expect("a curve visits every point")).collect()
+}
+
 fn stride_sample(pts: &[[f64; 3]], max: usize) -> Vec<[f64; 3]> {
     let step = pts.len().div_ceil(max.max(1)).max(1);
     pts.iter().step_by(step).copied().collect()
@@ -459,15 +477,16 @@ fn fine_fit(
     let mut band = BAND_START_M;
     let mut prev_band = f64::INFINITY;
     let mut stats = FitStats::default();
+    let order = curve(pts);
     for it in 0..MAX_ITERATIONS {
         stats.iterations = it + 1;
-        let pairs: Vec<(Vector3<f64>, f64, Vector3<f64>)> = pts
-            .par_iter()
-            .filter_map(|p| {
-                let q = rot * (p - o) + o + t;
-                surface.pair(&q, (2.5 * band).max(0.5).max(3.0 * surface.spacing_m)).map(|(r, nv, _)| (q, r, nv))
-            })
-            .collect();
+        let pairs: Vec<(Vector3<f64>, f64, Vector3<f64>)> = along(&order, |i| {
+            let q = rot * (pts[i] - o) + o + t;
+            surface.pair(&q, (2.5 * band).max(0.5).max(3.0 * surface.spacing_m)).map(|(r, nv, _)| (q, r, nv))
+        })
+        .into_iter()
+        .flatten()
+        .collect();
         if pairs.len() < MIN_REACH_PAIRS {
             return None;
         }
@@ -549,17 +568,14 @@ fn capped_cost(
     t: &Vector3<f64>,
     cap: f64,
 ) -> f64 {
-    let each: Vec<(f64, f64)> = pts
-        .par_iter()
-        .map(|p| {
-            let (r2, nv) = capped_sq(surface, &(rot * (p - o) + o + t), cap);
-            let w = match nv {
-                Some(nv) if nv.z.abs() >= FLAT_NZ => FLAT_WEIGHT,
-                _ => 1.0,
-            };
-            (w * r2, w)
-        })
-        .collect();
+    let each: Vec<(f64, f64)> = along(&curve(pts), |i| {
+        let (r2, nv) = capped_sq(surface, &(rot * (pts[i] - o) + o + t), cap);
+        let w = match nv {
+            Some(nv) if nv.z.abs() >= FLAT_NZ => FLAT_WEIGHT,
+            _ => 1.0,
+        };
+        (w * r2, w)
+    });
     let (sum, w) = each.iter().fold((0.0, 0.0), |a, e| (a.0 + e.0, a.1 + e.1));
     sum / w.max(1e-12)
 }
@@ -600,10 +616,8 @@ fn slide(
         return 0.0;
     }
     // summed in the points' order, so the same whatever the thread count
-    let cost = |u: f64| -> f64 {
-        let each: Vec<f64> = faces.par_iter().map(|q| capped_sq(surface, &(q + dir * u), cap).0).collect();
-        each.iter().sum()
-    };
+    let order = curve(&faces);
+    let cost = |u: f64| -> f64 { along(&order, |i| capped_sq(surface, &(faces[i] + dir * u), cap).0).iter().sum() };
     let best = |about: f64, span: f64, step: f64| -> f64 {
         let n = (span / step).round() as i64;
         let mut b = (f64::INFINITY, about);

@@ -405,6 +405,27 @@ pub struct LasWriteOptions {
 /// Points encoded per batch when writing (bounds the memory of the encoder).
 const BATCH: usize = 1 << 20;
 
+/// The transforms [`write_las`] stores coordinates with: millimetres, from offsets
+/// at the whole kilometre below the points.
+fn transforms_of(xyz: &[[f64; 3]]) -> Vector<Transform> {
+    let t = |k: usize| {
+        let min = xyz.iter().map(|p| p[k]).fold(f64::INFINITY, f64::min);
+        let offset = if min.is_finite() { (min / 1000.0).floor() * 1000.0 } else { 0.0 };
+        Transform { scale: SCALE_M, offset }
+    };
+    Vector { x: t(0), y: t(1), z: t(2) }
+}
+
+/// The coordinates as a product [`write_las`] writes of them stores them, and
+/// [`read_las_fields`] reads them back (to the millimetre): what a later stage would
+/// read from the file, without reading it. `None` where the file could not hold them.
+pub fn stored_xyz(xyz: &[[f64; 3]]) -> Option<Vec<[f64; 3]>> {
+    use rayon::prelude::*;
+    let t = transforms_of(xyz);
+    let round = |t: &Transform, v: f64| t.inverse(v).ok().map(|i| t.direct(i));
+    xyz.par_iter().map(|p| Some([round(&t.x, p[0])?, round(&t.y, p[1])?, round(&t.z, p[2])?])).collect()
+}
+
 /// Writes `cloud` as LAS 1.4, compressed when `path` ends in `.laz`, atomically.
 pub fn write_las(path: &Path, cloud: &PointCloud, opts: &LasWriteOptions) -> Result<()> {
     cloud.validate().map_err(|d| IoError::content(path, format!("cannot write this cloud: {d}")))?;
@@ -432,21 +453,13 @@ pub fn write_las(path: &Path, cloud: &PointCloud, opts: &LasWriteOptions) -> Res
     }
     format.extra_bytes = dims.iter().map(|(d, _)| d.size().unwrap() as u16).sum();
 
-    let offset = |k: usize| {
-        let min = cloud.xyz.iter().map(|p| p[k]).fold(f64::INFINITY, f64::min);
-        if min.is_finite() { (min / 1000.0).floor() * 1000.0 } else { 0.0 }
-    };
     let mut builder = Builder::from((1, 4));
     builder.point_format = format;
     builder.generating_software = format!("ascdams {}", env!("CARGO_PKG_VERSION"));
     builder.system_identifier = "ascdams".into();
     // no creation date: the same inputs must give the same bytes
     builder.date = None;
-    builder.transforms = Vector {
-        x: Transform { scale: SCALE_M, offset: offset(0) },
-        y: Transform { scale: SCALE_M, offset: offset(1) },
-        z: Transform { scale: SCALE_M, offset: offset(2) },
-    };
+    builder.transforms = transforms_of(&cloud.xyz);
     if !dims.is_empty() {
         builder.vlrs.push(Vlr {
             user_id: "LASF_Spec".into(),
@@ -742,6 +755,20 @@ mod tests {
             let t = back.cloud.time.unwrap();
             assert!((t[4999] - c.time.as_ref().unwrap()[4999]).abs() < 1e-6);
         }
+    }
+
+    #[test]
+    fn stored_coordinates_are_those_read_back() {
+        let dir = tempfile::tempdir().unwrap();
+        let cloud = utm_cloud(5000);
+        let f = dir.path().join("m.laz");
+        write_las(&f, &cloud, &LasWriteOptions::default()).unwrap();
+        let back = read_las_fields(&f, Fields::XYZ).unwrap().cloud.xyz;
+        let stored = stored_xyz(&cloud.xyz).unwrap();
+        assert_eq!(stored, back);
+        // rounded, not the coordinates as given
+        assert_ne!(stored, cloud.xyz);
+        assert!(stored_xyz(&[[0.0, 0.0, 0.0], [1e7, 0.0, 0.0]]).is_none());
     }
 
     #[test]

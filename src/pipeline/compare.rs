@@ -57,17 +57,31 @@ pub struct CompareOptions {
     pub full_clouds: bool,
 }
 
+/// Epochs' corrected maps already in memory, by epoch id, as their products store
+/// them ([`crate::io::las::stored_xyz`]): `run` hands `compare` the epochs it has
+/// just processed instead of having it read them back.
+pub type Held = std::collections::BTreeMap<String, Vec<[f64; 3]>>;
+
 /// Reads a processed epoch's products under `out` (an error if it is not processed).
 pub fn load(out: &Path, id: &str) -> Result<Loaded, PipelineError> {
+    load_held(out, id, &Held::new())
+}
+
+/// [`load`], the map taken from `held` where it is there.
+fn load_held(out: &Path, id: &str, held: &Held) -> Result<Loaded, PipelineError> {
     let dir = epoch_dir(out, id);
     let need = |name: &str| {
         let f = dir.join(name);
         if f.exists() { Ok(f) } else { Err(PipelineError::NotProcessed { epoch: id.into(), file: f }) }
     };
     let io_err = |source| PipelineError::Io { epoch: id.into(), source };
-    let map = read_las_fields(&need(MAP_CORRECTED)?, Fields::XYZ).map_err(io_err)?;
+    let file = need(MAP_CORRECTED)?;
+    let xyz = match held.get(id) {
+        Some(xyz) => xyz.clone(),
+        None => read_las_fields(&file, Fields::XYZ).map_err(io_err)?.cloud.xyz,
+    };
     let path = tables::read_path(&need(TRAJECTORY_SMOOTHED)?).map_err(io_err)?;
-    Ok(Loaded { xyz: map.cloud.xyz, path })
+    Ok(Loaded { xyz, path })
 }
 
 /// What a comparison's products are made from: both epochs' products (standing for
@@ -98,6 +112,18 @@ pub fn compare_epochs(
     opts: &CompareOptions,
     progress: &dyn Fn(&str),
 ) -> Result<CompareOutput, PipelineError> {
+    compare_held(cat, (from_id, to_id), out, opts, &Held::new(), progress)
+}
+
+/// [`compare_epochs`], with the maps of `held` taken from memory.
+pub fn compare_held(
+    cat: &Catalogue,
+    (from_id, to_id): (&str, &str),
+    out: &Path,
+    opts: &CompareOptions,
+    held: &Held,
+    progress: &dyn Fn(&str),
+) -> Result<CompareOutput, PipelineError> {
     let started = Instant::now();
     let from_epoch = cat.epoch(from_id).expect("the caller checked the ids");
     let to_epoch = cat.epoch(to_id).expect("the caller checked the ids");
@@ -122,62 +148,68 @@ pub fn compare_epochs(
         return Ok(CompareOutput { dir, summary, seconds: started.elapsed().as_secs_f64(), reused: true, key: None });
     }
     progress(&format!("reading epochs {from_id} and {to_id}"));
-    let a = load(out, from_id)?;
-    let b = if from_id == to_id { None } else { Some(load(out, to_id)?) };
+    let a = load_held(out, from_id, held)?;
+    let b = if from_id == to_id { None } else { Some(load_held(out, to_id, held)?) };
     let b_ref = b.as_ref().unwrap_or(&a);
     let from = EpochData { id: from_id, xyz: &a.xyz, path: &a.path, params: &from_epoch.params };
     let to = EpochData { id: to_id, xyz: &b_ref.xyz, path: &b_ref.path, params: &to_epoch.params };
     let c = change::compare(&from, &to, progress)
         .map_err(|source| PipelineError::Change { catalogue: cat.path.clone(), source })?;
 
-    progress("writing the comparison's products");
+    progress("writing the comparison's products and the report's figures");
     reuse::invalidate(&dir).map_err(io_err)?;
     let summary = Summary::of(&c);
-    let mut tables: Vec<(&str, DataFrame)> =
-        vec![("sections", section_table(&c)), ("deposits", deposit_table(&c)), ("profiles", profile_table(&c))];
-    for (name, df) in tables.iter_mut() {
-        write_parquet(&dir.join(format!("{name}.parquet")), df).map_err(io_err)?;
-        write_csv(&dir.join(format!("{name}.csv")), df).map_err(io_err)?;
-    }
-    write_geotiff(&dir.join("dod.tif"), &c.dod.grid, &cat.site.crs_wkt).map_err(io_err)?;
-    super::figures::write_diverging_raster(&dir.join("dod_cells.png"), &c.dod.grid, 1.0).map_err(io_err)?;
-    if std::env::var_os("ASCDAMS_DEBUG").is_some() {
-        for (name, g) in [("thickness_from", &c.thickness_from), ("thickness_to", &c.thickness_to)] {
-            super::figures::write_diverging_raster(&dir.join(format!("{name}.png")), g, 3.0).map_err(io_err)?;
-            write_geotiff(&dir.join(format!("{name}.tif")), g, &cat.site.crs_wkt).map_err(io_err)?;
-        }
-    }
-    let entrainment = c.entrainment();
-    write_geotiff(&dir.join("entrainment.tif"), &entrainment, &cat.site.crs_wkt).map_err(io_err)?;
-    write_ascii_grid(&dir.join("entrainment.asc"), &entrainment, &cat.site.crs_wkt).map_err(io_err)?;
-    let mut lod = Grid {
-        data: c.dod.lod_m.iter().map(|v| if v.is_finite() { *v } else { c.dod.grid.nodata }).collect(),
-        ..c.dod.grid.clone()
-    };
-    lod.nodata = c.dod.grid.nodata;
-    write_geotiff(&dir.join("dod_lod.tif"), &lod, &cat.site.crs_wkt).map_err(io_err)?;
-    // the point clouds two at a time: LAZ compression runs on one core a file
+    // the point clouds (LAZ, compressed in parallel chunks) beside the tables, rasters
+    // and figures, which are mostly one core's work
     let las = LasWriteOptions { point_format: None, crs_wkt: Some(cat.site.crs_wkt.clone()) };
     let smoothed_path = epoch_dir(out, from_id).join(MAP_SMOOTHED);
-    let (clouds, change_map) = rayon::join(
+    let ((clouds, change_map), rest) = super::beside(
         || {
-            write_las(&dir.join(M3C2_CORES), &core_cloud(&c), &las)?;
-            write_las(&dir.join(MAP_TO_ALIGNED), &PointCloud::from_xyz(c.to_aligned.clone()), &las)
+            rayon::join(
+                || {
+                    write_las(&dir.join(M3C2_CORES), &core_cloud(&c), &las)?;
+                    write_las(&dir.join(MAP_TO_ALIGNED), &PointCloud::from_xyz(c.to_aligned.clone()), &las)
+                },
+                || {
+                    if !opts.full_clouds || !smoothed_path.exists() {
+                        // one from an earlier run would not match the products beside it
+                        return atomic::remove_if_present(&dir.join(CHANGE_MAP));
+                    }
+                    let smoothed = read_las(&smoothed_path)?.cloud;
+                    write_las(&dir.join(CHANGE_MAP), &with_core_change(smoothed, &c), &las)
+                },
+            )
         },
-        || {
-            if !opts.full_clouds || !smoothed_path.exists() {
-                // one from an earlier run would not match the products beside it
-                return atomic::remove_if_present(&dir.join(CHANGE_MAP));
+        || -> crate::io::Result<()> {
+            let mut tables: Vec<(&str, DataFrame)> =
+                vec![("sections", section_table(&c)), ("deposits", deposit_table(&c)), ("profiles", profile_table(&c))];
+            for (name, df) in tables.iter_mut() {
+                write_parquet(&dir.join(format!("{name}.parquet")), df)?;
+                write_csv(&dir.join(format!("{name}.csv")), df)?;
             }
-            let smoothed = read_las(&smoothed_path)?.cloud;
-            write_las(&dir.join(CHANGE_MAP), &with_core_change(smoothed, &c), &las)
+            write_geotiff(&dir.join("dod.tif"), &c.dod.grid, &cat.site.crs_wkt)?;
+            super::figures::write_diverging_raster(&dir.join("dod_cells.png"), &c.dod.grid, 1.0)?;
+            if std::env::var_os("ASCDAMS_DEBUG").is_some() {
+                for (name, g) in [("thickness_from", &c.thickness_from), ("thickness_to", &c.thickness_to)] {
+                    super::figures::write_diverging_raster(&dir.join(format!("{name}.png")), g, 3.0)?;
+                    write_geotiff(&dir.join(format!("{name}.tif")), g, &cat.site.crs_wkt)?;
+                }
+            }
+            let entrainment = c.entrainment();
+            write_geotiff(&dir.join("entrainment.tif"), &entrainment, &cat.site.crs_wkt)?;
+            write_ascii_grid(&dir.join("entrainment.asc"), &entrainment, &cat.site.crs_wkt)?;
+            let mut lod = Grid {
+                data: c.dod.lod_m.iter().map(|v| if v.is_finite() { *v } else { c.dod.grid.nodata }).collect(),
+                ..c.dod.grid.clone()
+            };
+            lod.nodata = c.dod.grid.nodata;
+            write_geotiff(&dir.join("dod_lod.tif"), &lod, &cat.site.crs_wkt)?;
+            report_figures(&dir, &c, [from_epoch, to_epoch], &b_ref.path)
         },
     );
     clouds.map_err(io_err)?;
     change_map.map_err(io_err)?;
-
-    progress("drawing the report's figures");
-    report_figures(&dir, &c, [from_epoch, to_epoch], &b_ref.path).map_err(io_err)?;
+    rest.map_err(io_err)?;
     let json = serde_json::to_string_pretty(&summary).expect("summary serialises");
     let f = dir.join(SUMMARY_JSON);
     atomic::write_bytes(&f, json).map_err(io_err)?;

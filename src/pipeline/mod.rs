@@ -72,6 +72,9 @@ pub struct EpochOutput {
     pub seconds: f64,
     /// Seconds per stage, in order.
     pub stage_seconds: Vec<(&'static str, f64)>,
+    /// The corrected map's coordinates as `map_corrected.laz` stores them, which
+    /// `compare` may take instead of reading the file ([`compare::Held`]).
+    pub stored_xyz: Option<Vec<[f64; 3]>>,
 }
 
 /// `compare` as the commands run it: the comparison's products
@@ -83,9 +86,10 @@ pub fn compare_and_report(
     to: &str,
     out: &Path,
     opts: &compare::CompareOptions,
+    held: &compare::Held,
     progress: &dyn Fn(&str),
 ) -> Result<compare::CompareOutput, PipelineError> {
-    let r = compare::compare_epochs(cat, from, to, out, opts, progress)?;
+    let r = compare::compare_held(cat, (from, to), out, opts, held, progress)?;
     let io_err = |source| PipelineError::Io { epoch: from.into(), source };
     let html = r.dir.join(crate::products::REPORT_HTML);
     if !r.reused || !html.exists() {
@@ -147,23 +151,31 @@ pub struct EpochInputs {
 /// orthophoto in another CRS than the site's and an empty map.
 pub fn read_inputs(cat: &Catalogue, e: &Epoch) -> Result<EpochInputs, PipelineError> {
     let io_err = |source| PipelineError::Io { epoch: e.id.clone(), source };
-    let trajectory = e.trajectory.as_deref().map(read_trajectory).transpose().map_err(io_err)?;
-    let barometer = e.barometer.as_deref().map(read_barometer).transpose().map_err(io_err)?;
-    let dom = match &e.dom {
-        Some(path) => {
-            let dom = read_dom(path).map_err(io_err)?;
-            if !same_crs(dom.info.crs_wkt.as_deref().unwrap_or(""), &cat.site.crs_wkt) {
-                return Err(PipelineError::DomCrs {
-                    epoch: e.id.clone(),
-                    file: path.clone(),
-                    crs: cat.site.crs.clone(),
-                });
-            }
-            Some(dom.gray())
-        }
-        None => None,
-    };
-    let (map, notes) = io::read_map_noted(&e.map).map_err(io_err)?;
+    // the map (decompressed on the pool) beside the rest (mostly one core's work)
+    let (map, rest) = beside(
+        || io::read_map_noted(&e.map),
+        || -> Result<_, PipelineError> {
+            let trajectory = e.trajectory.as_deref().map(read_trajectory).transpose().map_err(io_err)?;
+            let barometer = e.barometer.as_deref().map(read_barometer).transpose().map_err(io_err)?;
+            let dom = match &e.dom {
+                Some(path) => {
+                    let dom = read_dom(path).map_err(io_err)?;
+                    if !same_crs(dom.info.crs_wkt.as_deref().unwrap_or(""), &cat.site.crs_wkt) {
+                        return Err(PipelineError::DomCrs {
+                            epoch: e.id.clone(),
+                            file: path.clone(),
+                            crs: cat.site.crs.clone(),
+                        });
+                    }
+                    Some(dom.gray())
+                }
+                None => None,
+            };
+            Ok((trajectory, barometer, dom))
+        },
+    );
+    let (trajectory, barometer, dom) = rest?;
+    let (map, notes) = map.map_err(io_err)?;
     if map.is_empty() {
         return Err(io_err(IoError::Content { path: e.map.clone(), detail: "the map has no points".into() }));
     }
@@ -210,6 +222,18 @@ impl EpochInputs {
             PipelineError::Correct { epoch: e.id.clone(), file: file.clone(), source: err }
         })
     }
+}
+
+/// Runs `parallel` (on the thread pool) and `serial` (mostly one core's work, on a
+/// thread of its own) at once. As a job of the pool, `serial` would be held up: a
+/// pool thread that waits inside it (on polars' own pool, which writes the tables)
+/// takes the pool's other work meanwhile, and returns only once that is done.
+pub fn beside<A: Send, B: Send>(parallel: impl FnOnce() -> A + Send, serial: impl FnOnce() -> B + Send) -> (A, B) {
+    std::thread::scope(|s| {
+        let b = s.spawn(serial);
+        let a = parallel();
+        (a, b.join().unwrap_or_else(|e| std::panic::resume_unwind(e)))
+    })
 }
 
 /// The stations an epoch is cut at along its corrected trajectory, and the named
@@ -306,35 +330,46 @@ pub fn process_epoch(
     };
     let json = serde_json::to_string_pretty(&report).expect("report serialises");
     let write = |name: &str, text: &str| atomic::write_bytes(&dir.join(name), text);
-    write_trajectory_csv(&dir.join("trajectory.csv"), &corrected_traj).map_err(io_err)?;
-    // the two maps at once: LAZ compression runs on one core a file
+    // the two maps (LAZ, compressed in parallel chunks) beside the other products,
+    // which are mostly one core's work: that core would idle after the maps
     let las_opts = LasWriteOptions { point_format: None, crs_wkt: Some(cat.site.crs_wkt.clone()) };
-    let (a, b) = rayon::join(
-        || write_las(&dir.join(MAP_CORRECTED), &corrected_map, &las_opts),
-        || write_las(&dir.join(MAP_SMOOTHED), &smoothed, &las_opts),
+    let (maps, rest) = beside(
+        || {
+            rayon::join(
+                || write_las(&dir.join(MAP_CORRECTED), &corrected_map, &las_opts),
+                || write_las(&dir.join(MAP_SMOOTHED), &smoothed, &las_opts),
+            )
+        },
+        || -> Result<Vec<String>, IoError> {
+            // the tables first: polars writes them on its own threads, while what
+            // runs on the pool (the hillshade) would wait for the maps
+            write_trajectory_csv(&dir.join("trajectory.csv"), &corrected_traj)?;
+            write_csv(&dir.join(TRAJECTORY_SMOOTHED), &mut tables::path_table(&path))?;
+            for (name, mut df) in [
+                ("sections", tables::section_points(&sections)),
+                ("section_stations", tables::section_stations(&sections)),
+            ] {
+                write_parquet(&dir.join(format!("{name}.parquet")), &mut df)?;
+                write_csv(&dir.join(format!("{name}.csv")), &mut df)?;
+            }
+            if let (Some(gray), Some(corr), Some(traj)) = (&gray, &corr, &traj) {
+                figures::plot_correction(&dir.join("correction.png"), gray, corr, traj, &corrected_traj, &e.id)?;
+            }
+            write_geotiff(&dir.join("dem.tif"), &dem_grid, &cat.site.crs_wkt)?;
+            write_ascii_grid(&dir.join("dem.asc"), &dem_grid, &cat.site.crs_wkt)?;
+            figures::write_hillshade(&dir.join("hillshade.png"), &dem_grid)?;
+            let mut plotted = Vec::new();
+            for sec in sections.iter().filter(|s| s.station.named) {
+                let name = format!("section_{:.1}.png", sec.station.station_m);
+                figures::plot_section(&dir.join(&name), sec, &e.id)?;
+                plotted.push(name);
+            }
+            Ok(plotted)
+        },
     );
-    a.map_err(io_err)?;
-    b.map_err(io_err)?;
-    if let (Some(gray), Some(corr), Some(traj)) = (&gray, &corr, &traj) {
-        figures::plot_correction(&dir.join("correction.png"), gray, corr, traj, &corrected_traj, &e.id)
-            .map_err(io_err)?;
-    }
-    write_geotiff(&dir.join("dem.tif"), &dem_grid, &cat.site.crs_wkt).map_err(io_err)?;
-    write_ascii_grid(&dir.join("dem.asc"), &dem_grid, &cat.site.crs_wkt).map_err(io_err)?;
-    figures::write_hillshade(&dir.join("hillshade.png"), &dem_grid).map_err(io_err)?;
-    write_csv(&dir.join(TRAJECTORY_SMOOTHED), &mut tables::path_table(&path)).map_err(io_err)?;
-    for (name, mut df) in
-        [("sections", tables::section_points(&sections)), ("section_stations", tables::section_stations(&sections))]
-    {
-        write_parquet(&dir.join(format!("{name}.parquet")), &mut df).map_err(io_err)?;
-        write_csv(&dir.join(format!("{name}.csv")), &mut df).map_err(io_err)?;
-    }
-    let mut plotted = Vec::new();
-    for sec in sections.iter().filter(|s| s.station.named) {
-        let name = format!("section_{:.1}.png", sec.station.station_m);
-        figures::plot_section(&dir.join(&name), sec, &e.id).map_err(io_err)?;
-        plotted.push(name);
-    }
+    maps.0.map_err(io_err)?;
+    maps.1.map_err(io_err)?;
+    let plotted = rest.map_err(io_err)?;
     figures::remove_stale_plots(&dir, "section_", &plotted);
     write(CORRECTION_JSON, &json).map_err(io_err)?;
     let summary = EpochSummary {
@@ -361,5 +396,6 @@ pub fn process_epoch(
         sections,
         seconds: started.elapsed().as_secs_f64(),
         stage_seconds,
+        stored_xyz: io::las::stored_xyz(&corrected_map.xyz),
     }))
 }
