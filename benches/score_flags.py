@@ -3,7 +3,10 @@ an `ascdams synth` pair or a gullygen case:
 - per epoch, the corrected end's miss of the true end against the uncertainty the
   correction states there (correction.json keyframe_horizontal_uncertainty_m, 1 sigma);
 - which reported bodies carry `baseline_poor`: the true deposits (should be none),
-  and the bodies that are no deposit (over and under 100 m3; should be all).
+  and the bodies that are no deposit (over and under 100 m3; should be all);
+- which lie where the registration check fails (`registration_unreliable`), the same
+  way, and how many of the check's reaches fail, and how many of those because
+  fits as good as each other lie apart (`ambiguous`).
 
     python3 benches/score_flags.py CASE_DIR OUT_DIR
 """
@@ -25,16 +28,20 @@ if not found:
     sys.exit(0)
 s = json.load(open(found[0]))
 agg = truth.get('aggradation_station_m') or (truth.get('aggradation') or {}).get('station_m') or [None, None]
-true_flagged = true_n = big_flagged = big_n = small_flagged = small_n = 0
-for f in s['deposits']:
-    real = any(abs(f['station_m'] - d['station_m']) <= 15 for d in truth['deposits'])
-    if agg[0] is not None and agg[0] - 10 <= f['station_m'] <= agg[1] + 10:
-        continue
-    poor = bool(f.get('baseline_poor'))
-    if real:
-        true_n += 1; true_flagged += poor
-    elif max(f['volume_from_m3'], f['volume_to_m3']) > 100:
-        big_n += 1; big_flagged += poor
-    else:
-        small_n += 1; small_flagged += poor
-print(f"baseline_poor: true deposits {true_flagged} of {true_n}; bodies that are no deposit, over 100 m3 {big_flagged} of {big_n}, under {small_flagged} of {small_n}")
+for key in ['baseline_poor', 'unreliable']:
+    true_flagged = true_n = big_flagged = big_n = small_flagged = small_n = 0
+    for f in s['deposits']:
+        real = any(abs(f['station_m'] - d['station_m']) <= 15 for d in truth['deposits'])
+        if agg[0] is not None and agg[0] - 10 <= f['station_m'] <= agg[1] + 10:
+            continue
+        flagged = bool(f.get(key))
+        if real:
+            true_n += 1; true_flagged += flagged
+        elif max(f['volume_from_m3'], f['volume_to_m3']) > 100:
+            big_n += 1; big_flagged += flagged
+        else:
+            small_n += 1; small_flagged += flagged
+    print(f"{key}: true deposits {true_flagged} of {true_n}; bodies that are no deposit, over 100 m3 {big_flagged} of {big_n}, under {small_flagged} of {small_n}")
+reaches = s['registration']['reaches']
+failing = [r for r in reaches if not r['ok']]
+print(f"registration check: {len(failing)} of {len(reaches)} reaches fail, {sum(bool(r.get('ambiguous')) for r in failing)} of them ambiguous")

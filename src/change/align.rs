@@ -208,6 +208,13 @@ impl Alignment {
         let hi = i.min(r.len() - 1);
         r[lo].weak_sigma_m.max(r[hi].weak_sigma_m)
     }
+
+    /// The largest one-sigma translation uncertainty of the reaches that cover
+    /// stations `a` to `b` (m): those centred in the range and the two round it.
+    pub fn weak_sigma_over(&self, a: f64, b: f64) -> f64 {
+        let inside = self.reaches.iter().filter(|r| r.station_m >= a && r.station_m <= b).map(|r| r.weak_sigma_m);
+        inside.fold(self.weak_sigma_at(a).max(self.weak_sigma_at(b)), f64::max)
+    }
 }
 
 /// The reference surface: a sample of its points, relative to their centroid, with
@@ -973,7 +980,14 @@ pub struct ReachCheck {
     /// One-sigma translation uncertainty of the fit in its least determined
     /// direction (m).
     pub weak_sigma_m: f64,
-    /// The median is within the tolerance and the reach has points to judge by.
+    /// The reach's surfaces fit about equally well at positions more than
+    /// `2 ·` [`AMBIGUOUS_TOLERANCES`] tolerances apart (`weak_sigma_m`, half their
+    /// spread, beyond that many): the registration cannot tell which is right,
+    /// however small the median.
+    #[serde(default)]
+    pub ambiguous: bool,
+    /// The median is within the tolerance, the fit is not ambiguous, and the reach
+    /// has points to judge by.
     pub ok: bool,
 }
 
@@ -1020,6 +1034,13 @@ impl Registration {
     }
 }
 
+/// A reach fails the check where its fits as good as each other lie more than twice
+/// this many tolerances apart. At one (0.3 m apart at the default 0.15 m) it failed
+/// 3 of 13 reaches of gullygen `steep` 7 and flagged 3 of its 4 deposits, all of
+/// them measured right, and 5 of 16 of `paper` 3, flagging 1 of its 4 deposits and
+/// not the body there that is no deposit; at two it fails none of the 11 cases of
+/// benches/accuracy.sh (their largest half-spread is 0.22 m).
+const AMBIGUOUS_TOLERANCES: f64 = 2.0;
 /// Most aligned points the check measures.
 const MAX_CHECK: usize = 400_000;
 /// Fewest points a reach is judged by.
@@ -1070,7 +1091,8 @@ pub fn check(
         .map(|(k, v)| {
             let (a, b) = (range[0] + k as f64 * len, range[0] + (k + 1) as f64 * len);
             let (median_m, p90_m) = (pct(v, 0.5), pct(v, 0.9));
-            let weak = alignment.weak_sigma_at(0.5 * (a + b));
+            let weak = alignment.weak_sigma_over(a, b);
+            let ambiguous = weak > AMBIGUOUS_TOLERANCES * tolerance_m;
             ReachCheck {
                 station_m: 0.5 * (a + b),
                 station_from_m: a,
@@ -1079,7 +1101,8 @@ pub fn check(
                 p90_m,
                 points: v.len(),
                 weak_sigma_m: weak,
-                ok: v.len() >= MIN_CHECK_POINTS && median_m <= tolerance_m,
+                ambiguous,
+                ok: v.len() >= MIN_CHECK_POINTS && median_m <= tolerance_m && !ambiguous,
             }
         })
         .collect();
@@ -1184,6 +1207,24 @@ mod tests {
         // unaligned, the check fails
         let raw = check(&surface, &moving, &station, [10.0, 230.0], 50.0, 0.1, &a);
         assert!(!raw.ok && raw.reaches.iter().filter(|r| !r.ok).count() >= 3, "{raw:?}");
+        // a reach whose fits as good as each other lie 0.6 m apart fails, and only
+        // the check reaches it covers
+        let mut unsure = a.clone();
+        let k = unsure.reaches.iter().position(|r| (r.station_m - 120.0).abs() < 12.0).expect("a reach near 120 m");
+        let at = unsure.reaches[k].station_m;
+        unsure.reaches[k].weak_sigma_m = 0.3;
+        let reg = check(&surface, &aligned, &station, [10.0, 230.0], 50.0, 0.1, &unsure);
+        let stations: Vec<f64> = unsure.reaches.iter().map(|r| r.station_m).collect();
+        for r in &reg.reaches {
+            // the reaches centred in the check's, and the nearest beyond either end
+            let below = stations.iter().rev().find(|&&s| s <= r.station_from_m);
+            let above = stations.iter().find(|&&s| s > r.station_to_m);
+            let covers = (r.station_from_m..=r.station_to_m).contains(&at) || below == Some(&at) || above == Some(&at);
+            assert_eq!(r.ambiguous, covers, "{r:?}");
+            assert_eq!(r.ok, !covers, "{r:?}");
+            assert_eq!(reg.unreliable_at(r.station_m), covers, "{reg:?}");
+        }
+        assert!(reg.ok, "{reg:?}");
     }
 
     #[test]

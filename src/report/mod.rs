@@ -238,6 +238,7 @@ struct HazardView {
 struct ReachRow {
     cells: Vec<String>,
     ok: bool,
+    ambiguous: bool,
 }
 
 /// A deposit's row.
@@ -594,6 +595,7 @@ fn comparison(c: &ComparisonFacts) -> ComparisonView {
                     n.v(&k("weak_sigma_m"), r.weak_sigma_m, 3),
                 ],
                 ok: r.ok,
+                ambiguous: r.ambiguous,
             }
         })
         .collect();
