@@ -480,8 +480,9 @@ fn fine_fit(
     o: Vector3<f64>,
     mut rot: Rotation3<f64>,
     mut t: Vector3<f64>,
+    (changed, band0): (&Changed, f64),
 ) -> Option<(Rotation3<f64>, Vector3<f64>, FitStats)> {
-    let mut band = BAND_START_M;
+    let mut band = band0;
     let mut prev_band = f64::INFINITY;
     let mut stats = FitStats::default();
     let order = curve(pts);
@@ -489,6 +490,9 @@ fn fine_fit(
         stats.iterations = it + 1;
         let pairs: Vec<(Vector3<f64>, f64, Vector3<f64>)> = along(&order, |i| {
             let q = rot * (pts[i] - o) + o + t;
+            if changed.contains(&cell_of(&q)) {
+                return None;
+            }
             surface.pair(&q, (2.5 * band).max(0.5).max(3.0 * surface.spacing_m)).map(|(r, nv, _)| (q, r, nv))
         })
         .into_iter()
@@ -552,6 +556,60 @@ fn fine_fit(
         }
     }
     Some((rot, t, stats))
+}
+
+/// Cells of a reach (relative frame, [`CHANGE_CELL_M`] cubes) that the fit leaves out.
+type Changed = std::collections::HashSet<[i64; 3]>;
+
+/// The cube of [`CHANGE_CELL_M`] a point lies in.
+fn cell_of(q: &Vector3<f64>) -> [i64; 3] {
+    [q.x, q.y, q.z].map(|v| (v / CHANGE_CELL_M).floor() as i64)
+}
+
+/// Size of the cells in which a reach's change is told from its noise (m), the pairs
+/// a cell needs for that, and the least offset (m) a cell's median must show.
+const CHANGE_CELL_M: f64 = 2.0;
+const CHANGE_CELL_PAIRS: usize = 12;
+const CHANGE_FLOOR_M: f64 = 0.03;
+
+/// The cells where the later epoch, under a reach's fit, lies off the reference as
+/// a whole: the median of a cell's point-to-plane residuals (its normals turned to
+/// agree) beyond three robust spreads of the reach's cell medians, and at least
+/// [`CHANGE_FLOOR_M`]. A deposit's thin margin, a talus' toe or an aggraded
+/// stretch's ramp lies inside the robust band point by point, all on one side, and
+/// pulls the fit with it; cell by cell it shows as change.
+fn changed_cells(
+    surface: &Surface,
+    pts: &[Vector3<f64>],
+    o: Vector3<f64>,
+    (rot, t): (&Rotation3<f64>, &Vector3<f64>),
+    band: f64,
+) -> Changed {
+    let mut pairs: Vec<([i64; 3], f64, Vector3<f64>)> = along(&curve(pts), |i| {
+        let q = rot * (pts[i] - o) + o + t;
+        surface.pair(&q, (2.5 * band).max(0.5)).map(|(r, nv, _)| (cell_of(&q), r, nv))
+    })
+    .into_iter()
+    .flatten()
+    .collect();
+    // stable: by cell, then in the points' order
+    pairs.sort_by_key(|p| p.0);
+    let cells: Vec<([i64; 3], f64)> = pairs
+        .chunk_by(|a, b| a.0 == b.0)
+        .filter(|c| c.len() >= CHANGE_CELL_PAIRS)
+        .map(|c| {
+            let n0 = c[0].2;
+            (c[0].0, median(c.iter().map(|p| if p.2.dot(&n0) < 0.0 { -p.1 } else { p.1 }).collect()))
+        })
+        .collect();
+    if cells.len() < 10 {
+        return Changed::new();
+    }
+    // the cells' own spread: neighbouring points share their keyframe's pose error,
+    // so a cell's median scatters more than its points' noise over √n would say
+    let spread = 1.4826 * median(cells.iter().map(|c| c.1.abs()).collect());
+    let limit = (3.0 * spread).max(CHANGE_FLOOR_M);
+    cells.into_iter().filter(|c| c.1.abs() > limit).map(|c| c.0).collect()
 }
 
 /// A point's squared point-to-plane residual capped at `cap` (paired within `2·cap`,
@@ -818,10 +876,19 @@ fn align_on(
     // ICP, then along the channel by direct search, and ICP again from there
     let fit_from = |pts: &[Vector3<f64>], nrm: &[Vector3<f64>], rc: &ReachCells, rot0, t0| {
         let o = surface.rel(rc.centre);
-        let (rot, t, st) = fine_fit(surface, pts, o, rot0, t0)?;
+        let none = Changed::new();
+        let (rot, t, st) = fine_fit(surface, pts, o, rot0, t0, (&none, BAND_START_M))?;
         let dir = along_channel(station, rc.centre);
         let u = slide(surface, pts, nrm, o, (&rot, &t), dir, st.band.max(SLIDE_CAP_FLOOR_M));
-        if u != 0.0 { fine_fit(surface, pts, o, rot, t + dir * u) } else { Some((rot, t, st)) }
+        let (rot, t, st) =
+            if u != 0.0 { fine_fit(surface, pts, o, rot, t + dir * u, (&none, BAND_START_M))? } else { (rot, t, st) };
+        // again without the cells that changed as a whole
+        let changed = changed_cells(surface, pts, o, (&rot, &t), st.band);
+        if changed.is_empty() {
+            return Some((rot, t, st));
+        }
+        // from where it is, its band at twice the one it ended with
+        fine_fit(surface, pts, o, rot, t, (&changed, (2.0 * st.band).min(BAND_START_M))).or(Some((rot, t, st)))
     };
     type Fit = (Rotation3<f64>, Vector3<f64>, FitStats);
     // a reach's fit with its points and their normals
@@ -1225,6 +1292,61 @@ mod tests {
             assert_eq!(reg.unreliable_at(r.station_m), covers, "{reg:?}");
         }
         assert!(reg.ok, "{reg:?}");
+    }
+
+    /// A straight channel 60 m long (a bed 12 m wide, walls rising 2.5 in 1 to 8 m)
+    /// with scanner noise (σ 2 cm vertically, seeded); where `patch` is set, a
+    /// layer 10 cm thick (along the wall's normal) on the left wall's lower 5 m from
+    /// 20 to 40 m: thinner than a noisy fit's robust band, all on one side.
+    fn straight(seed: u64, patch: bool) -> Vec<[f64; 3]> {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let noise = Normal::new(0.0, 0.02).unwrap();
+        let mut pts = Vec::new();
+        for i in 0..240 {
+            for j in 0..134 {
+                let (x, v) = (i as f64 * 0.25, j as f64 * 0.15 - 10.0);
+                let h = (v.abs() - 6.0).max(0.0) * 2.5;
+                let on = patch && (20.0..40.0).contains(&x) && v > 6.0 && h < 5.0;
+                // 0.1 m along the normal of a wall rising 2.5 in 1 is 0.1·√7.25 up
+                let lift = if on { 0.1 * 7.25f64.sqrt() } else { 0.0 };
+                pts.push([x, v, 0.02 * x + h + lift + noise.sample(&mut rng)]);
+            }
+        }
+        pts
+    }
+
+    #[test]
+    fn cells_that_changed_as_a_whole_are_told_from_noise() {
+        let surface = Surface::new(&straight(1, false)).unwrap();
+        let moving: Vec<Vector3<f64>> = straight(2, true).into_iter().map(|p| surface.rel(p)).collect();
+        let o = surface.rel([30.0, 0.0, 0.0]);
+        let changed = changed_cells(&surface, &moving, o, (&Rotation3::identity(), &Vector3::zeros()), 0.15);
+        // the patch's cells (in the relative frame), those whose points all lie on it
+        let on_patch = |c: &[i64; 3]| {
+            moving.iter().filter(|q| cell_of(q) == *c).all(|q| {
+                let p = [q.x + surface.centre[0], q.y + surface.centre[1], q.z + surface.centre[2]];
+                let h = (p[1].abs() - 6.0).max(0.0) * 2.5;
+                (20.0..40.0).contains(&p[0]) && p[1] > 6.0 && h < 5.0
+            })
+        };
+        let mut cells: Vec<[i64; 3]> = moving.iter().map(cell_of).collect();
+        cells.sort_unstable();
+        cells.dedup();
+        let patch: Vec<&[i64; 3]> = cells.iter().filter(|c| on_patch(c)).collect();
+        let found = patch.iter().filter(|c| changed.contains(**c)).count();
+        let elsewhere = changed.iter().filter(|c| !on_patch(c)).count();
+        eprintln!("patch cells {}, found {found}, elsewhere {elsewhere} of {}", patch.len(), cells.len());
+        assert!(patch.len() >= 15, "{}", patch.len());
+        assert!(found * 10 >= patch.len() * 9, "{found} of {}", patch.len());
+        // beyond it, a few of its edge cells at most
+        assert!(elsewhere <= 10, "{elsewhere} of {}", cells.len());
+        // the same survey without the patch: nothing changed
+        let plain: Vec<Vector3<f64>> = straight(2, false).into_iter().map(|p| surface.rel(p)).collect();
+        let none = changed_cells(&surface, &plain, o, (&Rotation3::identity(), &Vector3::zeros()), 0.15);
+        eprintln!("without the patch: {}", none.len());
+        assert!(none.len() <= 3, "{}", none.len());
     }
 
     #[test]

@@ -26,10 +26,12 @@
 //! times cell area), thickness-weighted centroid (z at mid-thickness) and station.
 //!
 //! A bed that rises as a whole (aggradation) lifts the baseline with it: that is
-//! volume change (the DoD's) but not a body. Deposits are matched one to one,
-//! nearest centroids first, when their footprints touch or their centroids lie
-//! within `match_m`; a deposit that slid or collapsed with little change of volume
-//! reads as migration.
+//! volume change (the DoD's) but not a body. Deposits are matched one to one, when
+//! their footprints touch or their centroids lie within `match_m`: the pair whose
+//! centroids lie nearest first, each factor e between their volumes counting as
+//! [`VOLUME_FOLD_M`] more (material that moves keeps most of its volume: a
+//! collapse's 700 m³ 9 m on is it, not a 30 m³ fragment 8 m on); a deposit that
+//! slid or collapsed with little change of volume reads as migration.
 
 use crate::chainage::Locator;
 use crate::raster::Grid;
@@ -41,6 +43,9 @@ const WALL_BAND_M: (f64, f64) = (7.0, 14.0);
 const WALL_WINDOW_M: usize = 3;
 /// Bodies down to this fraction of the least deposit volume are matched across epochs.
 const MATCH_FLOOR: f64 = 0.5;
+/// In matching, a factor e between two bodies' volumes counts as this much more
+/// distance between their centroids (m).
+const VOLUME_FOLD_M: f64 = 3.0;
 /// Wall cells more than this inside the wall line (m) are peeled off and the line refitted.
 const WALL_PEEL_M: f64 = 0.5;
 /// A wall line flatter than this spread (dn/dh; 1.2 is 40°) or with its toe nearer
@@ -789,21 +794,22 @@ pub fn match_bodies(from: &[Body], to: &[Body], from_grid: &Grid, to_grid: &Grid
     };
     let fa: Vec<_> = from.iter().map(|b| footprint(from_grid, b)).collect();
     let fb: Vec<_> = to.iter().map(|b| footprint(to_grid, b)).collect();
-    let mut cand: Vec<(f64, usize, usize)> = Vec::new();
+    let mut cand: Vec<(f64, f64, usize, usize)> = Vec::new();
     for (i, a) in from.iter().enumerate() {
         for (j, b) in to.iter().enumerate() {
             let d = (a.centroid[0] - b.centroid[0]).hypot(a.centroid[1] - b.centroid[1]);
             let touch =
                 fa[i].iter().any(|c| (-1..=1).any(|dx| (-1..=1).any(|dy| fb[j].contains(&(c.0 + dx, c.1 + dy)))));
             if touch || d <= p.match_m {
-                cand.push((d, i, j));
+                let fold = (a.volume_m3.max(1e-6) / b.volume_m3.max(1e-6)).ln().abs();
+                cand.push((d + VOLUME_FOLD_M * fold, d, i, j));
             }
         }
     }
-    cand.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)).then(x.2.cmp(&y.2)));
+    cand.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.2.cmp(&y.2)).then(x.3.cmp(&y.3)));
     let (mut used_a, mut used_b) = (vec![false; from.len()], vec![false; to.len()]);
     let mut out = Vec::new();
-    for (d, i, j) in cand {
+    for (_, d, i, j) in cand {
         if used_a[i] || used_b[j] {
             continue;
         }
@@ -1001,6 +1007,35 @@ mod tests {
             let d = base_t.bed[i] - base_a.bed[i];
             assert!(d.abs() < 0.02, "bed under the talus at {i}: {d:+.3} m");
         }
+    }
+
+    #[test]
+    fn a_collapse_is_matched_to_its_own_volume_not_to_a_nearer_fragment() {
+        // a 1 × 1-cell grid per body is enough: bodies far apart do not touch
+        let g = Grid { width: 100, height: 1, x0: 0.0, y0: 1.0, cell_m: 1.0, data: vec![0.0; 100], nodata: -9999.0 };
+        let body = |x: f64, v: f64, cell: usize| Body {
+            station_m: x,
+            volume_m3: v,
+            centroid: [x, 0.5, 0.0],
+            area_m2: 1.0,
+            max_thickness_m: 1.0,
+            baseline_uncertainty_m3: 0.0,
+            cells: vec![cell],
+        };
+        let p = DepositParams { min_thickness_m: 0.3, min_volume_m3: 20.0, match_m: 15.0 };
+        // 700 m³ at 10 m; later a 30 m³ fragment 7.9 m on and 760 m³ 9.7 m on
+        let from = [body(10.0, 700.0, 10)];
+        let to = [body(17.9, 30.0, 17), body(19.7, 760.0, 19)];
+        let d = match_bodies(&from, &to, &g, &g, &p);
+        let moved = d.iter().find(|d| d.volume_from_m3 > 0.0 && d.volume_to_m3 > 0.0).expect("a match");
+        assert_eq!(moved.volume_to_m3, 760.0, "{d:?}");
+        assert!((moved.migration_m.unwrap() - 9.7).abs() < 1e-9, "{d:?}");
+        assert!(d.iter().any(|d| d.volume_from_m3 == 0.0 && d.volume_to_m3 == 30.0), "{d:?}");
+        // an eroded deposit in place keeps its match however much it lost
+        let to = [body(10.3, 300.0, 10), body(16.0, 690.0, 16)];
+        let d = match_bodies(&from, &to, &g, &g, &p);
+        let kept = d.iter().find(|d| d.volume_from_m3 > 0.0 && d.volume_to_m3 > 0.0).expect("a match");
+        assert_eq!(kept.volume_to_m3, 300.0, "{d:?}");
     }
 
     #[test]
