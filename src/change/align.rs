@@ -473,7 +473,8 @@ fn median_coarse(c: &[Coarse]) -> Coarse {
 }
 
 /// Point-to-plane ICP of `pts` (relative to the surface's centroid) about `o`
-/// (relative), from `rot`/`t`. Returns the reach's fit.
+/// (relative), from `rot`/`t`, its robust band starting at `band0` and the points in
+/// `changed` cells left out. Returns the reach's fit.
 fn fine_fit(
     surface: &Surface,
     pts: &[Vector3<f64>],

@@ -1011,7 +1011,7 @@ mod tests {
 
     #[test]
     fn a_collapse_is_matched_to_its_own_volume_not_to_a_nearer_fragment() {
-        // a 1 × 1-cell grid per body is enough: bodies far apart do not touch
+        // one cell a body; cells two or more apart do not touch
         let g = Grid { width: 100, height: 1, x0: 0.0, y0: 1.0, cell_m: 1.0, data: vec![0.0; 100], nodata: -9999.0 };
         let body = |x: f64, v: f64, cell: usize| Body {
             station_m: x,
@@ -1031,7 +1031,8 @@ mod tests {
         assert_eq!(moved.volume_to_m3, 760.0, "{d:?}");
         assert!((moved.migration_m.unwrap() - 9.7).abs() < 1e-9, "{d:?}");
         assert!(d.iter().any(|d| d.volume_from_m3 == 0.0 && d.volume_to_m3 == 30.0), "{d:?}");
-        // an eroded deposit in place keeps its match however much it lost
+        // a deposit eroded in place to under half keeps its match, over a body of its
+        // old volume 6 m off
         let to = [body(10.3, 300.0, 10), body(16.0, 690.0, 16)];
         let d = match_bodies(&from, &to, &g, &g, &p);
         let kept = d.iter().find(|d| d.volume_from_m3 > 0.0 && d.volume_to_m3 > 0.0).expect("a match");
