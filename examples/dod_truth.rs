@@ -57,6 +57,7 @@ fn main() {
             {
                 let (st, _) = g.locate(x, y);
                 let h = f - g.bed_z(st);
+                let reach = (st / 25.0).floor() as i64 * 25;
                 let place = if h < 0.3 {
                     0
                 } else if h < 3.0 {
@@ -74,26 +75,18 @@ fn main() {
                         }
                     }
                 }
-                if class == 0 && place == 0 && std::env::var("DUMP").is_ok() {
-                    let (st, n) = g.locate(x, y);
-                    eprintln!("still {st:.2} {n:.2} {td:.3} {:.3} {l:.3}", d - td);
-                }
                 if class == 0 {
-                    let e = still.entry((g.locate(x, y).0 / 25.0).floor() as i64 * 25).or_default();
+                    let e = still.entry(reach).or_default();
                     let k = if place == 0 { 0 } else { 2 };
                     e[k] += d - td;
                     e[k + 1] += 1.0;
                 }
                 if class == 2 && place == 0 {
                     let k = [0.3, 0.8, 1.5].iter().filter(|&&b| td >= b).count();
-                    let e = by_station.entry((g.locate(x, y).0 / 25.0).floor() as i64 * 25).or_default();
+                    let e = by_station.entry(reach).or_default();
                     e[0] += d - td;
                     e[1] += 1.0;
                     e[2] += td;
-                    if std::env::var("DUMP").is_ok() {
-                        let (st, n) = g.locate(x, y);
-                        eprintln!("cell {st:.2} {n:.2} {td:.3} {:.3} {l:.3}", d - td);
-                    }
                     by_td[k][0] += d - td;
                     by_td[k][1] += 1.0;
                     let h = 0.25;

@@ -430,9 +430,9 @@ fn known_epoch(cat: &Catalogue, catalogue: &Path, id: &str) -> Result<()> {
 /// comparisons (about 85 M points); the rest are read back from their products.
 const HOLD_BYTES: usize = 2 << 30;
 
-/// Processes the epochs of `ids` (every epoch where empty). Returns the maps of the
-/// epochs processed, up to [`HOLD_BYTES`], for the comparisons that follow.
-fn process(cat: &Catalogue, ids: &[String], out: &Path, force: bool, log: &StageLog) -> Result<Held> {
+/// Processes the epochs of `ids` (every epoch where empty). With `hold`, returns the
+/// maps of the epochs processed, up to [`HOLD_BYTES`], for the comparisons that follow.
+fn process(cat: &Catalogue, ids: &[String], out: &Path, (force, hold): (bool, bool), log: &StageLog) -> Result<Held> {
     let mut held = Held::new();
     let mut bytes = 0;
     for e in cat.epochs.iter().filter(|e| ids.is_empty() || ids.contains(&e.id)) {
@@ -469,11 +469,12 @@ fn process(cat: &Catalogue, ids: &[String], out: &Path, force: bool, log: &Stage
             r.dem.height,
             r.dem.cell_m
         ));
-        if let Some(xyz) = r.stored_xyz {
-            bytes += std::mem::size_of_val(&xyz[..]);
-            if bytes <= HOLD_BYTES {
-                held.insert(r.id, xyz);
-            }
+        bytes += std::mem::size_of_val(&r.corrected_xyz[..]);
+        if hold
+            && bytes <= HOLD_BYTES
+            && let Some(xyz) = ascdams::io::las::stored_xyz(&r.corrected_xyz)
+        {
+            held.insert(r.id, xyz);
         }
     }
     Ok(held)
@@ -543,7 +544,7 @@ fn run_all(
     exports: Option<&ExportArgs>,
     log: &StageLog,
 ) -> Result<PathBuf> {
-    let held = process(cat, &[], out, opts.force, log)?;
+    let held = process(cat, &[], out, (opts.force, true), log)?;
     let pairs: Vec<(String, String)> = cat.comparisons.iter().map(|c| (c.from.clone(), c.to.clone())).collect();
     for (a, b) in &pairs {
         compare(cat, (a, b), out, opts, &held, log)?;
@@ -600,7 +601,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
             }
             let out = out.unwrap_or_else(|| cat.default_out_dir());
             let _lock = guard::preflight(&cat, &out, &epochs)?;
-            process(&cat, &epochs, &out, force, &log)?;
+            process(&cat, &epochs, &out, (force, false), &log)?;
             Ok(ExitCode::SUCCESS)
         }
         Command::Compare { catalogue, from, to, out, force, clouds } => {

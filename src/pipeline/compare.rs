@@ -40,10 +40,11 @@ pub struct CompareOutput {
     pub key: Option<reuse::Key>,
 }
 
-/// A processed epoch as `compare` reads it back: the corrected map's points and
-/// the corrected, smoothed trajectory (empty for an epoch without one).
-pub struct Loaded {
-    pub xyz: Vec<[f64; 3]>,
+/// A processed epoch as `compare` reads it back: the corrected map's points (read,
+/// or borrowed from [`Held`]) and the corrected, smoothed trajectory (empty for an
+/// epoch without one).
+pub struct Loaded<'a> {
+    pub xyz: std::borrow::Cow<'a, [[f64; 3]]>,
     pub path: Vec<[f64; 3]>,
 }
 
@@ -63,12 +64,13 @@ pub struct CompareOptions {
 pub type Held = std::collections::BTreeMap<String, Vec<[f64; 3]>>;
 
 /// Reads a processed epoch's products under `out` (an error if it is not processed).
-pub fn load(out: &Path, id: &str) -> Result<Loaded, PipelineError> {
-    load_held(out, id, &Held::new())
+pub fn load(out: &Path, id: &str) -> Result<Loaded<'static>, PipelineError> {
+    static NONE: Held = Held::new();
+    load_held(out, id, &NONE)
 }
 
 /// [`load`], the map taken from `held` where it is there.
-fn load_held(out: &Path, id: &str, held: &Held) -> Result<Loaded, PipelineError> {
+fn load_held<'a>(out: &Path, id: &str, held: &'a Held) -> Result<Loaded<'a>, PipelineError> {
     let dir = epoch_dir(out, id);
     let need = |name: &str| {
         let f = dir.join(name);
@@ -77,8 +79,8 @@ fn load_held(out: &Path, id: &str, held: &Held) -> Result<Loaded, PipelineError>
     let io_err = |source| PipelineError::Io { epoch: id.into(), source };
     let file = need(MAP_CORRECTED)?;
     let xyz = match held.get(id) {
-        Some(xyz) => xyz.clone(),
-        None => read_las_fields(&file, Fields::XYZ).map_err(io_err)?.cloud.xyz,
+        Some(xyz) => std::borrow::Cow::Borrowed(&xyz[..]),
+        None => std::borrow::Cow::Owned(read_las_fields(&file, Fields::XYZ).map_err(io_err)?.cloud.xyz),
     };
     let path = tables::read_path(&need(TRAJECTORY_SMOOTHED)?).map_err(io_err)?;
     Ok(Loaded { xyz, path })

@@ -72,9 +72,9 @@ pub struct EpochOutput {
     pub seconds: f64,
     /// Seconds per stage, in order.
     pub stage_seconds: Vec<(&'static str, f64)>,
-    /// The corrected map's coordinates as `map_corrected.laz` stores them, which
-    /// `compare` may take instead of reading the file ([`compare::Held`]).
-    pub stored_xyz: Option<Vec<[f64; 3]>>,
+    /// The corrected map's coordinates (as computed: [`io::las::stored_xyz`] gives
+    /// them as `map_corrected.laz` stores them, for [`compare::Held`]).
+    pub corrected_xyz: Vec<[f64; 3]>,
 }
 
 /// `compare` as the commands run it: the comparison's products
@@ -396,6 +396,6 @@ pub fn process_epoch(
         sections,
         seconds: started.elapsed().as_secs_f64(),
         stage_seconds,
-        stored_xyz: io::las::stored_xyz(&corrected_map.xyz),
+        corrected_xyz: corrected_map.xyz,
     }))
 }
