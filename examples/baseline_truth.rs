@@ -36,7 +36,10 @@ fn main() {
             let (base, to_base) = baselines(&cells, Some(&to_cells), ch.length());
             if std::env::var("BEDS").is_ok() {
                 for i in (s0 as usize)..=(s1 as usize) {
-                    println!("bed {i}: from {:.2} to {:.2} (tilt {:.3})", base.bed[i], to_base.bed[i], base.tilt[i]);
+                    println!(
+                        "bed {i}: from {:.2} to {:.2} (tilt {:.3})",
+                        base.bed[i], to_base.bed[i], base.cross.tilt[i]
+                    );
                 }
             }
             if let Ok(d) = std::env::var("DUMP_S") {

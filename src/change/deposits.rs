@@ -7,7 +7,9 @@
 //! their tenth percentile, so deposits, boulders and wall feet above and stray low
 //! cells below do not move it; smoothed by a running median), its cross fall `c`
 //! from the geometry (where the walk crosses the channel obliquely, the bed's own
-//! fall) refitted on the bed cells near it. Each **wall** is the line
+//! fall) refitted on the bed cells near it, and between the wall toes the bed's
+//! dish across (a thalweg below its edges, a parabola fitted on the bed's middle
+//! over ±10 m: `Cross`). Each **wall** is the line
 //! `|n| = toe + b·h` fitted to the wall 7–14 m above the bed over ±3 m of chainage
 //! (per half metre of height the outermost cell, Theil–Sen, then the cells in front
 //! of it, talus reaching into the band, peeled off; in a metre where a cell of the
@@ -68,6 +70,12 @@ const TILT_CHORD_M: usize = 5;
 /// differ from the geometric one by at most MAX_TILT_ERROR (dz/dn).
 const TILT_FIT_M: usize = 2;
 const MAX_TILT_ERROR: f64 = 0.1;
+/// The bed's dish is fitted over ± this many metres of chainage, and is at most this
+/// deep (m, from the bed's lowest to its edges).
+const CURV_FIT_M: usize = 10;
+const MAX_DISH_M: f64 = 1.0;
+/// The dish is fitted on the middle of the bed, this fraction of its width.
+const DISH_INNER: f64 = 0.75;
 /// Bed candidates more than this above the bed line are peeled off and the line refitted.
 const BED_PEEL_M: f64 = 0.25;
 /// Running-median half-widths along the channel (m): the bed keeps a 5-m ramp.
@@ -241,15 +249,50 @@ fn theil_sen(pts: &[(f64, f64)]) -> Option<(f64, f64)> {
     Some((a, b))
 }
 
+/// The bed's shape across the channel per metre of chainage, as a height above its
+/// level under the path: `tilt·n + curv·((m − c)² − c²)`, `m` the offset `n` held
+/// between the bed's `edge`s (the wall toes it was fitted within; index 0 left,
+/// n > 0, 1 right) and `c` the offset of the dish's `lowest`. The tilt is the cross
+/// fall (a section across a bend cuts the bed's own fall obliquely); the curvature
+/// the bed's dish, a thalweg lower than the bed's edges: measured from a line
+/// through the dish's densest level, a deposit against a bank reads as thick as the
+/// dish is deep there.
+#[derive(Debug, Clone)]
+pub struct Cross {
+    pub tilt: Vec<f64>,
+    pub curv: Vec<f64>,
+    pub lowest: Vec<f64>,
+    pub edge: [Vec<f64>; 2],
+}
+
+impl Cross {
+    /// A flat bed tilted by `tilt`.
+    fn tilted(tilt: Vec<f64>) -> Cross {
+        let bins = tilt.len();
+        Cross { tilt, curv: vec![0.0; bins], lowest: vec![0.0; bins], edge: [vec![0.0; bins], vec![0.0; bins]] }
+    }
+
+    /// The bed's height at offset `n` in metre `i` above its level there.
+    pub fn at(&self, i: usize, n: f64) -> f64 {
+        let (left, right) = (self.edge[0][i], self.edge[1][i]);
+        let dish = if self.curv[i] != 0.0 && left.is_finite() && right.is_finite() {
+            let c = self.lowest[i];
+            self.curv[i] * ((n.clamp(-right, left) - c).powi(2) - c * c)
+        } else {
+            0.0
+        };
+        self.tilt[i] * n + dish
+    }
+}
+
 /// The channel's baseline along the path: per metre of chainage the bed and, per
 /// side, the wall toe offset and its spread `dn/dh`, and the wall down to the bed
 /// with its foot as measured (`foot`).
 #[derive(Debug, Clone)]
 pub struct Baseline {
-    /// The bed under the path (n = 0), and its cross slope (dz/dn): a section plane
-    /// across a bend cuts the bed's own fall obliquely.
+    /// The bed under the path (n = 0), and its shape across ([`Cross`]).
     pub bed: Vec<f64>,
-    pub tilt: Vec<f64>,
+    pub cross: Cross,
     /// Index 0: left (n > 0), 1: right.
     pub toe: [Vec<f64>; 2],
     pub slope: [Vec<f64>; 2],
@@ -269,7 +312,7 @@ impl Baseline {
             for i in 0..bed.len() {
                 let b = self.slope[side][i];
                 let rise = bed[i] - self.bed[i];
-                let d = b * rise / (1.0 - b * self.tilt[i] * sign);
+                let d = b * rise / (1.0 - b * self.cross.tilt[i] * sign);
                 if b.is_finite() && b > 0.0 && d.is_finite() {
                     toe[side][i] = (self.toe[side][i] + d).max(0.0);
                 }
@@ -286,7 +329,7 @@ impl Baseline {
     /// The bed's elevation at chainage `s`, offset `n`.
     pub fn bed_at_n(&self, s: f64, n: f64) -> f64 {
         let i = (s.max(0.0) as usize).min(self.bed.len() - 1);
-        self.bed[i] + self.tilt[i] * n
+        self.bed[i] + self.cross.at(i, n)
     }
 
     /// The baseline elevation at chainage `s`, offset `n`, and the cosine of its
@@ -295,14 +338,14 @@ impl Baseline {
     pub fn at(&self, s: f64, n: f64) -> (f64, f64) {
         let i = (s.max(0.0) as usize).min(self.bed.len() - 1);
         let side = if n >= 0.0 { 0 } else { 1 };
-        let bed = self.bed[i] + self.tilt[i] * n;
+        let bed = self.bed[i] + self.cross.at(i, n);
         let b = self.slope[side][i];
         if b.is_nan() || b <= 0.0 {
             return (bed, 1.0);
         }
         match foot::height_at(&self.walls[side][i], b, n.abs()) {
-            Some((h, spread)) if self.wall_bed[i] + self.tilt[i] * n + h > bed => {
-                (self.wall_bed[i] + self.tilt[i] * n + h, spread / (1.0 + spread * spread).sqrt())
+            Some((h, spread)) if self.wall_bed[i] + self.cross.at(i, n) + h > bed => {
+                (self.wall_bed[i] + self.cross.at(i, n) + h, spread / (1.0 + spread * spread).sqrt())
             }
             _ => (bed, 1.0),
         }
@@ -346,13 +389,13 @@ fn densest_level(sorted: &[f64]) -> f64 {
 /// do not reach it) and moves to the mean of the cells within BED_PEEL_M of it until
 /// it stays (a mean shift: deposits, boulders and the walls' feet lie above that
 /// window, stray cells below it); smoothed.
-fn fit_bed(by_bin: &[Vec<(f64, f64)>], tilt: &[f64]) -> Vec<f64> {
+fn fit_bed(by_bin: &[Vec<(f64, f64)>], cross: &Cross) -> Vec<f64> {
     let mut bed = vec![f64::NAN; by_bin.len()];
     for (i, b) in by_bin.iter().enumerate() {
         if b.len() < 10 {
             continue;
         }
-        let mut z: Vec<f64> = b.iter().map(|c| c.1 - tilt[i] * c.0).collect();
+        let mut z: Vec<f64> = b.iter().map(|c| c.1 - cross.at(i, c.0)).collect();
         z.sort_by(f64::total_cmp);
         bed[i] = densest_level(&z[..z.partition_point(|v| *v <= z[0] + BED_BAND_M)]);
     }
@@ -368,8 +411,10 @@ fn fit_bed(by_bin: &[Vec<(f64, f64)>], tilt: &[f64]) -> Vec<f64> {
 /// from the first fit, does not tilt it. It stays within MAX_TILT_ERROR of the
 /// geometric one, and is that one where bed is seen on one side of the path only;
 /// smoothed.
-fn fit_tilt(by_bin: &[Vec<(f64, f64)>], bed: &[f64], start: &[f64]) -> Vec<f64> {
+fn fit_tilt(by_bin: &[Vec<(f64, f64)>], bed: &[f64], cross: &Cross) -> Vec<f64> {
     let bins = by_bin.len();
+    let start = &cross.tilt;
+    let dish = |k: usize, n: f64| cross.at(k, n) - start[k] * n;
     let mut tilt: Vec<f64> = (0..bins)
         .map(|i| {
             let lo = i.saturating_sub(TILT_FIT_M);
@@ -377,7 +422,7 @@ fn fit_tilt(by_bin: &[Vec<(f64, f64)>], bed: &[f64], start: &[f64]) -> Vec<f64> 
             // (n, height above the own metre's level under the geometric tilt)
             let pts: Vec<(f64, f64)> = (lo..hi)
                 .filter(|&k| bed[k].is_finite())
-                .flat_map(|k| by_bin[k].iter().map(move |&(n, z)| (n, z - bed[k] - start[k] * n)))
+                .flat_map(|k| by_bin[k].iter().map(move |&(n, z)| (n, z - bed[k] - start[k] * n - dish(k, n))))
                 .filter(|p| p.1 <= BED_BAND_M)
                 .collect();
             // from the levels' own line, the line through the cells near it, until it stays
@@ -405,6 +450,101 @@ fn fit_tilt(by_bin: &[Vec<(f64, f64)>], bed: &[f64], start: &[f64]) -> Vec<f64> 
     tilt = running_median(&tilt, BED_SMOOTH_M);
     fill_nearest(&mut tilt);
     tilt.iter().map(|t| if t.is_finite() { *t } else { 0.0 }).collect()
+}
+
+/// The bed's dish per metre of chainage: its curvature (`Cross::curv`, 1/m) and the
+/// offset of its lowest (`Cross::lowest`; half way between the toes where the dish
+/// is too shallow to place it). The parabola `z = a + c·n + curv·n²` through the
+/// bed cells of the middle [`DISH_INNER`] of the bed between the wall toes over
+/// ± [`CURV_FIT_M`], each measured from its own metre's level and tilt: from that
+/// level, refitted on the cells within BED_PEEL_M of the curve until it stays, as
+/// the tilt is. A bed not seen across (a deposit over one side) leaves it to its
+/// neighbours; it is held to [`MAX_DISH_M`] between the bed's lowest and its
+/// edges; smoothed.
+fn fit_curv(by_bin: &[Vec<(f64, f64)>], bed: &[f64], cross: &Cross) -> (Vec<f64>, Vec<f64>) {
+    let bins = by_bin.len();
+    // the bed's inner part: its edges may be a U foot's rise, which the feet follow
+    let inner = |k: usize, n: f64| {
+        let (left, right) = (cross.edge[0][k], cross.edge[1][k]);
+        (n - 0.5 * (left - right)).abs() <= DISH_INNER * 0.5 * (left + right)
+    };
+    let fits: Vec<(f64, f64)> = (0..bins)
+        .map(|i| {
+            let none = (f64::NAN, f64::NAN);
+            let (left, right) = (cross.edge[0][i], cross.edge[1][i]);
+            if !(left.is_finite() && right.is_finite() && bed[i].is_finite()) {
+                return none;
+            }
+            let lo = i.saturating_sub(CURV_FIT_M);
+            let hi = (i + CURV_FIT_M + 1).min(bins);
+            let pts: Vec<(f64, f64)> = (lo..hi)
+                .filter(|&k| bed[k].is_finite())
+                .flat_map(|k| {
+                    by_bin[k]
+                        .iter()
+                        .filter(move |c| inner(k, c.0))
+                        .map(move |&(n, z)| (n, z - bed[k] - cross.tilt[k] * n))
+                })
+                .filter(|p| p.1 <= BED_BAND_M)
+                .collect();
+            let mut q = [0.0; 3];
+            for _ in 0..10 {
+                let near: Vec<(f64, f64)> = pts
+                    .iter()
+                    .copied()
+                    .filter(|p| (p.1 - q[0] - q[1] * p.0 - q[2] * p.0 * p.0).abs() <= BED_PEEL_M)
+                    .collect();
+                // a dish needs the bed seen across it, out to half way to each edge
+                let (c, half) = (0.5 * (left - right), 0.5 * (left + right));
+                let wide = |sign: f64| near.iter().filter(|p| (p.0 - c) * sign > 0.5 * DISH_INNER * half).count();
+                if wide(1.0).min(wide(-1.0)) * 10 < near.len() {
+                    return none;
+                }
+                let Some(f) = parabola_fit(&near) else { return none };
+                let done = (0..3).all(|k| (f[k] - q[k]).abs() < 1e-5);
+                q = f;
+                if done {
+                    break;
+                }
+            }
+            let half = 0.5 * (left + right);
+            let limit = MAX_DISH_M / (half * half).max(1.0);
+            let k = q[2].clamp(-limit, limit);
+            // its lowest, where the dish is deep enough to place it
+            let lowest = if q[2].abs() * half * half >= 2.0 * BED_PEEL_M / 5.0 {
+                (-q[1] / (2.0 * q[2])).clamp(-right, left)
+            } else {
+                0.5 * (left - right)
+            };
+            (k, lowest)
+        })
+        .collect();
+    let smooth = |v: Vec<f64>| {
+        let mut v = running_median(&v, CURV_FIT_M);
+        fill_nearest(&mut v);
+        v
+    };
+    let curv = smooth(fits.iter().map(|f| f.0).collect());
+    let lowest = smooth(fits.iter().map(|f| f.1).collect());
+    let fin =
+        |v: Vec<f64>, d: &dyn Fn(usize) -> f64| (0..bins).map(|i| if v[i].is_finite() { v[i] } else { d(i) }).collect();
+    (fin(curv, &|_| 0.0), fin(lowest, &|i| 0.5 * (cross.edge[0][i] - cross.edge[1][i])))
+}
+
+/// Least-squares `y = a + b x + c x²` of `(x, y)` pairs: `[a, b, c]`; `None` below 12
+/// pairs or where they do not fix it.
+fn parabola_fit(pts: &[(f64, f64)]) -> Option<[f64; 3]> {
+    if pts.len() < 12 {
+        return None;
+    }
+    let (mut m, mut r) = (nalgebra::Matrix3::<f64>::zeros(), nalgebra::Vector3::<f64>::zeros());
+    for &(x, y) in pts {
+        let j = nalgebra::Vector3::new(1.0, x, x * x);
+        m += j * j.transpose();
+        r += j * y;
+    }
+    let f = m.lu().solve(&r)?;
+    f.iter().all(|v| v.is_finite()).then(|| [f[0], f[1], f[2]])
 }
 
 /// A line `|n| = toe + b·h` through the cells of a wall band, refitted without the
@@ -470,7 +610,7 @@ fn wall_line(groups: &[&[(f64, f64)]]) -> Option<(f64, f64)> {
 }
 
 /// The wall lines per metre of chainage and side over a given bed: `(toe, slope)`.
-fn fit_walls(by_bin: &[Vec<(f64, f64)>], bed: &[f64], tilt: &[f64]) -> ([Vec<f64>; 2], [Vec<f64>; 2]) {
+fn fit_walls(by_bin: &[Vec<(f64, f64)>], bed: &[f64], cross: &Cross) -> ([Vec<f64>; 2], [Vec<f64>; 2]) {
     let bins = by_bin.len();
     let mut toe = [vec![f64::NAN; bins], vec![f64::NAN; bins]];
     let mut slope = [vec![f64::NAN; bins], vec![f64::NAN; bins]];
@@ -485,7 +625,7 @@ fn fit_walls(by_bin: &[Vec<(f64, f64)>], bed: &[f64], tilt: &[f64]) -> ([Vec<f64
             let mut far = [vec![None::<(f64, f64)>; slices], vec![None; slices]];
             if bed[i].is_finite() {
                 for &(n, z) in b {
-                    let h = z - (bed[i] + tilt[i] * n);
+                    let h = z - (bed[i] + cross.at(i, n));
                     if (WALL_BAND_M.0..WALL_BAND_M.1).contains(&h) {
                         let k = (((h - WALL_BAND_M.0) / 0.5) as usize).min(slices - 1);
                         let side = if n >= 0.0 { 0 } else { 1 };
@@ -565,8 +705,8 @@ pub fn baselines(
     };
     let bins = bin_from.len();
     let mut tilt = vec![0.0; bins];
-    let bed = fit_bed(&bin_from, &tilt);
-    let (toe, _) = fit_walls(&both, &bed, &tilt);
+    let bed = fit_bed(&bin_from, &Cross::tilted(tilt.clone()));
+    let (toe, _) = fit_walls(&both, &bed, &Cross::tilted(tilt.clone()));
     let h = TILT_CHORD_M;
     for (i, t) in tilt.iter_mut().enumerate() {
         let (lo, hi) = (i.saturating_sub(h), (i + h).min(bins - 1));
@@ -577,23 +717,31 @@ pub fn baselines(
             *t = if (drift * fall).is_finite() { drift * fall } else { 0.0 };
         }
     }
-    let bed = fit_bed(&bin_from, &tilt);
-    let tilt = fit_tilt(&bin_from, &bed, &tilt);
-    let bed = fit_bed(&bin_from, &tilt);
-    let (toe, slope) = fit_walls(&both, &bed, &tilt);
+    let geometric = Cross::tilted(tilt);
+    let bed = fit_bed(&bin_from, &geometric);
+    let mut cross = Cross::tilted(fit_tilt(&bin_from, &bed, &geometric));
+    let bed = fit_bed(&bin_from, &cross);
+    // the bed's dish between the wall toes, then its fall and level with it
+    let (toe, _) = fit_walls(&both, &bed, &cross);
+    cross.edge = toe;
+    (cross.curv, cross.lowest) = fit_curv(&bin_from, &bed, &cross);
+    let bed = fit_bed(&bin_from, &cross);
+    cross.tilt = fit_tilt(&bin_from, &bed, &Cross { tilt: geometric.tilt.clone(), ..cross.clone() });
+    let bed = fit_bed(&bin_from, &cross);
+    let (toe, slope) = fit_walls(&both, &bed, &cross);
     // the walls' feet, each epoch its own (offsets from the shared wall lines over the
     // reference bed): where a bank retreated between the surveys, the reference's
     // wall stands in front of the later one's and is no deposit
     let walls_of = |bins: &[Vec<(f64, f64)>]| {
         [(0, 1.0), (1, -1.0)].map(|(side, sign)| {
-            let feet = foot::envelope(&foot::observed(bins, &bed, &tilt, &toe[side], &slope[side], sign));
+            let feet = foot::envelope(&foot::observed(bins, &bed, &cross, &toe[side], &slope[side], sign));
             (0..bins.len()).map(|i| foot::polyline(toe[side][i], slope[side][i], &feet[i])).collect::<Vec<_>>()
         })
     };
     let walls = walls_of(&bin_from);
     let to_walls = if same { walls.clone() } else { walls_of(&bin_to) };
-    let from_base = Baseline { wall_bed: bed.clone(), bed, tilt, toe, slope, walls };
-    let to_bed = if same { from_base.bed.clone() } else { fit_bed(&bin_to, &from_base.tilt) };
+    let from_base = Baseline { wall_bed: bed.clone(), bed, cross, toe, slope, walls };
+    let to_bed = if same { from_base.bed.clone() } else { fit_bed(&bin_to, &from_base.cross) };
     let to_base = Baseline { walls: to_walls, ..from_base.on_bed(to_bed) };
     (from_base, to_base)
 }
@@ -966,6 +1114,45 @@ mod tests {
         let v = alone[0].volume_m3;
         eprintln!("talus alone {v:.1} m³ (true {volume:.1})");
         assert!((v - volume).abs() < 0.03 * volume, "alone: talus {v:.1} m³ vs {volume:.1}");
+    }
+
+    #[test]
+    fn a_mound_on_a_dished_bed_is_measured_from_the_dish() {
+        // the gully's bed dished 0.3 m from its edges to its middle (a thalweg), and a
+        // heap against the left bank between x = 40 and 60: its top a ridge 1.5 m over
+        // the bank's level at y = 5 m, falling 0.6 a metre to either side (over the
+        // wall's foot and into the dish)
+        let (mut bare, _) = gully(None, false);
+        let mut mound = bare.clone();
+        let mut volume = 0.0;
+        let area = bare.cell_m * bare.cell_m;
+        for r in 0..bare.height {
+            for c in 0..bare.width {
+                let (x, y) = bare.centre(c, r);
+                let k = r * bare.width + c;
+                let dish = if y.abs() < 6.0 { -0.3 * (1.0 - (y / 6.0).powi(2)) } else { 0.0 };
+                bare.data[k] += dish as f32;
+                let bank = 0.1 * x;
+                let top = if (40.0..60.0).contains(&x) { bank + 1.5 - 0.6 * (y - 5.0).abs() } else { f64::MIN };
+                let t = (top - bare.data[k] as f64).max(0.0);
+                mound.data[k] = bare.data[k] + t as f32;
+                volume += t * area;
+            }
+        }
+        let [(found_bare, _, base), _] = found_in(&bare, None);
+        assert!(found_bare.is_empty(), "a bare dished bed has no deposit: {found_bare:?}");
+        for i in 5..95 {
+            // the dish between the toes (6 m either side): 0.3 m
+            let depth = base.cross.at(i, 6.0) - base.cross.at(i, 0.0);
+            assert!((depth - 0.3).abs() < 0.06, "dish at {i}: {depth:.3} m");
+        }
+        let [(bodies, _, _), _] = found(&mound, &bare);
+        assert_eq!(bodies.len(), 1, "{bodies:?}");
+        // from a flat bed through the dish's densest level the heap reads 82 m³ of
+        // 74 (+12 %): its side against the bank lies where the dish has risen
+        let v = bodies[0].volume_m3;
+        eprintln!("heap {v:.1} m³ (true {volume:.1})");
+        assert!((v - volume).abs() < 0.05 * volume, "heap {v:.1} m³ vs {volume:.1}");
     }
 
     #[test]

@@ -56,12 +56,12 @@ const MEDIAN_HALF_M: usize = 50;
 
 /// Per metre of chainage, one side's offsets of the surface from the wall line at
 /// each level, NaN where not seen. `by_bin` holds each metre's cells `(n, z)`, the
-/// bed is `z = bed + tilt·n`, the wall line `|n| = toe + slope·h`; `sign` picks the
+/// bed is `z = bed + cross(n)`, the wall line `|n| = toe + slope·h`; `sign` picks the
 /// side (+1 left, −1 right).
 pub fn observed(
     by_bin: &[Vec<(f64, f64)>],
     bed: &[f64],
-    tilt: &[f64],
+    cross: &super::Cross,
     toe: &[f64],
     slope: &[f64],
     sign: f64,
@@ -76,8 +76,11 @@ pub fn observed(
                 return out;
             }
             // (|n|, height above the bed), outermost first
-            let mut side: Vec<(f64, f64)> =
-                cells.iter().filter(|c| c.0 * sign > 0.0).map(|&(n, z)| (n.abs(), z - bed[i] - tilt[i] * n)).collect();
+            let mut side: Vec<(f64, f64)> = cells
+                .iter()
+                .filter(|c| c.0 * sign > 0.0)
+                .map(|&(n, z)| (n.abs(), z - bed[i] - cross.at(i, n)))
+                .collect();
             side.sort_by(|p, q| q.0.total_cmp(&p.0));
             for (k, &h) in LEVELS_M.iter().enumerate() {
                 let line = t + b * h;
