@@ -51,8 +51,20 @@ for name, label in cases + [(f'noend{s}', f'`synth --seed {s}`, end point remove
 
 print('\n### The change (compare)\n')
 print('Tool (truth) in m³. "Deposits right": true deposits over 100 m³ found with their volume within 15 % in each epoch and their migration within 1 m; "false bodies": bodies over 100 m³ that are no deposit, outside the aggradation reach (of them, how many the report flags `baseline_poor`). Registration: median |distance| between the aligned epochs over the compared range, and the worst 50-m reach\'s median.\n')
-print('| case | net | erosion | deposition | deposits right | false bodies (flagged) | true deposits flagged | registration median / worst reach (m) |')
-print('|---|---|---|---|---|---|---|---|')
+print('| case | net | erosion | deposition | deposits right | deposit volumes: median / worst error (%) | false bodies (flagged) | true deposits flagged | registration median / worst reach (m) |')
+print('|---|---|---|---|---|---|---|---|---|')
+
+
+def volume_errors(text):
+    """|found − true| / true of every true deposit over 100 m³ in each epoch where it
+    exists (score lines `... truth A -> B m3 ... found C -> D ...`)."""
+    out = []
+    for a, b, c, d in re.findall(r'truth ([\d.]+) ?-> ?([\d.]+) m3.*?found ([\d.]+) ?-> ?([\d.]+)', text):
+        out += [abs(float(f) - float(t)) / float(t) for t, f in ((a, c), (b, d)) if float(t) > 100]
+    return out
+
+
+pooled = {'synth': [], 'gullygen': []}
 for name, label in cases:
     t = read(name)
     if t is None:
@@ -67,6 +79,16 @@ for name, label in cases:
         print(f'| {label} | registration refused | | | | | | |')
         continue
     v = [float(x) for x in m.groups()]
+    ve = sorted(volume_errors(t))
+    pooled['gullygen' if 'gullygen' in label else 'synth'] += ve
+    vcol = f'{100 * ve[len(ve) // 2]:.1f} / {100 * ve[-1]:.1f}' if ve else ''
     print(f"| {label} | {v[0]:+.0f} ({v[1]:+.0f}) | {v[2]:.0f} ({v[3]:.0f}) | {v[4]:.0f} ({v[5]:.0f}) | {r.group(1)} of {r.group(2)} | "
-          f"{r.group(3)} ({f.group(3) if f else '?'}) | {f.group(1) + ' of ' + f.group(2) if f else ''} | "
+          f"{vcol} | {r.group(3)} ({f.group(3) if f else '?'}) | {f.group(1) + ' of ' + f.group(2) if f else ''} | "
           f"{reg['median_m']:.3f} / {worst:.3f} |")
+print()
+for k, ve in pooled.items():
+    if ve:
+        ve.sort()
+        print(f'Deposit volumes on {k}, every true deposit over 100 m³ in each epoch where it exists ({len(ve)}): '
+              f'mean |error| {100 * sum(ve) / len(ve):.1f} %, median {100 * ve[len(ve) // 2]:.1f} %, '
+              f'{sum(e <= 0.15 for e in ve)} of {len(ve)} within 15 %.  ')
