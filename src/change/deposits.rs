@@ -272,6 +272,12 @@ impl Cross {
         Cross { tilt, curv: vec![0.0; bins], lowest: vec![0.0; bins], edge: [vec![0.0; bins], vec![0.0; bins]] }
     }
 
+    /// The offset half way between metre `i`'s edges, and half the distance between them.
+    fn middle(&self, i: usize) -> (f64, f64) {
+        let (left, right) = (self.edge[0][i], self.edge[1][i]);
+        (0.5 * (left - right), 0.5 * (left + right))
+    }
+
     /// The bed's height at offset `n` in metre `i` above its level there.
     pub fn at(&self, i: usize, n: f64) -> f64 {
         let (left, right) = (self.edge[0][i], self.edge[1][i]);
@@ -414,7 +420,6 @@ fn fit_bed(by_bin: &[Vec<(f64, f64)>], cross: &Cross) -> Vec<f64> {
 fn fit_tilt(by_bin: &[Vec<(f64, f64)>], bed: &[f64], cross: &Cross) -> Vec<f64> {
     let bins = by_bin.len();
     let start = &cross.tilt;
-    let dish = |k: usize, n: f64| cross.at(k, n) - start[k] * n;
     let mut tilt: Vec<f64> = (0..bins)
         .map(|i| {
             let lo = i.saturating_sub(TILT_FIT_M);
@@ -422,7 +427,7 @@ fn fit_tilt(by_bin: &[Vec<(f64, f64)>], bed: &[f64], cross: &Cross) -> Vec<f64> 
             // (n, height above the own metre's level under the geometric tilt)
             let pts: Vec<(f64, f64)> = (lo..hi)
                 .filter(|&k| bed[k].is_finite())
-                .flat_map(|k| by_bin[k].iter().map(move |&(n, z)| (n, z - bed[k] - start[k] * n - dish(k, n))))
+                .flat_map(|k| by_bin[k].iter().map(move |&(n, z)| (n, z - bed[k] - cross.at(k, n))))
                 .filter(|p| p.1 <= BED_BAND_M)
                 .collect();
             // from the levels' own line, the line through the cells near it, until it stays
@@ -465,8 +470,8 @@ fn fit_curv(by_bin: &[Vec<(f64, f64)>], bed: &[f64], cross: &Cross) -> (Vec<f64>
     let bins = by_bin.len();
     // the bed's inner part: its edges may be a U foot's rise, which the feet follow
     let inner = |k: usize, n: f64| {
-        let (left, right) = (cross.edge[0][k], cross.edge[1][k]);
-        (n - 0.5 * (left - right)).abs() <= DISH_INNER * 0.5 * (left + right)
+        let (c, half) = cross.middle(k);
+        (n - c).abs() <= DISH_INNER * half
     };
     let fits: Vec<(f64, f64)> = (0..bins)
         .map(|i| {
@@ -487,6 +492,7 @@ fn fit_curv(by_bin: &[Vec<(f64, f64)>], bed: &[f64], cross: &Cross) -> (Vec<f64>
                 })
                 .filter(|p| p.1 <= BED_BAND_M)
                 .collect();
+            let (c, half) = cross.middle(i);
             let mut q = [0.0; 3];
             for _ in 0..10 {
                 let near: Vec<(f64, f64)> = pts
@@ -495,7 +501,6 @@ fn fit_curv(by_bin: &[Vec<(f64, f64)>], bed: &[f64], cross: &Cross) -> (Vec<f64>
                     .filter(|p| (p.1 - q[0] - q[1] * p.0 - q[2] * p.0 * p.0).abs() <= BED_PEEL_M)
                     .collect();
                 // a dish needs the bed seen across it, out to half way to each edge
-                let (c, half) = (0.5 * (left - right), 0.5 * (left + right));
                 let wide = |sign: f64| near.iter().filter(|p| (p.0 - c) * sign > 0.5 * DISH_INNER * half).count();
                 if wide(1.0).min(wide(-1.0)) * 10 < near.len() {
                     return none;
@@ -507,28 +512,31 @@ fn fit_curv(by_bin: &[Vec<(f64, f64)>], bed: &[f64], cross: &Cross) -> (Vec<f64>
                     break;
                 }
             }
-            let half = 0.5 * (left + right);
             let limit = MAX_DISH_M / (half * half).max(1.0);
             let k = q[2].clamp(-limit, limit);
             // its lowest, where the dish is deep enough to place it
             let lowest = if q[2].abs() * half * half >= 2.0 * BED_PEEL_M / 5.0 {
                 (-q[1] / (2.0 * q[2])).clamp(-right, left)
             } else {
-                0.5 * (left - right)
+                c
             };
             (k, lowest)
         })
         .collect();
+    // smoothed; where no metre had a fit, no dish
     let smooth = |v: Vec<f64>| {
         let mut v = running_median(&v, CURV_FIT_M);
         fill_nearest(&mut v);
         v
     };
-    let curv = smooth(fits.iter().map(|f| f.0).collect());
-    let lowest = smooth(fits.iter().map(|f| f.1).collect());
-    let fin =
-        |v: Vec<f64>, d: &dyn Fn(usize) -> f64| (0..bins).map(|i| if v[i].is_finite() { v[i] } else { d(i) }).collect();
-    (fin(curv, &|_| 0.0), fin(lowest, &|i| 0.5 * (cross.edge[0][i] - cross.edge[1][i])))
+    let (mut curv, mut lowest) =
+        (smooth(fits.iter().map(|f| f.0).collect()), smooth(fits.iter().map(|f| f.1).collect()));
+    for i in 0..bins {
+        if !curv[i].is_finite() {
+            (curv[i], lowest[i]) = (0.0, cross.middle(i).0);
+        }
+    }
+    (curv, lowest)
 }
 
 /// Least-squares `y = a + b x + c x²` of `(x, y)` pairs: `[a, b, c]`; `None` below 12
