@@ -1,15 +1,22 @@
-"""A comparison's deposit thickness against gullygen's true fields, and its DEM and
-baseline against gullygen's true surface across the gully.
+"""A comparison's deposit thickness and its DoD against gullygen's true fields, and
+its DEM and baseline against gullygen's true surface across the gully.
 
+    python3 benches/gullygen_truth.py dod CASE SEED OUT_DIR
     python3 benches/gullygen_truth.py deposits CASE SEED OUT_DIR
     python3 benches/gullygen_truth.py section CASE SEED OUT_DIR S [S ...]
 
 OUT_DIR is the `ascdams run` output of a gullygen case (`gullygen.py --case CASE
 --seed SEED`, beside the checkout in ../shared), compared with ASCDAMS_DEBUG=1 so that
-`thickness_from.tif` and `thickness_to.tif` are there; gdal_translate reads them.
+`thickness_from.tif` and `thickness_to.tif` are there (`dod` needs only the
+comparison's `dod.tif` and `dod_lod.tif`); gdal_translate reads them.
 The true fields are gullygen's own (`build_changes`, rebuilt from the seed).
 
 The corrected maps lie metres off the world (the correction's own error), so
+- `dod` shifts each true change (a deposit's to − from, the aggradation sheet) onto
+  the DoD by the best overlap (±12 m), and splits its true volume into what lies in
+  cells not compared and within their level of detection, beside what the DoD
+  counted inside its footprint and, within 6 m of it, outside (the level of
+  detection alone: the DoD's patch coherence is not redone);
 - `deposits` shifts each true deposit onto the found thickness by the best
   overlap (±12 m) and splits what was found into inside and outside the true
   footprint;
@@ -66,7 +73,8 @@ def model(case, seed):
     gp = G.GEOMS[G.CASES[case]['geom']]
     r_geom = [np.random.default_rng(x) for x in np.random.SeedSequence(seed).spawn(6)][0]
     g = G.Gully(gp, r_geom)
-    deps, _ = G.build_changes(g, gp, r_geom)
+    deps, aggr = G.build_changes(g, gp, r_geom)
+    g.aggr = aggr
     return g, deps
 
 
@@ -152,9 +160,76 @@ def section(case, seed, out, stations):
             print(f"  {label:5}" + ''.join(f"{x:7.2f}" if label != 'n' else f"{x:7.0f}" for x in v))
 
 
+def dod(case, seed, out):
+    """Per true change (each deposit, the aggradation sheet): the DoD's volume inside
+    its footprint against the truth, and where the rest went: cells not compared,
+    cells within their level of detection, cells counted."""
+    g, deps = model(case, seed)
+    c = comparison(out)
+    grid = read_grid(os.path.join(c, 'dod.tif'))
+    lod = read_grid(os.path.join(c, 'dod_lod.tif'))[0]
+    X, Y = centres(grid)
+    dz = grid[0]
+    area = grid[3] ** 2
+    e0, e1 = G.EPOCHS
+    fields = []
+    for d in deps:
+        f1, f2 = d.f[e0], d.f[e1]
+        boxes = [f.bbox() for f in (f1, f2) if f is not None and f.pieces]
+        if not boxes:
+            continue
+        x0 = min(b[0][0] for b in boxes); y0 = min(b[0][1] for b in boxes)
+        x1 = max(b[1][0] for b in boxes); y1 = max(b[1][1] for b in boxes)
+        ev = lambda x, y, f1=f1, f2=f2: ((f2.eval(x, y) if f2 is not None and f2.pieces else 0.0)
+                                         - (f1.eval(x, y) if f1 is not None and f1.pieces else 0.0))
+        fields.append((d.id, (x0, y0, x1, y1), ev))
+    ag = g.aggr
+    xa, ya = g.xy(np.array([ag.s0, ag.s1]))
+    hw = 0.5 * float(np.max(g.width(np.linspace(ag.s0, ag.s1, 50))))
+
+    def ev_aggr(x, y):
+        s, n = g.sn_of_xy(x, y)[:2]
+        return ag.eval_sn(s, n)
+    fields.append(('aggr', (min(xa) - hw - 10, min(ya) - hw - 10, max(xa) + hw + 10, max(ya) + hw + 10), ev_aggr))
+    tot = np.zeros(6)
+    for name, (x0, y0, x1, y1), ev in fields:
+        def overlap(dx, dy):
+            m = (X - dx > x0 - 6) & (X - dx < x1 + 6) & (Y - dy > y0 - 6) & (Y - dy < y1 + 6)
+            return m, ev(X[m] - dx, Y[m] - dy)
+        best = (-1e18, 0.0, 0.0)
+        found = np.nan_to_num(dz)
+        for step, span, about in ((1.0, 12.0, (0.0, 0.0)), (0.25, 1.0, None)):
+            about = about or best[1:]
+            for dx in np.arange(about[0] - span, about[0] + span + 1e-9, step):
+                for dy in np.arange(about[1] - span, about[1] + span + 1e-9, step):
+                    m, t = overlap(dx, dy)
+                    sc = float((t * found[m]).sum())
+                    if sc > best[0]:
+                        best = (sc, dx, dy)
+        m, t = overlap(best[1], best[2])
+        fo, lo = dz[m], lod[m]
+        inside = np.abs(t) > 0.005
+        comp = np.isfinite(fo) & np.isfinite(lo)
+        beyond = comp & (np.abs(np.nan_to_num(fo)) > np.nan_to_num(lo))
+        for sign, label in ((1, 'dep'), (-1, 'ero')):
+            tt = np.clip(sign * t, 0, None) * area
+            ff = np.clip(sign * np.nan_to_num(fo), 0, None) * area
+            sel = inside & (sign * t > 0)
+            r = np.array([tt.sum(), tt[sel & ~comp].sum(), tt[sel & comp & ~beyond].sum(),
+                          ff[sel & beyond].sum(), ff[~inside & beyond].sum(), ff[sel & comp & ~beyond].sum()])
+            if r[0] < 5:
+                continue
+            tot += r
+            print(f"{name:6} {label} (shift {best[1]:+.1f} {best[2]:+.1f}): true {r[0]:6.1f}; of it not compared "
+                  f"{r[1]:5.1f}, within LoD {r[2]:5.1f} (found there {r[5]:5.1f}); counted inside {r[3]:6.1f}, outside {r[4]:5.1f}")
+    print(f"all    true {tot[0]:6.1f}; not compared {tot[1]:5.1f}, within LoD {tot[2]:5.1f}; counted inside {tot[3]:6.1f}, outside {tot[4]:5.1f}")
+
+
 if __name__ == '__main__':
     mode, case, seed, out = sys.argv[1:5]
     if mode == 'deposits':
         deposits(case, int(seed), out)
+    elif mode == 'dod':
+        dod(case, int(seed), out)
     else:
         section(case, int(seed), out, [float(s) for s in sys.argv[5:]])

@@ -45,3 +45,16 @@ for key in ['baseline_poor', 'unreliable']:
 reaches = s['registration']['reaches']
 failing = [r for r in reaches if not r['ok']]
 print(f"registration check: {len(failing)} of {len(reaches)} reaches fail, {sum(bool(r.get('ambiguous')) for r in failing)} of them ambiguous")
+# the stated 95 % uncertainties against the truth's budget
+for k in ('net', 'erosion', 'deposition'):
+    v, u, tv = s[f'{k}_m3'], s[f'{k}_uncertainty_m3'], truth[f'{k}_m3']
+    print(f"{k}: {v:.0f} +- {u:.0f} m3, truth {tv:.0f}: {'covered' if abs(v - tv) <= u else 'NOT covered'}")
+# the aggradation reach as the DoD reads it: its 10-m reaches' deposition from 5 m
+# before to 5 m after it (what lies there beside the sheet is counted too)
+vol = truth.get('aggradation_volume_m3')
+if vol is None:
+    vol = (truth.get('aggradation') or {}).get('volume_m3')
+if vol and agg[0] is not None:
+    got = sum(r['deposition_m3'] for r in s['budget_along_chainage']
+              if r['station_to_m'] > agg[0] - 5 and r['station_from_m'] < agg[1] + 5)
+    print(f"aggradation reach {agg[0]:.0f}-{agg[1]:.0f} m: DoD deposition {got:.0f} m3, truth {vol:.0f} ({100 * (got - vol) / vol:+.1f} %)")

@@ -214,9 +214,11 @@ pub struct ComparisonTruth {
     /// DEM cannot see (under an overhang), for 3-D wall change.
     pub bank_retreat_m: f64,
     pub bank_retreat_station_m: [f64; 2],
-    /// Aggradation reach and its thickness.
+    /// Aggradation reach, its thickness and its volume (part of `deposition_m3`).
     pub aggradation_station_m: [f64; 2],
     pub aggradation_m: f64,
+    #[serde(default)]
+    pub aggradation_volume_m3: f64,
 }
 
 /// `truth.json`.
@@ -318,14 +320,16 @@ pub fn comparison_truth(g: &Gully, from: &Survey, to: &Survey, ids: (&str, &str)
         [ch.station_of(g.centre(a.s0)[0], g.centre(a.s0)[1]), ch.station_of(g.centre(a.s1)[0], g.centre(a.s1)[1])];
     let ds = 0.01;
     let mut s = a.s0 + ds / 2.0;
+    let mut aggradation = 0.0;
     while s < a.s1 {
         let (wl, wr) = (g.half_width_at(s, 1.0), g.half_width_at(s, -1.0));
         let t0 = g.tangent_at(s - ds / 2.0);
         let t1 = g.tangent_at(s + ds / 2.0);
         let kappa = (t0[0] * t1[1] - t0[1] * t1[0]) / ds;
-        deposition += a.at(s) * ((wl + wr) - kappa * (wl * wl - wr * wr) / 2.0) * ds;
+        aggradation += a.at(s) * ((wl + wr) - kappa * (wl * wl - wr * wr) / 2.0) * ds;
         s += ds;
     }
+    deposition += aggradation;
     let u = g.undercuts.iter().find(|u| u.side > 0.0).unwrap();
     let bank =
         [ch.station_of(g.centre(u.s0)[0], g.centre(u.s0)[1]), ch.station_of(g.centre(u.s1)[0], g.centre(u.s1)[1])];
@@ -342,6 +346,7 @@ pub fn comparison_truth(g: &Gully, from: &Survey, to: &Survey, ids: (&str, &str)
         bank_retreat_station_m: bank,
         aggradation_station_m: agg_station,
         aggradation_m: a.thickness_m,
+        aggradation_volume_m3: aggradation,
     }
 }
 
