@@ -57,10 +57,6 @@ pub struct Budget {
     pub expected_false_m3: f64,
     /// The systematic residual offset (m).
     pub residual_offset_m: f64,
-    /// The later DEM's offset on the unchanged bed, removed from the difference
-    /// before it was thresholded (m; 0 where the bed changed too broadly to tell).
-    #[serde(default)]
-    pub bed_offset_m: f64,
 }
 
 /// Reaches the budget is also split into along the chainage (m).
@@ -159,36 +155,6 @@ fn coherent(cells: &[(usize, f64, f64, f64, f64)], width: usize, height: usize) 
         .collect()
 }
 
-/// Slope under which a compared cell counts as bed for [`bed_offset`] (tan² of 15°).
-const BED_TAN2: f64 = 0.0718;
-/// The share of the bed's cells that must lie within their level of detection for
-/// the bed to serve as the vertical reference.
-const BED_UNCHANGED_SHARE: f64 = 0.5;
-
-/// The vertical offset left between the two DEMs on the unchanged bed: the median
-/// difference over the flat cells within their level of detection, over the whole
-/// compared range; 0 where fewer than [`BED_UNCHANGED_SHARE`] of the flat cells are
-/// within it (a bed that changed broadly cannot be its own reference).
-///
-/// The registration leans on walls, which pin the later epoch's heights only
-/// through their slope, and weighs the bed little (where material settles, a
-/// uniform aggradation is indistinguishable from a vertical shift); the DoD's
-/// volumes lie on the bed. On `ascdams synth` 1 the unchanged bed read 0.010 m low
-/// after registration while the unchanged walls read +0.004 m (`cargo run
-/// --release --example dod_truth`): over a deposit's or an aggraded reach's area
-/// that is volume, and beyond the level of detection it tips the noise to one sign.
-/// One figure for the whole range, not one per reach: medians of 20-m bins scattered
-/// by 0.02–0.04 m from bin to bin, and moved the nets as much the wrong way as the
-/// right one (gullygen `steep` 8 from 1.3 to 7.6 % off).
-fn bed_offset(cells: &[(usize, f64, f64, f64, f64)], flat: &[bool]) -> f64 {
-    let bed: Vec<(f64, bool)> = cells.iter().zip(flat).filter(|c| *c.1).map(|(c, _)| (c.1, c.1.abs() <= c.2)).collect();
-    let within: Vec<f64> = bed.iter().filter(|b| b.1).map(|b| b.0).collect();
-    if within.len() < 100 || (within.len() as f64) < BED_UNCHANGED_SHARE * bed.len() as f64 {
-        return 0.0;
-    }
-    median(within)
-}
-
 /// The coherence window's side (cells); a cell's change counts where a quarter of
 /// the other compared cells in it, and at least [`MIN_COHERENT`], share its sign.
 const COHERENCE_WINDOW: usize = 5;
@@ -229,7 +195,6 @@ pub fn difference(
     let (mut layered, mut compared, mut sparse) = (0usize, 0usize, 0usize);
     let mut reach_sum: std::collections::BTreeMap<i64, (f64, usize)> = Default::default();
     let mut cells: Vec<(usize, f64, f64, f64, f64)> = Vec::new(); // (index, dz, lod, σ² sum, chainage)
-    let mut flat: Vec<bool> = Vec::new(); // under BED_TAN2 in the earlier DEM
     for r in 0..height {
         for c in 0..width {
             let (x, y) = grid.centre(c, r);
@@ -265,7 +230,6 @@ pub fn difference(
             lod[k] = t as f32;
             compared += 1;
             cells.push((k, dz, t, s2, s));
-            flat.push(tan2 < BED_TAN2);
         }
     }
     // the difference's own noise, 1.4826 × MAD over the compared cells (most of which
@@ -282,11 +246,6 @@ pub fn difference(
                 lod[c.0] = c.2 as f32;
             }
         }
-    }
-    let bed_offset = bed_offset(&cells, &flat);
-    for c in cells.iter_mut() {
-        c.1 -= bed_offset;
-        grid.data[c.0] = c.1 as f32;
     }
     for &(_, dz, t, _, s) in &cells {
         if dz.abs() <= t {
@@ -359,66 +318,8 @@ pub fn difference(
         layered_cells: layered,
         sparse_cells: sparse,
         residual_offset_m: offset,
-        bed_offset_m: bed_offset,
         noise_m: sigma_e,
         expected_false_m3: false_volume,
     };
     Dod { grid, lod_m: lod, budget, along }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::chainage::Chainage;
-
-    /// A flat 100 m × 20 m bed of 0.5-m cells, each with a deterministic noise of
-    /// ±0.035 m (uniform), plus `add(x, y)`.
-    fn bed(seed: u64, add: &dyn Fn(f64, f64) -> f64) -> Dem {
-        let (w, h, cell) = (200, 40, 0.5);
-        let mut z = Grid::new(w, h, 0.0, 20.0, cell, crate::dem::NODATA);
-        let mut state = seed;
-        for r in 0..h {
-            for c in 0..w {
-                state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-                let u = (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
-                let (x, y) = z.centre(c, r);
-                z.data[r * w + c] = (0.07 * u + add(x, y)) as f32;
-            }
-        }
-        let n = w * h;
-        Dem { z, sigma_m: vec![0.02; n], layered: vec![false; n], count: vec![10; n] }
-    }
-
-    fn budget(from: &Dem, to: &Dem) -> Budget {
-        let path = Chainage::new(&[[0.0, 10.0, 0.0], [100.0, 10.0, 0.0]]);
-        let loc = Locator::new(&path);
-        difference(from, to, &loc, [0.0, 100.0], &|_| 0.0, &|_, _| true).budget
-    }
-
-    /// A heap of 1 m on a bed the later DEM holds 0.02 m too high everywhere.
-    #[test]
-    fn the_unchanged_bed_is_the_vertical_reference() {
-        let heap = |x: f64, y: f64| {
-            let r = ((x - 50.0).powi(2) + (y - 10.0).powi(2)).sqrt() / 5.0;
-            if r < 1.0 { 0.5 * (1.0 + (std::f64::consts::PI * r).cos()) } else { 0.0 }
-        };
-        let truth: f64 = {
-            let g = &bed(1, &|_, _| 0.0).z;
-            (0..g.height)
-                .flat_map(|r| (0..g.width).map(move |c| (c, r)))
-                .map(|(c, r)| {
-                    let (x, y) = g.centre(c, r);
-                    heap(x, y) * g.cell_m * g.cell_m
-                })
-                .sum()
-        };
-        let from = bed(1, &|_, _| 0.0);
-        let b = budget(&from, &bed(2, &|x, y| heap(x, y) + 0.02));
-        assert!((b.net_m3 - truth).abs() < 0.03 * truth, "net {} against {truth}", b.net_m3);
-        assert!((b.bed_offset_m - 0.02).abs() < 0.005, "offset {}", b.bed_offset_m);
-        // a bed raised 0.3 m over most of its length is not its own reference
-        let b = budget(&from, &bed(2, &|x, _| if x < 70.0 { 0.3 } else { 0.0 }));
-        assert_eq!(b.bed_offset_m, 0.0);
-        assert!((b.net_m3 - 0.3 * 70.0 * 20.0).abs() < 0.05 * 420.0, "net {}", b.net_m3);
-    }
 }

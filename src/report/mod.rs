@@ -269,8 +269,6 @@ struct ComparisonView {
     reach_rows: Vec<ReachRow>,
     registered: bool,
     lod: String,
-    /// The later DEM's offset on the unchanged bed, taken out of the DoD.
-    bed_offset: String,
     /// The budget table's cells (DoD ± uncertainty, then the sections' estimate), when
     /// the sections gave one.
     budget: Option<Vec<String>>,
@@ -693,7 +691,6 @@ fn comparison(c: &ComparisonFacts) -> ComparisonView {
         reach_rows,
         registered: reg.ok,
         lod: n.v("lod_m", s.lod_m, 3),
-        bed_offset: n.show("dod.bed_offset_m", s.dod.as_ref().map(|d| d.bed_offset_m), 3, "not measured"),
         budget,
         dod: fig(
             FIG_DOD,
