@@ -82,6 +82,30 @@ def comparison(out):
     return glob.glob(os.path.join(out, 'comparisons', '*'))[0]
 
 
+def best_overlap(X, Y, box, ev, found):
+    """The shift (dx, dy) of a true field `ev(x, y)` over the box (x0, y0, x1, y1),
+    widened by 6 m, that best overlaps `found` (by the sum of their product): ±12 m
+    at 1 m, then ±1 m at 0.25 m about the best; with the box's cells there and the
+    field's values on them."""
+    x0, y0, x1, y1 = box
+
+    def overlap(dx, dy):
+        m = (X - dx > x0 - 6) & (X - dx < x1 + 6) & (Y - dy > y0 - 6) & (Y - dy < y1 + 6)
+        return m, ev(X[m] - dx, Y[m] - dy)
+
+    best = (-np.inf, 0.0, 0.0)
+    for step, span, about in ((1.0, 12.0, (0.0, 0.0)), (0.25, 1.0, None)):
+        about = about or best[1:]
+        for dx in np.arange(about[0] - span, about[0] + span + 1e-9, step):
+            for dy in np.arange(about[1] - span, about[1] + span + 1e-9, step):
+                m, t = overlap(dx, dy)
+                score = float((t * found[m]).sum())
+                if score > best[0]:
+                    best = (score, dx, dy)
+    m, t = overlap(best[1], best[2])
+    return best[1], best[2], m, t
+
+
 def deposits(case, seed, out):
     _, deps = model(case, seed)
     for k, epoch in enumerate(G.EPOCHS):
@@ -94,24 +118,10 @@ def deposits(case, seed, out):
             if f is None or not f.pieces:
                 continue
             (x0, y0), (x1, y1) = f.bbox()
-
-            def overlap(dx, dy):
-                m = (X - dx > x0 - 6) & (X - dx < x1 + 6) & (Y - dy > y0 - 6) & (Y - dy < y1 + 6)
-                return m, f.eval(X[m] - dx, Y[m] - dy)
-
-            best = (-1.0, 0.0, 0.0)
-            for step, span, about in ((1.0, 12.0, (0.0, 0.0)), (0.25, 1.0, None)):
-                about = about or best[1:]
-                for dx in np.arange(about[0] - span, about[0] + span + 1e-9, step):
-                    for dy in np.arange(about[1] - span, about[1] + span + 1e-9, step):
-                        m, t = overlap(dx, dy)
-                        score = float((t * found[m]).sum())
-                        if score > best[0]:
-                            best = (score, dx, dy)
-            m, t = overlap(best[1], best[2])
+            dx, dy, m, t = best_overlap(X, Y, (x0, y0, x1, y1), f.eval, found)
             fo = found[m]
             inside = t > 0
-            print(f"{d.id} {epoch} (shift {best[1]:+.2f} {best[2]:+.2f} m): true {t.sum() * area:6.1f} m³, "
+            print(f"{d.id} {epoch} (shift {dx:+.2f} {dy:+.2f} m): true {t.sum() * area:6.1f} m³, "
                   f"found {fo.sum() * area:6.1f}; inside its footprint {fo[inside].sum() * area:6.1f} "
                   f"(short {np.clip(t - fo, 0, None)[inside].sum() * area:5.1f}, over "
                   f"{np.clip(fo - t, 0, None)[inside].sum() * area:5.1f}), outside "
@@ -192,21 +202,9 @@ def dod(case, seed, out):
         return ag.eval_sn(s, n)
     fields.append(('aggr', (min(xa) - hw - 10, min(ya) - hw - 10, max(xa) + hw + 10, max(ya) + hw + 10), ev_aggr))
     tot = np.zeros(6)
-    for name, (x0, y0, x1, y1), ev in fields:
-        def overlap(dx, dy):
-            m = (X - dx > x0 - 6) & (X - dx < x1 + 6) & (Y - dy > y0 - 6) & (Y - dy < y1 + 6)
-            return m, ev(X[m] - dx, Y[m] - dy)
-        best = (-1e18, 0.0, 0.0)
-        found = np.nan_to_num(dz)
-        for step, span, about in ((1.0, 12.0, (0.0, 0.0)), (0.25, 1.0, None)):
-            about = about or best[1:]
-            for dx in np.arange(about[0] - span, about[0] + span + 1e-9, step):
-                for dy in np.arange(about[1] - span, about[1] + span + 1e-9, step):
-                    m, t = overlap(dx, dy)
-                    sc = float((t * found[m]).sum())
-                    if sc > best[0]:
-                        best = (sc, dx, dy)
-        m, t = overlap(best[1], best[2])
+    found = np.nan_to_num(dz)
+    for name, box, ev in fields:
+        dx, dy, m, t = best_overlap(X, Y, box, ev, found)
         fo, lo = dz[m], lod[m]
         inside = np.abs(t) > 0.005
         comp = np.isfinite(fo) & np.isfinite(lo)
@@ -220,7 +218,7 @@ def dod(case, seed, out):
             if r[0] < 5:
                 continue
             tot += r
-            print(f"{name:6} {label} (shift {best[1]:+.1f} {best[2]:+.1f}): true {r[0]:6.1f}; of it not compared "
+            print(f"{name:6} {label} (shift {dx:+.1f} {dy:+.1f}): true {r[0]:6.1f}; of it not compared "
                   f"{r[1]:5.1f}, within LoD {r[2]:5.1f} (found there {r[5]:5.1f}); counted inside {r[3]:6.1f}, outside {r[4]:5.1f}")
     print(f"all    true {tot[0]:6.1f}; not compared {tot[1]:5.1f}, within LoD {tot[2]:5.1f}; counted inside {tot[3]:6.1f}, outside {tot[4]:5.1f}")
 
