@@ -74,8 +74,7 @@ def model(case, seed):
     r_geom = [np.random.default_rng(x) for x in np.random.SeedSequence(seed).spawn(6)][0]
     g = G.Gully(gp, r_geom)
     deps, aggr = G.build_changes(g, gp, r_geom)
-    g.aggr = aggr
-    return g, deps
+    return g, deps, aggr
 
 
 def comparison(out):
@@ -107,7 +106,7 @@ def best_overlap(X, Y, box, ev, found):
 
 
 def deposits(case, seed, out):
-    _, deps = model(case, seed)
+    _, deps, _ = model(case, seed)
     for k, epoch in enumerate(G.EPOCHS):
         grid = read_grid(os.path.join(comparison(out), f"thickness_{('from', 'to')[k]}.tif"))
         X, Y = centres(grid)
@@ -129,7 +128,7 @@ def deposits(case, seed, out):
 
 
 def section(case, seed, out, stations):
-    g, _ = model(case, seed)
+    g, _, _ = model(case, seed)
     dem = read_grid(os.path.join(out, 'epochs', G.EPOCHS[0], 'dem.tif'))
     thick = read_grid(os.path.join(comparison(out), 'thickness_from.tif'))
 
@@ -174,7 +173,7 @@ def dod(case, seed, out):
     """Per true change (each deposit, the aggradation sheet): the DoD's volume inside
     its footprint against the truth, and where the rest went: cells not compared,
     cells within their level of detection, cells counted."""
-    g, deps = model(case, seed)
+    g, deps, ag = model(case, seed)
     c = comparison(out)
     grid = read_grid(os.path.join(c, 'dod.tif'))
     lod = read_grid(os.path.join(c, 'dod_lod.tif'))[0]
@@ -193,7 +192,6 @@ def dod(case, seed, out):
         ev = lambda x, y, f1=f1, f2=f2: ((f2.eval(x, y) if f2 is not None and f2.pieces else 0.0)
                                          - (f1.eval(x, y) if f1 is not None and f1.pieces else 0.0))
         fields.append((d.id, (x0, y0, x1, y1), ev))
-    ag = g.aggr
     xa, ya = g.xy(np.array([ag.s0, ag.s1]))
     hw = 0.5 * float(np.max(g.width(np.linspace(ag.s0, ag.s1, 50))))
 
