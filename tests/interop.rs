@@ -102,6 +102,59 @@ fn las_and_laz_round_trip_in_every_point_format_and_laspy_agrees() {
     }
 }
 
+/// A LAZ file another tool wrote (laspy with lazrs: its own chunks, an Extra Bytes
+/// dimension of its own) reads as laspy reads it, chunk boundaries and the partial
+/// last chunk included, in a point format with layers (7) and one without (3).
+#[test]
+fn laz_written_by_laspy_reads_as_laspy_reads_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let script = r#"
+import sys, numpy as np, laspy
+n, fmt, path = 123457, int(sys.argv[2]), sys.argv[1]
+h = laspy.LasHeader(point_format=fmt, version="1.4" if fmt >= 6 else "1.2")
+h.scales = [0.001, 0.001, 0.001]
+h.offsets = [452000.0, 3430000.0, 1000.0]
+h.add_extra_dim(laspy.ExtraBytesParams(name="reflectance", type=np.float32))
+las = laspy.LasData(h)
+i = np.arange(n)
+las.x = 452000.0 + i * 0.0137
+las.y = 3430000.0 + np.sin(i * 0.001) * 50.0
+las.z = 1600.0 + (i % 977) * 0.011
+las.intensity = (i * 13) % 65536
+las.gps_time = 1.7e9 + i * 1e-4
+las.red, las.green, las.blue = (i * 3) % 65536, (i * 5) % 65536, (i * 7) % 65536
+las.reflectance = (i % 1000) * 0.25 - 40.0
+las.write(path, laz_backend=laspy.LazBackend.LazrsParallel)
+"#;
+    for format in [7u8, 3] {
+        let path = dir.path().join(format!("laspy{format}.laz"));
+        let out = common::python().arg("-c").arg(script).arg(&path).arg(format.to_string()).output().expect("python3");
+        assert!(
+            out.status.success(),
+            "laspy could not write {}: {}",
+            path.display(),
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let c = read_las(&path).unwrap().cloud;
+        let n = 123_457;
+        assert_eq!(c.len(), n, "format {format}");
+        let (xyz, rgb, t) = (&c.xyz, c.rgb.as_ref().unwrap(), c.time.as_ref().unwrap());
+        let (int, refl) = (c.intensity.as_ref().unwrap(), &c.scalars["reflectance"]);
+        for i in [0, 1, 49_999, 50_000, 50_001, 99_999, 100_000, n - 1] {
+            let f = i as f64;
+            let want =
+                [452_000.0 + f * 0.0137, 3_430_000.0 + (f * 0.001).sin() * 50.0, 1600.0 + (i % 977) as f64 * 0.011];
+            for k in 0..3 {
+                assert!((xyz[i][k] - want[k]).abs() <= 0.000_5 + 1e-9, "format {format} point {i}: {:?}", xyz[i]);
+            }
+            assert_eq!(int[i] as usize, i * 13 % 65536, "format {format} point {i}");
+            assert_eq!(rgb[i], [(i * 3 % 65536) as u16, (i * 5 % 65536) as u16, (i * 7 % 65536) as u16]);
+            assert!((t[i] - (1.7e9 + f * 1e-4)).abs() < 1e-6, "format {format} point {i}: time {}", t[i]);
+            assert_eq!(refl[i], (i % 1000) as f64 * 0.25 - 40.0, "format {format} point {i}");
+        }
+    }
+}
+
 fn gdalinfo(path: &Path) -> serde_json::Value {
     let out = Command::new("gdalinfo")
         .arg("-json")

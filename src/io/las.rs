@@ -231,63 +231,276 @@ pub fn read_las(path: &Path) -> Result<LasFile> {
 }
 
 /// Reads a whole LAS or LAZ file, the coordinates and the attributes of `fields`.
-/// LAZ chunks are decompressed in parallel, and in the layered point formats (6–10)
-/// the layers of attributes not asked for are skipped, not decompressed. The
-/// records are then decoded into the cloud's columns in parallel.
+/// A LAZ file's chunks are decompressed in parallel, each straight into its part of
+/// the cloud's columns (the records of one chunk at a time, in the cache), and in
+/// the layered point formats (6–10) the layers of attributes not asked for are
+/// skipped, not decompressed. A LAS file's records are decoded in parallel.
 pub fn read_las_fields(path: &Path, fields: Fields) -> Result<LasFile> {
     use rayon::prelude::*;
     check_length(path)?;
-    let (header, bytes) = read_records(path, fields)?;
-    let layout = Layout::of(header.point_format());
-    let rec = layout.record_len;
-    let records = || bytes.par_chunks_exact(rec);
-    let t = *header.transforms();
-    let xyz: Vec<[f64; 3]> =
-        records().map(|r| [t.x.direct(i32_at(r, 0)), t.y.direct(i32_at(r, 4)), t.z.direct(i32_at(r, 8))]).collect();
-    let mut cloud = PointCloud::from_xyz(xyz);
-    if fields.intensity {
-        cloud.intensity = Some(records().map(|r| u16_at(r, 12)).collect());
-    }
-    if fields.rgb {
-        cloud.rgb = layout.rgb.map(|c| records().map(|r| [u16_at(r, c), u16_at(r, c + 2), u16_at(r, c + 4)]).collect());
-    }
-    if fields.time {
-        cloud.time = layout.gps_time.map(|g| records().map(|r| f64_at(r, g)).collect());
-    }
-    if fields.extra && layout.extra < rec {
-        let dims = header
-            .all_vlrs()
-            .find(|v| v.user_id.trim_end_matches('\0') == "LASF_Spec" && v.record_id == 4)
-            .map(|v| ExtraDim::parse_vlr(&v.data))
-            .unwrap_or_default();
-        let mut at = layout.extra;
-        for dim in dims {
-            let Some(size) = dim.size() else { break };
-            if at + size > rec {
-                break;
-            }
-            match dim.name.as_str() {
-                "keyframe" | "unit" => {
-                    let values = Some(records().map(|r| dim.decode(&r[at..at + size]) as u32).collect());
-                    if dim.name == "keyframe" {
-                        cloud.keyframe = values;
-                    } else {
-                        cloud.unit = values;
-                    }
-                }
-                name => {
-                    cloud.scalars.insert(name.to_string(), records().map(|r| dim.decode(&r[at..at + size])).collect());
-                }
-            }
-            at += size;
+    let mut file = std::io::BufReader::new(std::fs::File::open(path).map_err(|e| IoError::os(path, e))?);
+    let header = ::las::Header::new(&mut file).map_err(las_err(path))?;
+    let n = usize::try_from(header.number_of_points()).map_err(|_| promises_more(path, header.number_of_points())())?;
+    let decoder = Decoder::new(&header, fields);
+    let rec = decoder.layout.record_len;
+    let mut columns = Columns::new(&decoder, n);
+    if header.point_format().is_compressed {
+        let vlr = header.laz_vlr().map_err(las_err(path))?;
+        let laz_err = |e: ::laz::LasZipError| las_err(path)(e.into());
+        if vlr.items_size() as usize != rec {
+            let why = format!("its LAZ items make {}-byte records, its header {rec}", vlr.items_size());
+            return Err(IoError::format(path, "LAZ", why));
         }
+        let mut table: Vec<::laz::laszip::ChunkTableEntry> =
+            ::laz::laszip::ChunkTable::read_from(&mut file, &vlr).map_err(laz_err)?.as_ref().to_vec();
+        // the chunks that hold the header's points (a table of fixed-size chunks
+        // gives its last one the full size)
+        let mut left = n as u64;
+        for e in table.iter_mut() {
+            e.point_count = e.point_count.min(left);
+            left -= e.point_count;
+        }
+        if left > 0 {
+            return Err(promises_more(path, n as u64)());
+        }
+        let used = table.iter().position(|e| e.point_count == 0).unwrap_or(table.len());
+        table.truncate(used);
+        let size: u64 = table.iter().map(|e| e.byte_count).sum();
+        let mut compressed = vec![0u8; usize::try_from(size).map_err(|_| promises_more(path, n as u64)())?];
+        {
+            use std::io::Read;
+            file.read_exact(&mut compressed).map_err(|e| match e.kind() {
+                std::io::ErrorKind::UnexpectedEof => promises_more(path, n as u64)(),
+                _ => IoError::os(path, e),
+            })?;
+        }
+        let selection = selection(fields);
+        let counts: Vec<usize> = table.iter().map(|e| e.point_count as usize).collect();
+        let mut at = 0usize;
+        let jobs: Vec<(&[u8], ::laz::laszip::ChunkTableEntry, Part)> = table
+            .iter()
+            .zip(columns.parts(&counts))
+            .map(|(e, part)| {
+                let bytes = &compressed[at..at + e.byte_count as usize];
+                at += e.byte_count as usize;
+                (bytes, *e, part)
+            })
+            .collect();
+        jobs.into_par_iter().try_for_each_init(Vec::new, |buf, (bytes, e, part)| {
+            buf.clear();
+            buf.resize(e.point_count as usize * rec, 0);
+            ::laz::par_decompress_selective(bytes, &mut buf[..], &vlr, &[e], selection).map_err(laz_err)?;
+            decoder.fill(buf, part);
+            Ok::<(), IoError>(())
+        })?;
+    } else {
+        let mut bytes = vec![0u8; n.checked_mul(rec).ok_or_else(promises_more(path, n as u64))?];
+        use std::io::Read;
+        file.read_exact(&mut bytes).map_err(|e| match e.kind() {
+            std::io::ErrorKind::UnexpectedEof => promises_more(path, n as u64)(),
+            _ => IoError::os(path, e),
+        })?;
+        const PART: usize = 1 << 16;
+        let counts: Vec<usize> = (0..n).step_by(PART).map(|s| PART.min(n - s)).collect();
+        bytes.par_chunks(PART * rec).zip(columns.parts(&counts)).for_each(|(b, part)| decoder.fill(b, part));
     }
     Ok(LasFile {
-        cloud,
+        cloud: columns.into_cloud(&decoder),
         crs_wkt: wkt_of(&header),
         version: header.version().into(),
         point_format: header.point_format().to_u8().map_err(las_err(path))?,
     })
+}
+
+/// How a file's records become a cloud's columns: where each attribute asked for
+/// lies in a record, and the Extra Bytes attributes to keep.
+struct Decoder {
+    t: Vector<Transform>,
+    layout: Layout,
+    intensity: bool,
+    rgb: Option<usize>,
+    time: Option<usize>,
+    /// Integer attributes (`keyframe`, `unit`) and scalars, each with its first byte.
+    u32s: Vec<(ExtraDim, usize)>,
+    f64s: Vec<(ExtraDim, usize)>,
+}
+
+impl Decoder {
+    fn new(header: &::las::Header, fields: Fields) -> Decoder {
+        let layout = Layout::of(header.point_format());
+        let (mut u32s, mut f64s) = (Vec::new(), Vec::new());
+        if fields.extra && layout.extra < layout.record_len {
+            let dims = header
+                .all_vlrs()
+                .find(|v| v.user_id.trim_end_matches('\0') == "LASF_Spec" && v.record_id == 4)
+                .map(|v| ExtraDim::parse_vlr(&v.data))
+                .unwrap_or_default();
+            let mut at = layout.extra;
+            for dim in dims {
+                let Some(size) = dim.size() else { break };
+                if at + size > layout.record_len {
+                    break;
+                }
+                if matches!(dim.name.as_str(), "keyframe" | "unit") {
+                    u32s.push((dim, at))
+                } else {
+                    f64s.push((dim, at))
+                }
+                at += size;
+            }
+        }
+        Decoder {
+            t: *header.transforms(),
+            layout,
+            intensity: fields.intensity,
+            rgb: layout.rgb.filter(|_| fields.rgb),
+            time: layout.gps_time.filter(|_| fields.time),
+            u32s,
+            f64s,
+        }
+    }
+
+    /// Decodes `records` into `part`, whose columns hold as many points (or none,
+    /// for an attribute not read).
+    fn fill(&self, records: &[u8], part: Part) {
+        let rs = || records.chunks_exact(self.layout.record_len);
+        let t = &self.t;
+        for (p, r) in part.xyz.iter_mut().zip(rs()) {
+            *p = [t.x.direct(i32_at(r, 0)), t.y.direct(i32_at(r, 4)), t.z.direct(i32_at(r, 8))];
+        }
+        for (v, r) in part.intensity.iter_mut().zip(rs()) {
+            *v = u16_at(r, 12);
+        }
+        if let Some(c) = self.rgb {
+            for (v, r) in part.rgb.iter_mut().zip(rs()) {
+                *v = [u16_at(r, c), u16_at(r, c + 2), u16_at(r, c + 4)];
+            }
+        }
+        if let Some(g) = self.time {
+            for (v, r) in part.time.iter_mut().zip(rs()) {
+                *v = f64_at(r, g);
+            }
+        }
+        for ((dim, at), col) in self.u32s.iter().zip(part.u32s) {
+            let size = dim.size().expect("a known type");
+            for (v, r) in col.iter_mut().zip(rs()) {
+                *v = dim.decode(&r[*at..at + size]) as u32;
+            }
+        }
+        for ((dim, at), col) in self.f64s.iter().zip(part.f64s) {
+            let size = dim.size().expect("a known type");
+            for (v, r) in col.iter_mut().zip(rs()) {
+                *v = dim.decode(&r[*at..at + size]);
+            }
+        }
+    }
+}
+
+/// The columns a [`Decoder`] fills, empty for the attributes it does not read.
+struct Columns {
+    xyz: Vec<[f64; 3]>,
+    intensity: Vec<u16>,
+    rgb: Vec<[u16; 3]>,
+    time: Vec<f64>,
+    u32s: Vec<Vec<u32>>,
+    f64s: Vec<Vec<f64>>,
+}
+
+/// Consecutive points' share of [`Columns`].
+struct Part<'a> {
+    xyz: &'a mut [[f64; 3]],
+    intensity: &'a mut [u16],
+    rgb: &'a mut [[u16; 3]],
+    time: &'a mut [f64],
+    u32s: Vec<&'a mut [u32]>,
+    f64s: Vec<&'a mut [f64]>,
+}
+
+/// `v` cut into consecutive slices of `counts` (all empty where `v` is).
+fn cut<'a, T>(mut v: &'a mut [T], counts: &[usize]) -> Vec<&'a mut [T]> {
+    counts
+        .iter()
+        .map(|&c| {
+            let k = c.min(v.len());
+            let (head, tail) = std::mem::take(&mut v).split_at_mut(k);
+            v = tail;
+            head
+        })
+        .collect()
+}
+
+impl Columns {
+    fn new(d: &Decoder, n: usize) -> Columns {
+        let len = |read: bool| if read { n } else { 0 };
+        Columns {
+            xyz: vec![[0.0; 3]; n],
+            intensity: vec![0; len(d.intensity)],
+            rgb: vec![[0; 3]; len(d.rgb.is_some())],
+            time: vec![0.0; len(d.time.is_some())],
+            u32s: d.u32s.iter().map(|_| vec![0; n]).collect(),
+            f64s: d.f64s.iter().map(|_| vec![0.0; n]).collect(),
+        }
+    }
+
+    /// The columns cut into parts of `counts` points.
+    fn parts(&mut self, counts: &[usize]) -> Vec<Part<'_>> {
+        let mut xyz = cut(&mut self.xyz, counts).into_iter();
+        let mut intensity = cut(&mut self.intensity, counts).into_iter();
+        let mut rgb = cut(&mut self.rgb, counts).into_iter();
+        let mut time = cut(&mut self.time, counts).into_iter();
+        let mut u32s: Vec<_> = self.u32s.iter_mut().map(|c| cut(c, counts).into_iter()).collect();
+        let mut f64s: Vec<_> = self.f64s.iter_mut().map(|c| cut(c, counts).into_iter()).collect();
+        counts
+            .iter()
+            .map(|_| Part {
+                xyz: xyz.next().expect("a part"),
+                intensity: intensity.next().expect("a part"),
+                rgb: rgb.next().expect("a part"),
+                time: time.next().expect("a part"),
+                u32s: u32s.iter_mut().map(|c| c.next().expect("a part")).collect(),
+                f64s: f64s.iter_mut().map(|c| c.next().expect("a part")).collect(),
+            })
+            .collect()
+    }
+
+    fn into_cloud(self, d: &Decoder) -> PointCloud {
+        let mut cloud = PointCloud::from_xyz(self.xyz);
+        cloud.intensity = d.intensity.then_some(self.intensity);
+        cloud.rgb = d.rgb.map(|_| self.rgb);
+        cloud.time = d.time.map(|_| self.time);
+        for ((dim, _), v) in d.u32s.iter().zip(self.u32s) {
+            if dim.name == "keyframe" {
+                cloud.keyframe = Some(v);
+            } else {
+                cloud.unit = Some(v);
+            }
+        }
+        for ((dim, _), v) in d.f64s.iter().zip(self.f64s) {
+            cloud.scalars.insert(dim.name.clone(), v);
+        }
+        cloud
+    }
+}
+
+/// The LAZ layers to decompress for `fields` (where the point format allows): never
+/// those of the attributes a [`PointCloud`] does not keep.
+fn selection(fields: Fields) -> ::laz::DecompressionSelection {
+    let mut selection = ::laz::DecompressionSelection::all();
+    if !fields.intensity {
+        selection = selection.skip_intensity();
+    }
+    if !fields.rgb {
+        selection = selection.skip_rgb();
+    }
+    if !fields.time {
+        selection = selection.skip_gps_time();
+    }
+    if !fields.extra {
+        selection = selection.skip_extra_bytes();
+    }
+    // what a cloud does not keep
+    selection = selection.skip_classification().skip_flags().skip_scan_angle().skip_user_data();
+    selection.skip_point_source_id().skip_nir().skip_wavepacket()
 }
 
 /// The point records of an open LAS or LAZ file, read in order.
@@ -307,23 +520,7 @@ impl Records {
             // the header leaves the file at the first record
             return Ok((header, Records::Plain(file)));
         }
-        let mut selection = ::laz::DecompressionSelection::all();
-        if !fields.intensity {
-            selection = selection.skip_intensity();
-        }
-        if !fields.rgb {
-            selection = selection.skip_rgb();
-        }
-        if !fields.time {
-            selection = selection.skip_gps_time();
-        }
-        if !fields.extra {
-            selection = selection.skip_extra_bytes();
-        }
-        if fields != Fields::ALL {
-            selection = selection.skip_classification().skip_flags().skip_scan_angle().skip_user_data();
-            selection = selection.skip_point_source_id().skip_nir().skip_wavepacket();
-        }
+        let selection = selection(fields);
         let vlr = header.laz_vlr().map_err(las_err(path))?;
         let d = ::laz::ParLasZipDecompressor::selective(file, vlr, selection).map_err(|e| las_err(path)(e.into()))?;
         Ok((header, Records::Laz(Box::new(d))))
@@ -347,20 +544,6 @@ impl Records {
 /// The error of a header that promises more points than the file holds.
 fn promises_more(path: &Path, n: u64) -> impl Fn() -> IoError + '_ {
     move || IoError::format(path, "LAS", format!("header promises {n} points, more than the file holds (truncated?)"))
-}
-
-/// The header and the point records of a LAS or LAZ file, checked against the
-/// header's count. For a LAZ, the fields `fields` leaves out are not decompressed
-/// where the point format allows (their bytes are left zero).
-fn read_records(path: &Path, fields: Fields) -> Result<(::las::Header, Vec<u8>)> {
-    let (header, mut records) = Records::open(path, fields)?;
-    let n = header.number_of_points();
-    let rec = Layout::of(header.point_format()).record_len;
-    let short = promises_more(path, n);
-    let len = usize::try_from(n).ok().and_then(|n| n.checked_mul(rec)).ok_or_else(&short)?;
-    let mut bytes = vec![0u8; len];
-    records.read(path, &mut bytes, short)?;
-    Ok((header, bytes))
 }
 
 /// What a streamed read hands each batch of coordinates to.
