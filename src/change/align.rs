@@ -23,7 +23,12 @@
 //!    they are. Then a direct search along the channel ([`slide`]) on the faces
 //!    that see that direction, and the fit again from its best shift: ICP alone
 //!    stays near its coarse start along a channel of walls.
-//! 3. **Blend**: a point takes the transforms of the two reaches its chainage lies
+//! 3. **Level** ([`level_reaches`]): the vertical drift between two walks is
+//!    smooth along the chainage, so a reach whose vertical shift, or whose vertical
+//!    gradient along the channel, departs from its neighbours' by more than three
+//!    robust spreads of all such departures was pulled by change (an aggraded
+//!    stretch's ramps) and takes its neighbours' instead.
+//! 4. **Blend**: a point takes the transforms of the two reaches its chainage lies
 //!    between, weighted linearly: one smooth deformation along the chainage,
 //!    rotation included.
 //!
@@ -127,11 +132,44 @@ pub struct Reach {
     /// along-channel shift loose.
     pub weak_sigma_m: f64,
     pub weak_direction: [f64; 3],
+    /// The horizontal direction the chainage grows in at the reach (unit; zero in an
+    /// alignment written before it was kept).
+    #[serde(default)]
+    pub along: [f64; 3],
+    /// The vertical shift taken out of the reach's own fit, where it departed from
+    /// its neighbours' (m; zero where it did not).
+    #[serde(default)]
+    pub levelled_m: f64,
+    /// The vertical gradient along the channel (m/m) the reach takes in place of its
+    /// own fit's, where that departed from its neighbours' heights'.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub levelled_slope: Option<f64>,
 }
 
 impl Reach {
     fn apply(&self, p: [f64; 3]) -> [f64; 3] {
         rigid(&self.rotation, self.centre, self.translation, p)
+    }
+
+    /// The reach's own vertical gradient along the channel (m/m): how its vertical
+    /// shift grows a metre downstream of its centre.
+    fn slope(&self) -> f64 {
+        let r = &self.rotation;
+        r[2][0] * self.along[0] + r[2][1] * self.along[1] + (r[2][2] - 1.0) * self.along[2]
+    }
+
+    /// [`Reach::apply`], with its vertical gradient along the channel replaced by
+    /// `levelled_slope` where that is set: the height `p` is given is the reach's at
+    /// `p`'s foot (`p` moved along the channel onto the reach's centre's cross
+    /// section) plus the levelled gradient times that distance.
+    fn apply_levelled(&self, p: [f64; 3]) -> [f64; 3] {
+        let mut q = self.apply(p);
+        if let Some(g) = self.levelled_slope {
+            let d: f64 = (0..3).map(|k| (p[k] - self.centre[k]) * self.along[k]).sum();
+            let foot: [f64; 3] = std::array::from_fn(|k| p[k] - d * self.along[k]);
+            q[2] = p[2] + self.apply(foot)[2] - foot[2] + g * d;
+        }
+        q
     }
 }
 
@@ -174,12 +212,12 @@ impl Alignment {
         let r = &self.reaches;
         match r.len() {
             0 => self.apply(p),
-            1 => r[0].apply(p),
+            1 => r[0].apply_levelled(p),
             n => {
                 let i = r.partition_point(|x| x.station_m <= s).clamp(1, n - 1);
                 let (a, b) = (&r[i - 1], &r[i]);
                 let f = ((s - a.station_m) / (b.station_m - a.station_m)).clamp(0.0, 1.0);
-                let (pa, pb) = (a.apply(p), b.apply(p));
+                let (pa, pb) = (a.apply_levelled(p), b.apply_levelled(p));
                 std::array::from_fn(|k| pa[k] + f * (pb[k] - pa[k]))
             }
         }
@@ -964,6 +1002,9 @@ fn align_on(
                 band_m: st.band,
                 weak_sigma_m: st.weak_sigma,
                 weak_direction: st.weak_direction,
+                along: along_channel(station, rc.centre).into(),
+                levelled_m: 0.0,
+                levelled_slope: None,
             };
             Some((reach, st.iterations, st.pairs))
         })
@@ -979,6 +1020,7 @@ fn align_on(
     if al.reaches.is_empty() {
         return al;
     }
+    level_reaches(&mut al.reaches);
     summarise(&mut al);
     // the residual after: each point by the blended deformation, inliers of a
     // robust band over all of them
@@ -995,6 +1037,92 @@ fn align_on(
     al.median_residual_after_m = median(stable.iter().map(|r| r.abs()).collect());
     al.rms_residual_after_m = (stable.iter().map(|r| r * r).sum::<f64>() / stable.len().max(1) as f64).sqrt();
     al
+}
+
+/// The reaches a reach's height is judged against lie within this of it (m).
+const LEVEL_SPAN_M: f64 = 60.0;
+/// A reach departs from its neighbours where it lies beyond this many robust
+/// spreads of all the reaches' departures from theirs (the rule the changed cubes
+/// of a reach are found by), and by at least the floor (m; m/m for gradients).
+const LEVEL_SPREADS: f64 = 3.0;
+const LEVEL_FLOOR_M: f64 = 0.02;
+const LEVEL_FLOOR_SLOPE: f64 = 0.0005;
+
+/// The vertical shift and its gradient along the chainage at reach `k`, as a
+/// tricube-weighted line through the other reaches' vertical shifts within
+/// [`LEVEL_SPAN_M`] has them (`k` itself left out; `w` their robust weights).
+fn neighbours_line(st: &[f64], z: &[f64], w: &[f64], k: usize) -> Option<(f64, f64)> {
+    let near: Vec<(f64, f64, f64)> = (0..st.len())
+        .filter(|&i| i != k)
+        .map(|i| (st[i] - st[k], z[i], w[i] * (1.0 - ((st[i] - st[k]) / LEVEL_SPAN_M).abs().powi(3)).max(0.0).powi(3)))
+        .filter(|c| c.2 > 0.0)
+        .collect();
+    let sw: f64 = near.iter().map(|c| c.2).sum();
+    if near.len() < 2 || sw <= 0.0 {
+        return None;
+    }
+    let mx = near.iter().map(|c| c.2 * c.0).sum::<f64>() / sw;
+    let my = near.iter().map(|c| c.2 * c.1).sum::<f64>() / sw;
+    let sxx: f64 = near.iter().map(|c| c.2 * (c.0 - mx).powi(2)).sum();
+    let sxy: f64 = near.iter().map(|c| c.2 * (c.0 - mx) * (c.1 - my)).sum();
+    let slope = if sxx > 1e-9 * sw { sxy / sxx } else { 0.0 };
+    Some((my - slope * mx, slope))
+}
+
+/// Which of `dev` lie beyond [`LEVEL_SPREADS`] robust spreads of them all (and
+/// beyond `floor`), and Tukey weights for the rest.
+fn departures(dev: &[f64], floor: f64) -> Vec<f64> {
+    let spread = 1.4826 * median(dev.iter().map(|d| d.abs()).collect());
+    let limit = (LEVEL_SPREADS * spread).max(floor);
+    dev.iter().map(|d| if d.abs() > limit { 0.0 } else { (1.0 - (d / limit).powi(2)).powi(2) }).collect()
+}
+
+/// The reaches' heights held to one smooth course along the chainage. SLAM's and
+/// the barometer's vertical drift is smooth along a walk; a reach whose vertical
+/// shift departs from its neighbours' by much more than they depart from each
+/// other was pulled by change it could not tell from ground (the ramp at the end
+/// of an aggraded stretch lies inside the robust band and all on one side). Each
+/// reach's vertical shift at its centre is judged against a robust local line
+/// through its neighbours' ([`neighbours_line`], three reweightings); a reach that
+/// departs ([`departures`]) takes the line's height (what was taken out is kept in
+/// `levelled_m`). Then each reach's own vertical gradient along the channel is
+/// judged the same way against the gradient of the line through its neighbours'
+/// heights; a reach that departs takes that gradient (`levelled_slope`).
+fn level_reaches(reaches: &mut [Reach]) {
+    let n = reaches.len();
+    if n < 5 {
+        return;
+    }
+    let st: Vec<f64> = reaches.iter().map(|r| r.station_m).collect();
+    let z: Vec<f64> = reaches.iter().map(|r| r.translation[2]).collect();
+    let mut w = vec![1.0; n];
+    let mut dev = vec![0.0; n];
+    for _ in 0..3 {
+        for (k, d) in dev.iter_mut().enumerate() {
+            *d = neighbours_line(&st, &z, &w, k).map_or(0.0, |(h, _)| z[k] - h);
+        }
+        w = departures(&dev, LEVEL_FLOOR_M);
+        if w.iter().all(|&x| x == 0.0) {
+            return;
+        }
+    }
+    for (k, r) in reaches.iter_mut().enumerate() {
+        if w[k] == 0.0 {
+            r.translation[2] -= dev[k];
+            r.levelled_m = dev[k];
+        }
+    }
+    // the gradients, against the heights as levelled
+    let z: Vec<f64> = reaches.iter().map(|r| r.translation[2]).collect();
+    let ones = vec![1.0; n];
+    let line: Vec<Option<f64>> = (0..n).map(|k| neighbours_line(&st, &z, &ones, k).map(|(_, g)| g)).collect();
+    let dev: Vec<f64> = (0..n).map(|k| line[k].map_or(0.0, |g| reaches[k].slope() - g)).collect();
+    let w = departures(&dev, LEVEL_FLOOR_SLOPE);
+    for (k, r) in reaches.iter_mut().enumerate() {
+        if w[k] == 0.0 {
+            r.levelled_slope = line[k];
+        }
+    }
 }
 
 /// The top-level rigid fields: the rigid transform nearest to the reaches' motion
@@ -1359,5 +1487,69 @@ mod tests {
         let aligned: Vec<[f64; 3]> = moving.par_iter().map(|p| a.apply_located(*p, &station)).collect();
         let reg = check(&surface.unwrap(), &aligned, &station, [10.0, 230.0], 50.0, 0.1, &a);
         assert!(!reg.ok, "{reg:?}");
+    }
+
+    /// Reaches every 20 m along x whose vertical shift follows a smooth drift
+    /// (1 cm per 20 m and a gentle curve, ±4 mm of noise); the reach at index 9 is
+    /// pulled 8 cm down, and the one at index 15 given a pitch of 4 mm/m against
+    /// the drift's 0.5 mm/m.
+    fn drifting_reaches() -> (Vec<Reach>, impl Fn(f64) -> f64) {
+        let drift = |x: f64| 0.0005 * x + 0.02 * (x / 150.0).sin();
+        let reaches = (0..30)
+            .map(|i| {
+                let x = 20.0 * i as f64;
+                let noise = 0.004 * ((i * 7919 % 13) as f64 / 6.0 - 1.0);
+                let dz = drift(x) + noise - if i == 9 { 0.08 } else { 0.0 };
+                let pitch: f64 = if i == 15 { 0.004 } else { 0.0005 };
+                // a rotation about y by the pitch: z grows by `pitch` a metre along x
+                let (s, c) = (pitch.atan().sin(), pitch.atan().cos());
+                Reach {
+                    station_m: x,
+                    centre: [x, 0.0, 0.0],
+                    rotation: [[c, 0.0, -s], [0.0, 1.0, 0.0], [s, 0.0, c]],
+                    translation: [0.0, 0.0, dz],
+                    yaw_deg: 0.0,
+                    tilt_deg: 0.0,
+                    coarse_shift: [0.0; 3],
+                    coarse_yaw_deg: 0.0,
+                    coarse_cost_m: 0.0,
+                    stable_pairs: 1000,
+                    rms_m: 0.01,
+                    band_m: 0.03,
+                    weak_sigma_m: 0.0,
+                    weak_direction: [1.0, 0.0, 0.0],
+                    along: [1.0, 0.0, 0.0],
+                    levelled_m: 0.0,
+                    levelled_slope: None,
+                }
+            })
+            .collect();
+        (reaches, drift)
+    }
+
+    #[test]
+    fn a_reach_pulled_off_its_neighbours_course_takes_theirs() {
+        let (mut reaches, drift) = drifting_reaches();
+        level_reaches(&mut reaches);
+        // the pulled reach is put back on the drift, and only it
+        let r = &reaches[9];
+        assert!((r.translation[2] - drift(r.station_m)).abs() < 0.01, "{}", r.translation[2] - drift(r.station_m));
+        assert!((r.levelled_m + 0.08).abs() < 0.015, "levelled by {}", r.levelled_m);
+        let moved: Vec<usize> = (0..reaches.len()).filter(|&k| reaches[k].levelled_m != 0.0).collect();
+        assert_eq!(moved, vec![9]);
+        // the steep reach takes the drift's gradient, and only it
+        let tilted: Vec<usize> = (0..reaches.len()).filter(|&k| reaches[k].levelled_slope.is_some()).collect();
+        assert_eq!(tilted, vec![15]);
+        let g = reaches[15].levelled_slope.unwrap();
+        let true_g = (drift(301.0) - drift(299.0)) / 2.0;
+        assert!((g - true_g).abs() < 0.0004, "gradient {g} against {true_g}");
+        // a point 10 m downstream of the steep reach's centre, 3 m up, moves by
+        // the levelled gradient, not the reach's own (4 cm there)
+        let p = [310.0, 2.0, 3.0];
+        let q = reaches[15].apply_levelled(p);
+        let want = reaches[15].translation[2] + g * 10.0;
+        assert!((q[2] - p[2] - want).abs() < 0.002, "{} against {}", q[2] - p[2], want);
+        // and a reach left alone moves a point as its own fit does
+        assert_eq!(reaches[3].apply_levelled(p), reaches[3].apply(p));
     }
 }

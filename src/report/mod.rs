@@ -263,6 +263,8 @@ struct ComparisonView {
     trajectories: Figure,
     reaches: usize,
     alignment: Vec<String>,
+    /// The reaches whose height or gradient was levelled to their neighbours'.
+    levelled: Option<String>,
     tolerance: String,
     reg_median: String,
     reg_p90: String,
@@ -599,6 +601,24 @@ fn comparison(c: &ComparisonFacts) -> ComparisonView {
             }
         })
         .collect();
+    let levelled: Vec<String> = a
+        .reaches
+        .iter()
+        .enumerate()
+        .filter(|(_, r)| r.levelled_m != 0.0 || r.levelled_slope.is_some())
+        .map(|(i, r)| {
+            let k = |f: &str| format!("alignment.reaches.{i}.{f}");
+            let mut what = Vec::new();
+            if r.levelled_m != 0.0 {
+                what.push(format!("{} m in height", n.v(&k("levelled_m"), r.levelled_m, 3)));
+            }
+            if let Some(g) = r.levelled_slope {
+                what.push(format!("gradient {} m/m", n.v(&k("levelled_slope"), g, 4)));
+            }
+            format!("{} m ({})", n.v(&k("station_m"), r.station_m, 0), what.join(", "))
+        })
+        .collect();
+    let levelled = (!levelled.is_empty()).then(|| levelled.join("; "));
     let budget = s.volumes_from_sections.as_ref().map(|v| {
         vec![
             n.v("erosion_m3", s.erosion_m3, 1),
@@ -676,6 +696,7 @@ fn comparison(c: &ComparisonFacts) -> ComparisonView {
         trajectories: fig(FIG_TRAJECTORIES, &trajectories_caption),
         chainage_note,
         reaches: a.reaches.len(),
+        levelled,
         alignment: vec![
             n.v("alignment.yaw_deg", a.yaw_deg, 3),
             n.v("alignment.translation.0", a.translation[0], 2),
