@@ -610,12 +610,12 @@ fn comparison(c: &ComparisonFacts) -> ComparisonView {
             let k = |f: &str| format!("alignment.reaches.{i}.{f}");
             let mut what = Vec::new();
             if r.levelled_m != 0.0 {
-                what.push(format!("{} m in height", n.v(&k("levelled_m"), r.levelled_m, 3)));
+                what.push(format!("{} m of vertical shift taken out", n.v(&k("levelled_m"), r.levelled_m, 3)));
             }
             if let Some(g) = r.levelled_slope {
-                what.push(format!("gradient {} m/m", n.v(&k("levelled_slope"), g, 4)));
+                what.push(format!("its gradient along the channel set to {} m/m", n.v(&k("levelled_slope"), g, 4)));
             }
-            format!("{} m ({})", n.v(&k("station_m"), r.station_m, 0), what.join(", "))
+            format!("at {} m, {}", n.v(&k("station_m"), r.station_m, 0), what.join(" and "))
         })
         .collect();
     let levelled = (!levelled.is_empty()).then(|| levelled.join("; "));
