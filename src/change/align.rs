@@ -159,15 +159,14 @@ impl Reach {
     }
 
     /// [`Reach::apply`], with its vertical gradient along the channel replaced by
-    /// `levelled_slope` where that is set: the height `p` is given is the reach's at
-    /// `p`'s foot (`p` moved along the channel onto the reach's centre's cross
-    /// section) plus the levelled gradient times that distance.
+    /// `levelled_slope` where that is set: the part of the vertical shift its own
+    /// gradient gives `p` (the gradient times `p`'s distance along the channel from
+    /// the reach's centre) is the levelled gradient's instead.
     fn apply_levelled(&self, p: [f64; 3]) -> [f64; 3] {
         let mut q = self.apply(p);
         if let Some(g) = self.levelled_slope {
             let d: f64 = (0..3).map(|k| (p[k] - self.centre[k]) * self.along[k]).sum();
-            let foot: [f64; 3] = std::array::from_fn(|k| p[k] - d * self.along[k]);
-            q[2] = p[2] + self.apply(foot)[2] - foot[2] + g * d;
+            q[2] += (g - self.slope()) * d;
         }
         q
     }
