@@ -193,14 +193,45 @@ fn end_miss_and_sigma(out: &Path, truth: &Value) -> Vec<(f64, f64)> {
         .collect()
 }
 
+/// Each epoch's corrected keyframes that lie beyond the true bed's edge (their
+/// distance from gullygen's true centreline less half its bed width), as their
+/// count and the farthest (m; negative where all are on the bed).
+fn keyframes_off_the_bed(out: &Path, case: &Path) -> Vec<(usize, f64)> {
+    let rows = |p: &Path| -> Vec<Vec<f64>> {
+        std::fs::read_to_string(p)
+            .unwrap()
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').map(|v| v.parse().unwrap_or(f64::NAN)).collect())
+            .collect()
+    };
+    // s,x,y,z_bed,bed_width
+    let centre = rows(&case.join("truth").join("centreline.csv"));
+    ["2023-02", "2023-11"]
+        .iter()
+        .map(|id| {
+            let over: Vec<f64> = rows(&out.join("epochs").join(id).join("trajectory.csv"))
+                .iter()
+                .map(|k| {
+                    let d = |c: &Vec<f64>| (k[1] - c[1]).hypot(k[2] - c[2]);
+                    let c = centre.iter().min_by(|a, b| d(a).total_cmp(&d(b))).unwrap();
+                    d(c) - 0.5 * c[4]
+                })
+                .collect();
+            (over.iter().filter(|&&v| v > 0.0).count(), over.iter().copied().fold(f64::NEG_INFINITY, f64::max))
+        })
+        .collect()
+}
+
 fn num_at(v: &Value, k: usize) -> f64 {
     v[k].as_f64().unwrap()
 }
 
-/// Issue 21: two control points a third and two thirds along each walk bring the
-/// end-point error, with a barometer and no end point, from what the orthophoto's
-/// channel alone allows (whose centreline lies metres off the bed where one wall is
-/// lit) to under 0.15 %; gullygen's heading drifts in time, not in path walked.
+/// Issue 21: with a barometer and no end point, the orthophoto's channel alone
+/// (whose centreline lies metres off the bed where one wall is lit) brings the walk
+/// within 0.8 % and keeps it on the bed; two control points a third and two thirds
+/// along each walk bring it under 0.15 %; gullygen's heading drifts in time, not in
+/// path walked.
 #[test]
 fn gullygen_control_points_pin_the_correction() {
     let Some(gullygen) = generator() else { return };
@@ -242,8 +273,17 @@ fn gullygen_control_points_pin_the_correction() {
     eprintln!(
         "gullygen paper 3: end-point error {before:?} % from the orthophoto alone, {after:?} % with two control points"
     );
+    // the orthophoto alone: the walk kept beside its centreline (which lies 5–10 m
+    // off the bed all the way here) ends within 0.8 % (0.53 and 1.32 % when the
+    // walk was held to the centreline itself), and no keyframe leaves the bed
+    for b in &before {
+        assert!(*b < 0.8, "end-point error {b:.3} % from the orthophoto alone");
+    }
+    let off_bed = keyframes_off_the_bed(&dir.path().join("plain"), dir.path());
+    eprintln!("gullygen paper 3: keyframes off the bed (count, farthest m) {off_bed:?}");
+    assert!(off_bed.iter().all(|&(_, worst)| worst < 1.5), "keyframes off the bed (count, worst m): {off_bed:?}");
     for (b, a) in before.iter().zip(&after) {
-        assert!(*a < 0.15 && *a < 0.5 * b, "end-point error {a:.3} % with control points, {b:.3} % without");
+        assert!(*a < 0.15 && *a < b + 0.03, "end-point error {a:.3} % with control points, {b:.3} % without");
     }
     // the stated uncertainty at the end covers the miss, and the points shrink it
     let (free, tied) =

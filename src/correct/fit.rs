@@ -138,8 +138,11 @@ pub struct HorizontalFit {
     pub warp: Warp,
     /// The coarse fragment-matching estimate and its score (mean resultant length, 0–1).
     pub coarse: (f64, f64, f64),
-    /// RMS distance of the corrected path to the DOM centreline (m).
+    /// RMS distance of the corrected path from where it keeps beside the centreline (m).
     pub residual_m: f64,
+    /// The walk's fitted distance from the DOM's centreline (m, positive to the
+    /// centreline's left looking up the walk).
+    pub offset_m: f64,
     /// Chainage range of the matched centreline fragment (m from the centreline start).
     pub fragment_m: [f64; 2],
     /// Miss of each tie (m), in the order given.
@@ -171,6 +174,20 @@ impl Centreline {
     pub fn nearest(&self, p: [f64; 2]) -> (f64, f64) {
         let r = self.tree.query(&p).nearest_one::<SquaredEuclidean<f64>>().execute();
         (r.distance.sqrt(), r.item as f64 * self.step_m)
+    }
+
+    /// Signed distance (m, positive to the left of the centreline's direction) to
+    /// the nearest centreline point, and its chainage.
+    pub fn signed(&self, p: [f64; 2]) -> (f64, f64) {
+        let r = self.tree.query(&p).nearest_one::<SquaredEuclidean<f64>>().execute();
+        let i = r.item as usize;
+        let n = self.points.len();
+        let (a, b) = (self.points[i.saturating_sub(1)], self.points[(i + 1).min(n - 1)]);
+        let t = [b[0] - a[0], b[1] - a[1]];
+        let q = self.points[i];
+        let v = [p[0] - q[0], p[1] - q[1]];
+        let cross = t[0] * v[1] - t[1] * v[0];
+        (r.distance.sqrt().copysign(cross), i as f64 * self.step_m)
     }
 
     pub fn length(&self) -> f64 {
@@ -323,6 +340,13 @@ fn nodes_of(ties: &[Tie], frac: &[f64]) -> Vec<f64> {
 /// `start_sigma_m` the start's horizontal accuracy (0: exact); `width_m` the
 /// channel's mean width, which sets how much the centreline's evidence weighs
 /// against the ties'.
+///
+/// The walk is taken to keep beside the DOM's centreline at a constant distance,
+/// fitted, not on it: where one wall is lit and the other in shade, the bright band
+/// the channel is found as is the bed and the lit wall, and its centreline lies off
+/// the bed by half the lit wall's width, metres on one side all the way. A fit held
+/// to the centreline itself bends the walk's heading and scale to reach it from the
+/// start, which is where the walk is.
 pub fn fit(
     path_xy: &[[f64; 2]],
     frac: &[f64],
@@ -345,6 +369,9 @@ pub fn fit(
     let slam_length: f64 = path_xy.windows(2).map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1])).sum();
     let w = width_m.max(1.0);
     let weight = ((coarse.0 * slam_length / (2.0 * w)).max(1.0)) / (w * w / 16.0);
+    // the walk's distance from the centreline, the last parameter: within the
+    // channel, so a fit that puts it beyond half the channel's width pays for it
+    let off = 2 * segs + 1 + if free_start { 2 } else { 0 };
     let warp_of = |x: &[f64], with_drift: bool| -> Warp {
         let heading: Vec<f64> = (0..=segs).map(|k| if with_drift { x[segs + k] } else { x[segs] }).collect();
         let log_scale = x[..segs].to_vec();
@@ -355,7 +382,8 @@ pub fn fit(
         let warp = warp_of(x, with_drift);
         let placed = place(path_xy, frac, &warp, base(&warp));
         let centre_term =
-            idx.iter().map(|&i| centre.nearest(placed[i]).0.min(CAP_M).powi(2)).sum::<f64>() / idx.len() as f64;
+            idx.iter().map(|&i| (centre.signed(placed[i]).0 - x[off]).abs().min(CAP_M).powi(2)).sum::<f64>()
+                / idx.len() as f64;
         let tie_term: f64 = ties.iter().map(|t| (t.miss(&placed, frac, &warp) / t.sigma_m).powi(2)).sum();
         let start_term =
             if free_start { (warp.shift[0].powi(2) + warp.shift[1].powi(2)) / start_sigma_m.powi(2) } else { 0.0 };
@@ -373,7 +401,8 @@ pub fn fit(
                 (1..segs).map(|k| ((warp.log_scale[k] - warp.log_scale[k - 1]) / SCALE_CHANGE_PRIOR).powi(2)).sum();
             size + change + scale
         };
-        weight * centre_term + tie_term + start_term + drift_term
+        let beyond = (x[off].abs() - 0.5 * w).max(0.0);
+        weight * centre_term + tie_term + start_term + drift_term + beyond * beyond
     };
     let pack = |g: &[f64], h: &[f64]| -> Vec<f64> {
         let mut x = g.to_vec();
@@ -381,6 +410,7 @@ pub fn fit(
         if free_start {
             x.extend_from_slice(&[0.0, 0.0]);
         }
+        x.push(0.0);
         x
     };
     let mut starts = vec![pack(&vec![coarse.0.ln(); segs], &vec![coarse.1; segs + 1])];
@@ -431,9 +461,10 @@ pub fn fit(
         if free_start {
             s.extend_from_slice(&[start_sigma_m * scale, start_sigma_m * scale]);
         }
+        s.push(2.0 * scale);
         s
     };
-    let iters = 200 * (2 * segs + 3);
+    let iters = 200 * (2 * segs + 4);
     let solve = |with_drift: bool| {
         let obj = |x: &[f64]| objective(x, with_drift);
         let mut best = (Vec::new(), f64::INFINITY);
@@ -455,6 +486,7 @@ pub fn fit(
     if free_start {
         active.extend([2 * segs + 1, 2 * segs + 2]);
     }
+    active.push(off);
     let h = steps(0.05);
     let positions = |x: &[f64]| {
         let w = warp_of(x, with_drift);
@@ -474,11 +506,12 @@ pub fn fit(
     let turn = (warp.heading[0] + PI).rem_euclid(2.0 * PI) - PI - warp.heading[0];
     warp.heading.iter_mut().for_each(|h| *h += turn);
     let placed = place(path_xy, frac, &warp, base(&warp));
-    let d: Vec<(f64, f64)> = idx.iter().map(|&i| centre.nearest(placed[i])).collect();
-    let residual_m = (d.iter().map(|v| v.0 * v.0).sum::<f64>() / d.len() as f64).sqrt();
-    let fragment_m = [d.first().map_or(0.0, |v| v.1), d.last().map_or(0.0, |v| v.1)];
+    let offset_m = best[off];
+    let residual_m =
+        (idx.iter().map(|&i| (centre.signed(placed[i]).0 - offset_m).powi(2)).sum::<f64>() / idx.len() as f64).sqrt();
+    let fragment_m = [centre.nearest(placed[idx[0]]).1, centre.nearest(placed[idx[idx.len() - 1]]).1];
     let tie_miss_m = ties.iter().map(|t| t.miss(&placed, frac, &warp)).collect();
-    HorizontalFit { warp, coarse, residual_m, fragment_m, tie_miss_m, sigma_m }
+    HorizontalFit { warp, coarse, residual_m, fragment_m, tie_miss_m, sigma_m, offset_m }
 }
 
 /// The radial standard uncertainty of each of the positions `place(x)` gives, from
@@ -552,6 +585,38 @@ mod tests {
             out.push(p);
         }
         out
+    }
+
+    /// A walk that keeps 6 m to the right of the centreline all the way (the
+    /// centreline of a channel whose left wall is lit): the fit finds that distance,
+    /// with its sign, and ends where the walk ends, instead of bending the walk's
+    /// heading and scale to put it on the centreline.
+    #[test]
+    fn a_walk_beside_the_centreline_keeps_its_distance() {
+        let centre_line = line();
+        let centre = Centreline::new(&centre_line, 0.5);
+        let n = centre_line.len();
+        let walk: Vec<[f64; 2]> = (0..1000usize)
+            .map(|i| {
+                let (a, b) = (centre_line[i.saturating_sub(1)], centre_line[(i + 1).min(n - 1)]);
+                let l = (b[0] - a[0]).hypot(b[1] - a[1]);
+                let right = [(b[1] - a[1]) / l, -(b[0] - a[0]) / l];
+                [centre_line[i][0] + 6.0 * right[0], centre_line[i][1] + 6.0 * right[1]]
+            })
+            .collect();
+        let sim = Warp::similarity(0.9, 40f64.to_radians(), 0.0);
+        let slam: Vec<[f64; 2]> =
+            walk.iter().map(|p| crate::geom::rotate(-sim.yaw(), [p[0] / 0.9, p[1] / 0.9])).collect();
+        let s = super::super::path::arc_length(&slam.iter().map(|p| [p[0], p[1], 0.0]).collect::<Vec<_>>());
+        let frac: Vec<f64> = s.iter().map(|v| v / s.last().unwrap()).collect();
+        let fit = fit(&slam, &frac, |_| walk[0], &centre, &[], 0.0, 20.0);
+        assert!((fit.offset_m + 6.0).abs() < 0.3, "offset {}", fit.offset_m);
+        assert!((fit.warp.mean_scale() / 0.9 - 1.0).abs() < 0.003, "f_h {}", fit.warp.mean_scale());
+        let placed = place(&slam, &frac, &fit.warp, walk[0]);
+        let (end, want) = (placed[placed.len() - 1], walk[walk.len() - 1]);
+        let miss = (end[0] - want[0]).hypot(end[1] - want[1]);
+        assert!(miss < 1.0, "ends {miss:.2} m off");
+        assert!(fit.residual_m < 0.3, "{}", fit.residual_m);
     }
 
     #[test]

@@ -167,8 +167,14 @@ pub struct CorrectionReport {
     pub trajectory_end: Option<[f64; 3]>,
     /// Heading drift removed over the whole path (degrees).
     pub heading_drift_deg: f64,
-    /// RMS distance of the corrected path to the DOM centreline (m).
+    /// RMS distance of the corrected path from where it keeps beside the DOM
+    /// centreline, `centreline_offset_m` to its side (m).
     pub fit_residual_m: f64,
+    /// The walk's fitted distance from the DOM centreline (m, positive to the
+    /// centreline's left looking up the walk): where one wall is lit and the other
+    /// in shade, the channel's centreline lies off the bed by metres.
+    #[serde(default)]
+    pub centreline_offset_m: f64,
     /// Mean width of the orthophoto's channel (its area over its centreline's
     /// length, m): the fit fails when `fit_residual_m` exceeds it.
     #[serde(default)]
@@ -398,6 +404,7 @@ pub fn fit_correction(inp: &Inputs) -> Result<Correction, CorrectError> {
             trajectory_end: None,
             heading_drift_deg: h.warp.drift().to_degrees(),
             fit_residual_m: h.residual_m,
+            centreline_offset_m: h.offset_m,
             channel_width_m: width_m,
             fragment_length_m: (h.fragment_m[1] - h.fragment_m[0]).abs(),
             fragment_chainage_m: h.fragment_m,
@@ -554,6 +561,7 @@ pub fn georeferenced_report(trajectory: Option<&Trajectory>, dense_points: usize
         trajectory_end: trajectory.and_then(|t| t.xyz.last().copied()),
         heading_drift_deg: 0.0,
         fit_residual_m: 0.0,
+        centreline_offset_m: 0.0,
         channel_width_m: 0.0,
         fragment_length_m: 0.0,
         fragment_chainage_m: [0.0, length],
