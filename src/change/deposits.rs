@@ -116,6 +116,7 @@ pub struct Body {
 /// A deposit across the two epochs (contract keys).
 #[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub struct Deposit {
+    /// Chainage (m): its bodies' stations weighted by their volumes.
     pub station_m: f64,
     pub volume_from_m3: f64,
     pub volume_to_m3: f64,
@@ -972,8 +973,11 @@ pub fn match_bodies(from: &[Body], to: &[Body], from_grid: &Grid, to_grid: &Grid
         used_a[i] = true;
         used_b[j] = true;
         let (a, b) = (&from[i], &to[j]);
+        // where most of its material lies: a small body of one epoch (a baseline's
+        // noise) matched to a large one of the other does not move the deposit to it
+        let station_m = (a.volume_m3 * a.station_m + b.volume_m3 * b.station_m) / (a.volume_m3 + b.volume_m3).max(1e-9);
         out.push(Deposit {
-            station_m: a.station_m,
+            station_m,
             volume_from_m3: a.volume_m3,
             volume_to_m3: b.volume_m3,
             volume_change_m3: b.volume_m3 - a.volume_m3,
@@ -1232,6 +1236,13 @@ mod tests {
         let d = match_bodies(&from, &to, &g, &g, &p);
         let kept = d.iter().find(|d| d.volume_from_m3 > 0.0 && d.volume_to_m3 > 0.0).expect("a match");
         assert_eq!(kept.volume_to_m3, 300.0, "{d:?}");
+        // a new 240 m³ mound at 30 m matched to a 40 m³ fragment of baseline noise
+        // at 12 m: the deposit is where its material is, near the mound
+        let from = [body(12.0, 40.0, 12)];
+        let to = [body(30.0, 240.0, 13)];
+        let d = match_bodies(&from, &to, &g, &g, &p);
+        assert_eq!(d.len(), 1, "{d:?}");
+        assert!((d[0].station_m - (40.0 * 12.0 + 240.0 * 30.0) / 280.0).abs() < 1e-9, "{d:?}");
     }
 
     #[test]
