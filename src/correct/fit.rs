@@ -231,6 +231,9 @@ pub fn match_fragment(path_xy: &[[f64; 2]], centre: &Centreline) -> (f64, f64, f
     best
 }
 
+/// A solver's best parameter vector and its objective's value.
+type Solved = (Vec<f64>, f64);
+
 /// An objective over a parameter vector, as argmin's solvers take it.
 struct Objective<F>(F);
 
@@ -341,20 +344,22 @@ fn nodes_of(ties: &[Tie], frac: &[f64]) -> Vec<f64> {
 /// channel's mean width, which sets how much the centreline's evidence weighs
 /// against the ties'.
 ///
-/// The walk is taken to keep beside the DOM's centreline at a constant distance,
-/// fitted, not on it: where one wall is lit and the other in shade, the bright band
-/// the channel is found as is the bed and the lit wall, and its centreline lies off
-/// the bed by half the lit wall's width, metres on one side all the way. A fit held
-/// to the centreline itself bends the walk's heading and scale to reach it from the
-/// start, which is where the walk is.
+/// With `beside`, the walk may keep beside the DOM's centreline at a constant
+/// distance, fitted, not on it: where one wall is lit and the other in shade, the
+/// bright band the channel is found as is the bed and the lit wall, and its
+/// centreline lies off the bed by half the lit wall's width, metres on one side all
+/// the way. A fit held to the centreline itself bends the walk's heading and scale
+/// to reach it from the start, which is where the walk is.
+#[allow(clippy::too_many_arguments)]
 pub fn fit(
     path_xy: &[[f64; 2]],
     frac: &[f64],
-    base: impl Fn(&Warp) -> [f64; 2],
+    base: impl Fn(&Warp) -> [f64; 2] + Sync,
     centre: &Centreline,
     ties: &[Tie],
     start_sigma_m: f64,
     width_m: f64,
+    beside: bool,
 ) -> HorizontalFit {
     let coarse = match_fragment(path_xy, centre);
     let nodes = nodes_of(ties, frac);
@@ -465,8 +470,16 @@ pub fn fit(
         s
     };
     let iters = 200 * (2 * segs + 4);
-    let solve = |with_drift: bool| {
-        let obj = |x: &[f64]| objective(x, with_drift);
+    // `held`: the walk's distance from the centreline held at that value
+    let solve = |with_drift: bool, held: Option<f64>| {
+        let obj = |x: &[f64]| match held {
+            Some(b) => {
+                let mut y = x.to_vec();
+                y[off] = b;
+                objective(&y, with_drift)
+            }
+            None => objective(x, with_drift),
+        };
         let mut best = (Vec::new(), f64::INFINITY);
         for s in &starts {
             let r = nelder_mead(obj, s, &steps(1.0), iters);
@@ -475,9 +488,32 @@ pub fn fit(
                 best = r;
             }
         }
+        if let Some(b) = held {
+            best.0[off] = b;
+        }
         best
     };
-    let (plain, drifting) = (solve(false), solve(true));
+    // The walk's distance from the centreline is kept, as the heading drift is,
+    // only where it lowers the objective by more than DRIFT_GAIN (on gullygen it
+    // halves it): with both ends of the walk held (the start, a tie), a drift bows
+    // the walk to one side in between and so does a distance, which would otherwise
+    // stand in for a drift that is there. With the walk's end point given, the two
+    // cannot be told apart at all (on synth's survey of seed 4, a distance of 1.4 m
+    // and a drift 1.3° too large fitted better than the truth), and the end point
+    // governs: the walk is fitted on the centreline, as the paper's Eq. 2 does.
+    let at = |held: Option<f64>| (solve(false, held), solve(true, held));
+    let end_given = ties.iter().any(|t| t.index + 1 == path_xy.len());
+    let (on, off_line) = if end_given || !beside {
+        (at(Some(0.0)), None)
+    } else {
+        let (on, off_line) = rayon::join(|| at(Some(0.0)), || at(None));
+        (on, Some(off_line))
+    };
+    let least = |f: &(Solved, Solved)| f.0.1.min(f.1.1);
+    let (offset, (plain, drifting)) = match off_line {
+        Some(b) if least(&b) < least(&on) * (1.0 - DRIFT_GAIN) => (true, b),
+        _ => (false, on),
+    };
     let with_drift = drifting.1 < plain.1 * (1.0 - DRIFT_GAIN);
     let best = if with_drift { &drifting.0 } else { &plain.0 };
     // the parameters in play: the scales, the headings (one without drift), the start
@@ -486,7 +522,9 @@ pub fn fit(
     if free_start {
         active.extend([2 * segs + 1, 2 * segs + 2]);
     }
-    active.push(off);
+    if offset {
+        active.push(off);
+    }
     let h = steps(0.05);
     let positions = |x: &[f64]| {
         let w = warp_of(x, with_drift);
@@ -609,7 +647,7 @@ mod tests {
             walk.iter().map(|p| crate::geom::rotate(-sim.yaw(), [p[0] / 0.9, p[1] / 0.9])).collect();
         let s = super::super::path::arc_length(&slam.iter().map(|p| [p[0], p[1], 0.0]).collect::<Vec<_>>());
         let frac: Vec<f64> = s.iter().map(|v| v / s.last().unwrap()).collect();
-        let fit = fit(&slam, &frac, |_| walk[0], &centre, &[], 0.0, 20.0);
+        let fit = fit(&slam, &frac, |_| walk[0], &centre, &[], 0.0, 20.0, true);
         assert!((fit.offset_m + 6.0).abs() < 0.3, "offset {}", fit.offset_m);
         assert!((fit.warp.mean_scale() / 0.9 - 1.0).abs() < 0.003, "f_h {}", fit.warp.mean_scale());
         let placed = place(&slam, &frac, &fit.warp, walk[0]);
@@ -630,7 +668,7 @@ mod tests {
                 truth[..1000].iter().map(|p| crate::geom::rotate(-sim.yaw(), [p[0] / 0.856, p[1] / 0.856])).collect();
             let s = super::super::path::arc_length(&slam.iter().map(|p| [p[0], p[1], 0.0]).collect::<Vec<_>>());
             let frac: Vec<f64> = s.iter().map(|v| v / s.last().unwrap()).collect();
-            let fit = fit(&slam, &frac, |_| [0.0, 0.0], &centre, &[], 0.0, 10.0);
+            let fit = fit(&slam, &frac, |_| [0.0, 0.0], &centre, &[], 0.0, 10.0, true);
             assert!(
                 (fit.warp.mean_scale() / 0.856 - 1.0).abs() < 0.005,
                 "yaw {yaw_deg}: f_h {}",

@@ -299,7 +299,7 @@ pub fn fit_correction(inp: &Inputs) -> Result<Correction, CorrectError> {
     for (i, cp) in inp.control.iter().enumerate() {
         ties.push(control_tie(i, cp, traj, &smooth)?);
     }
-    let h = fit::fit(&xy, &smooth.frac, base, &centre, &ties, inp.start_sigma_m, width_m);
+    let h = fit::fit(&xy, &smooth.frac, base, &centre, &ties, inp.start_sigma_m, width_m, p.walk_beside_centreline);
     if h.residual_m.is_nan() || h.residual_m > MAX_RESIDUAL_WIDTHS * width_m {
         return Err(CorrectError::FitFailed { residual_m: h.residual_m, width_m });
     }
