@@ -172,7 +172,8 @@ pub struct CorrectionReport {
     pub fit_residual_m: f64,
     /// The walk's fitted distance from the DOM centreline (m, positive to the
     /// centreline's left looking up the walk): where one wall is lit and the other
-    /// in shade, the channel's centreline lies off the bed by metres.
+    /// in shade, the channel's centreline lies off the bed by metres. 0 unless
+    /// `walk_beside_centreline` is set and the distance fits the DOM better.
     #[serde(default)]
     pub centreline_offset_m: f64,
     /// Mean width of the orthophoto's channel (its area over its centreline's
