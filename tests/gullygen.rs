@@ -13,6 +13,7 @@
 
 mod common;
 
+use ascdams::io::trajectory::read_trajectory;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 
@@ -197,29 +198,33 @@ fn end_miss_and_sigma(out: &Path, truth: &Value) -> Vec<(f64, f64)> {
 /// distance from gullygen's true centreline less half its bed width), as their
 /// count and the farthest (m; negative where all are on the bed).
 fn keyframes_off_the_bed(out: &Path, case: &Path) -> Vec<(usize, f64)> {
-    let rows = |p: &Path| -> Vec<Vec<f64>> {
-        std::fs::read_to_string(p)
-            .unwrap()
-            .lines()
-            .skip(1)
-            .map(|l| l.split(',').map(|v| v.parse().unwrap_or(f64::NAN)).collect())
-            .collect()
-    };
     // s,x,y,z_bed,bed_width
-    let centre = rows(&case.join("truth").join("centreline.csv"));
+    let centre = csv_rows(&case.join("truth").join("centreline.csv"));
     ["2023-02", "2023-11"]
         .iter()
         .map(|id| {
-            let over: Vec<f64> = rows(&out.join("epochs").join(id).join("trajectory.csv"))
+            let walk = read_trajectory(&out.join("epochs").join(id).join("trajectory.csv")).unwrap();
+            let over: Vec<f64> = walk
+                .xyz
                 .iter()
                 .map(|k| {
-                    let d = |c: &Vec<f64>| (k[1] - c[1]).hypot(k[2] - c[2]);
+                    let d = |c: &Vec<f64>| (k[0] - c[1]).hypot(k[1] - c[2]);
                     let c = centre.iter().min_by(|a, b| d(a).total_cmp(&d(b))).unwrap();
                     d(c) - 0.5 * c[4]
                 })
                 .collect();
             (over.iter().filter(|&&v| v > 0.0).count(), over.iter().copied().fold(f64::NEG_INFINITY, f64::max))
         })
+        .collect()
+}
+
+/// The rows of a CSV file of numbers with a header (gullygen's truth tables).
+fn csv_rows(path: &Path) -> Vec<Vec<f64>> {
+    std::fs::read_to_string(path)
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
         .collect()
 }
 
@@ -258,13 +263,7 @@ fn gullygen_control_points_pin_the_correction() {
     let controls: Vec<Vec<([f64; 3], f64)>> = ["2023-02", "2023-11"]
         .iter()
         .map(|id| {
-            let csv = dir.path().join(truth["epochs"][id]["trajectory_csv"].as_str().unwrap());
-            let rows: Vec<Vec<f64>> = std::fs::read_to_string(&csv)
-                .unwrap()
-                .lines()
-                .skip(1)
-                .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
-                .collect();
+            let rows = csv_rows(&dir.path().join(truth["epochs"][id]["trajectory_csv"].as_str().unwrap()));
             let n = rows.len() - 1;
             [n / 3, 2 * n / 3].iter().map(|&j| ([rows[j][1], rows[j][2], rows[j][3]], rows[j][0])).collect()
         })

@@ -172,8 +172,8 @@ impl Centreline {
 
     /// Distance (m) to the nearest centreline point and its chainage.
     pub fn nearest(&self, p: [f64; 2]) -> (f64, f64) {
-        let r = self.tree.query(&p).nearest_one::<SquaredEuclidean<f64>>().execute();
-        (r.distance.sqrt(), r.item as f64 * self.step_m)
+        let (d, s) = self.signed(p);
+        (d.abs(), s)
     }
 
     /// Signed distance (m, positive to the left of the centreline's direction) to
