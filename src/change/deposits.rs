@@ -54,6 +54,8 @@ const WALL_PEEL_M: f64 = 0.5;
 /// the path than this (m) is not a wall.
 const WALL_MAX_SPREAD: f64 = 1.2;
 const WALL_MIN_TOE_M: f64 = 0.5;
+/// A wall's least spread `dn/dh` where heights are read off it (a vertical one's).
+const MIN_SPREAD: f64 = 1e-3;
 /// Most refits of a wall line.
 const WALL_PASSES: usize = 6;
 /// Fewest cells in the upper half of the wall band for a line of its own.
@@ -346,10 +348,12 @@ impl Baseline {
         let i = (s.max(0.0) as usize).min(self.bed.len() - 1);
         let side = if n >= 0.0 { 0 } else { 1 };
         let bed = self.bed[i] + self.cross.at(i, n);
+        // a vertical wall (spread 0) is a wall: what lies behind its foot is far up it
         let b = self.slope[side][i];
-        if b.is_nan() || b <= 0.0 {
+        if b.is_nan() {
             return (bed, 1.0);
         }
+        let b = b.max(MIN_SPREAD);
         match foot::height_at(&self.walls[side][i], b, n.abs()) {
             Some((h, spread)) if self.wall_bed[i] + self.cross.at(i, n) + h > bed => {
                 (self.wall_bed[i] + self.cross.at(i, n) + h, spread / (1.0 + spread * spread).sqrt())
@@ -668,12 +672,30 @@ fn fit_walls(by_bin: &[Vec<(f64, f64)>], bed: &[f64], cross: &Cross) -> ([Vec<f6
                 (toe[side][i], slope[side][i]) = (f64::NAN, f64::NAN);
             }
         }
-        toe[side] = running_median(&toe[side], WALL_WINDOW_M);
-        slope[side] = running_median(&slope[side], WALL_WINDOW_M);
-        fill_nearest(&mut toe[side]);
-        fill_nearest(&mut slope[side]);
+        median_lines(&mut toe[side], &mut slope[side]);
     }
     (toe, slope)
+}
+
+/// The running median of wall lines (`|n| = toe + slope·h` per metre, NaN where none)
+/// over ± WALL_WINDOW_M, gaps filled from the nearest: the medians of where the lines
+/// stand at the band's foot and top. Toe and slope taken apart would pair one line's
+/// toe with another's slope: a vertical back wall's toe with a leaning wall's spread,
+/// a line that stands metres in front of both.
+fn median_lines(toe: &mut [f64], slope: &mut [f64]) {
+    let at = |h: f64| -> Vec<f64> {
+        let v: Vec<f64> = toe.iter().zip(slope.iter()).map(|(t, b)| t + b * h).collect();
+        let mut m = running_median(&v, WALL_WINDOW_M);
+        fill_nearest(&mut m);
+        m
+    };
+    let (lo, hi) = (at(WALL_BAND_M.0), at(WALL_BAND_M.1));
+    for i in 0..toe.len() {
+        // a line leaning over the channel between the two is a vertical one (NaN stays)
+        let b = (hi[i] - lo[i]) / (WALL_BAND_M.1 - WALL_BAND_M.0);
+        slope[i] = if b < 0.0 { 0.0 } else { b };
+        toe[i] = lo[i] - slope[i] * WALL_BAND_M.0;
+    }
 }
 
 /// Cells per metre of chainage along `length_m`: `(n, z)`.
@@ -1126,6 +1148,37 @@ mod tests {
         let v = alone[0].volume_m3;
         eprintln!("talus alone {v:.1} m³ (true {volume:.1})");
         assert!((v - volume).abs() < 0.03 * volume, "alone: talus {v:.1} m³ vs {volume:.1}");
+    }
+
+    #[test]
+    fn wall_lines_are_smoothed_whole_and_a_vertical_wall_stands() {
+        // seven metres of lines: a leaning wall (toe 5.3 m, spread 0.35), a notch's
+        // vertical back wall at 9.9 m, and a vertical face at 4 m: the median line
+        // stands where the median wall stands at the band's foot and top (toe and
+        // spread taken apart: the leaning wall's toe, a vertical's spread, a line
+        // 4.6 m in front of the median wall at 14 m)
+        let lines = [(5.3, 0.35), (9.9, 0.0), (4.0, 0.0), (5.3, 0.35), (9.9, 0.0), (4.0, 0.0), (5.3, 0.35)];
+        let (mut toe, mut slope): (Vec<f64>, Vec<f64>) = lines.iter().copied().unzip();
+        median_lines(&mut toe, &mut slope);
+        for h in [WALL_BAND_M.0, WALL_BAND_M.1] {
+            let want = crate::geom::median(lines.iter().map(|l| l.0 + l.1 * h).collect());
+            let got = toe[3] + slope[3] * h;
+            assert!(
+                (got - want).abs() < 1e-9,
+                "at {h} m the median line stands at {got:.2} m, the median wall at {want:.2}"
+            );
+        }
+        // on a vertical wall's line, what lies behind its foot is the wall, far up, not
+        // the bed
+        let (g, _) = gully(None, false);
+        let [(_, _, mut base), _] = found_in(&g, None);
+        for i in 0..base.bed.len() {
+            base.slope[0][i] = 0.0;
+            base.toe[0][i] = 6.0;
+            base.walls[0][i] = foot::polyline(6.0, 0.0, &[0.0; foot::LEVELS]);
+        }
+        let (z, _) = base.at(50.5, 8.0);
+        assert!(z - base.bed_at_n(50.5, 8.0) > MAX_HEIGHT_M, "2 m behind a vertical wall's foot: {z:.2}");
     }
 
     #[test]
