@@ -50,8 +50,8 @@ pub struct Params {
     /// DBADC: without an end point, fit the walk beside the DOM's channel centreline
     /// at a constant distance (fitted) rather than on it, where that fits better:
     /// where one wall is lit and the other in shade the centreline lies metres off
-    /// the bed. Off by default while the deposit baseline misreads undercut walls
-    /// once the walk lies where it is (docs/accuracy.md).
+    /// the bed (docs/accuracy.md). On by default; `false` holds the walk to the
+    /// centreline itself, as before.
     pub walk_beside_centreline: bool,
     /// DBADC: Bradley–Roth window, metres on the ground: a few channel widths, so a
     /// window over the bed still holds walls and slopes to compare with.
@@ -122,7 +122,7 @@ impl Default for Params {
             unit_spacing_m: 0.5,
             unit_path: UnitPath::Smoothed,
             vertical: VerticalMode::Factor,
-            walk_beside_centreline: false,
+            walk_beside_centreline: true,
             bradley_window_m: 60.0,
             bradley_t: 0.15,
             wevg_density_k: 8,

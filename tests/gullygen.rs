@@ -234,7 +234,7 @@ fn num_at(v: &Value, k: usize) -> f64 {
 
 /// Issue 21: with a barometer and no end point, the orthophoto's channel alone
 /// (whose centreline lies metres off the bed where one wall is lit), the walk
-/// fitted beside it (`walk_beside_centreline`), brings the walk within 0.8 % and
+/// fitted beside it (`walk_beside_centreline`, the default), brings the walk within 0.8 % and
 /// keeps it on the bed; two control points a third and two thirds
 /// along each walk bring it under 0.15 %; gullygen's heading drifts in time, not in
 /// path walked.
@@ -254,11 +254,9 @@ fn gullygen_control_points_pin_the_correction() {
         let st = common::bin().arg("process").arg(cat).arg("--out").arg(out).arg("--quiet").status().unwrap();
         assert!(st.success(), "ascdams process {} failed", cat.display());
     };
-    // the walk fitted beside the orthophoto's centreline where that fits better
-    let cat = dir.path().join("beside.toml");
-    let text = std::fs::read_to_string(dir.path().join("catalogue.toml")).unwrap();
-    std::fs::write(&cat, text.replacen("[[epoch]]", "[defaults]\nwalk_beside_centreline = true\n\n[[epoch]]", 1))
-        .unwrap();
+    // the walk fitted beside the orthophoto's centreline where that fits better (the
+    // default)
+    let cat = dir.path().join("catalogue.toml");
     process(&cat, &dir.path().join("plain"));
     let controls: Vec<Vec<([f64; 3], f64)>> = ["2023-02", "2023-11"]
         .iter()
