@@ -6,7 +6,7 @@
 //! S0..=S1 on SIDE (1 left, -1 right), the bed, the wall line and the wall with its
 //! foot (height@offset); `CELLS=1` adds each cell's offset, height above the bed,
 //! baseline and thickness; `BODY=S` instead lists the reference epoch's bodies within
-//! 5 m of station S, metre by metre (volume, cells, offsets).
+//! 5 m of station S, metre by metre (volume, cells, offsets), `LATER=1` the later's.
 use ascdams::chainage::{Chainage, Locator};
 use ascdams::change::deposits::{DepositParams, baselines, bodies_of_pair, placed_cells};
 use ascdams::cloud::PointCloud;
@@ -40,13 +40,15 @@ fn main() {
             min_volume_m3: p.deposit_min_volume_m3,
             match_m: p.deposit_match_m,
         };
-        let [(bodies, thick, _), _] = bodies_of_pair(&dem.z, Some(&to_dem.z), &loc, ch.length(), &dpar);
-        let area = dem.z.cell_m * dem.z.cell_m;
+        let [from, to] = bodies_of_pair(&dem.z, Some(&to_dem.z), &loc, ch.length(), &dpar);
+        let later = std::env::var("LATER").is_ok();
+        let ((bodies, thick, _), grid) = if later { (to, &to_dem.z) } else { (from, &dem.z) };
+        let area = grid.cell_m * grid.cell_m;
         for b in bodies.iter().filter(|b| (b.station_m - st).abs() < 5.0) {
             println!("body at {:.1} m: {:.0} m³ in {} cells", b.station_m, b.volume_m3, b.cells.len());
             let mut per: std::collections::BTreeMap<i64, (f64, usize, f64, f64)> = Default::default();
             for &k in &b.cells {
-                let (x, y) = dem.z.centre(k % dem.z.width, k / dem.z.width);
+                let (x, y) = grid.centre(k % grid.width, k / grid.width);
                 let (s, n) = loc.locate(x, y);
                 let e = per.entry(s.floor() as i64).or_insert((0.0, 0, f64::MAX, f64::MIN));
                 *e = (e.0 + thick.data[k] as f64 * area, e.1 + 1, e.2.min(n), e.3.max(n));
