@@ -2,7 +2,7 @@
 # The accuracy figures of docs/accuracy.md in one command, each scored against the
 # truth of the generator that made the survey:
 #
-#   benches/accuracy.sh            # about 10 min on 2 cores
+#   benches/accuracy.sh            # about 20 min on 2 cores
 #   BIN=/tmp/ascdams-old benches/accuracy.sh   # another build's figures
 #
 # - `ascdams synth` pairs at seeds 1, 3 and 7 (the default walk drift: heading drift
