@@ -108,7 +108,9 @@ pub struct Body {
     /// tolerance the baseline is fitted to ([`BASELINE_TOLERANCE_M`]) and the spread
     /// of the bare ground about it in its reach (`baseline_sigma`), in quadrature,
     /// taken vertically, summed as one error (a baseline off is off under the whole
-    /// body).
+    /// body); and, added, the part of it a wall's foot could be where the foot
+    /// departs inwards gradually along the chainage, as a foot changing shape does
+    /// and a deposit's end does not (`foot::envelope`).
     pub baseline_uncertainty_m3: f64,
     /// Cell indices of the DEM it was found in.
     #[serde(skip)]
@@ -309,6 +311,10 @@ pub struct Baseline {
     /// wall per metre as heights above it and offsets `|n|` (`foot::polyline`).
     pub wall_bed: Vec<f64>,
     pub walls: [Vec<[(f64, f64); foot::LEVELS + 1]>; 2],
+    /// The same walls with each foot following its own course where it departs
+    /// inwards gradually along the chainage (`foot::envelope`): what a body there
+    /// may be instead, counted in its baseline's uncertainty.
+    pub walls_followed: [Vec<[(f64, f64); foot::LEVELS + 1]>; 2],
 }
 
 impl Baseline {
@@ -345,6 +351,15 @@ impl Baseline {
     /// slope there (1 on the bed, small on a steep wall): the higher of the bed and
     /// the wall.
     pub fn at(&self, s: f64, n: f64) -> (f64, f64) {
+        self.on_walls(&self.walls, s, n)
+    }
+
+    /// [`Baseline::at`] with each wall's foot following its own gradual departures.
+    pub fn at_followed(&self, s: f64, n: f64) -> (f64, f64) {
+        self.on_walls(&self.walls_followed, s, n)
+    }
+
+    fn on_walls(&self, walls: &[Vec<[(f64, f64); foot::LEVELS + 1]>; 2], s: f64, n: f64) -> (f64, f64) {
         let i = (s.max(0.0) as usize).min(self.bed.len() - 1);
         let side = if n >= 0.0 { 0 } else { 1 };
         let bed = self.bed[i] + self.cross.at(i, n);
@@ -354,7 +369,7 @@ impl Baseline {
             return (bed, 1.0);
         }
         let b = b.max(MIN_SPREAD);
-        match foot::height_at(&self.walls[side][i], b, n.abs()) {
+        match foot::height_at(&walls[side][i], b, n.abs()) {
             Some((h, spread)) if self.wall_bed[i] + self.cross.at(i, n) + h > bed => {
                 (self.wall_bed[i] + self.cross.at(i, n) + h, spread / (1.0 + spread * spread).sqrt())
             }
@@ -763,17 +778,23 @@ pub fn baselines(
     // the walls' feet, each epoch its own (offsets from the shared wall lines over the
     // reference bed): where a bank retreated between the surveys, the reference's
     // wall stands in front of the later one's and is no deposit
+    // (the walls, the walls with feet following their gradual departures)
     let walls_of = |bins: &[Vec<(f64, f64)>]| {
-        [(0, 1.0), (1, -1.0)].map(|(side, sign)| {
-            let feet = foot::envelope(&foot::observed(bins, &bed, &cross, &toe[side], &slope[side], sign));
-            (0..bins.len()).map(|i| foot::polyline(toe[side][i], slope[side][i], &feet[i])).collect::<Vec<_>>()
-        })
+        let sides = [(0, 1.0), (1, -1.0)].map(|(side, sign)| {
+            let (feet, own) = foot::envelope(&foot::observed(bins, &bed, &cross, &toe[side], &slope[side], sign));
+            let wall = |f: &[foot::Profile]| -> Vec<_> {
+                (0..bins.len()).map(|i| foot::polyline(toe[side][i], slope[side][i], &f[i])).collect()
+            };
+            (wall(&feet), wall(&own))
+        });
+        let [(l, lf), (r, rf)] = sides;
+        ([l, r], [lf, rf])
     };
-    let walls = walls_of(&bin_from);
-    let to_walls = if same { walls.clone() } else { walls_of(&bin_to) };
-    let from_base = Baseline { wall_bed: bed.clone(), bed, cross, toe, slope, walls };
+    let (walls, walls_followed) = walls_of(&bin_from);
+    let (to_walls, to_followed) = if same { (walls.clone(), walls_followed.clone()) } else { walls_of(&bin_to) };
+    let from_base = Baseline { wall_bed: bed.clone(), bed, cross, toe, slope, walls, walls_followed };
     let to_bed = if same { from_base.bed.clone() } else { fit_bed(&bin_to, &from_base.cross) };
-    let to_base = Baseline { walls: to_walls, ..from_base.on_bed(to_bed) };
+    let to_base = Baseline { walls: to_walls, walls_followed: to_followed, ..from_base.on_bed(to_bed) };
     (from_base, to_base)
 }
 
@@ -796,7 +817,11 @@ pub fn bodies_of_pair(
     };
     let to_cells = placed_cells(to, path);
     let (bf, bt) = baselines(&from_cells, Some(&to_cells), length_m);
-    let bt = Baseline { walls: bt.walls.clone(), ..bf.on_bed(later_bed(from, to, &from_cells, &bf, &bt)) };
+    let bt = Baseline {
+        walls: bt.walls.clone(),
+        walls_followed: bt.walls_followed.clone(),
+        ..bf.on_bed(later_bed(from, to, &from_cells, &bf, &bt))
+    };
     let (a, ga) = bodies(from, &from_cells, &bf, path, length_m, p);
     let (b, gb) = bodies(to, &to_cells, &bt, path, length_m, p);
     [(a, ga, bf), (b, gb, bt)]
@@ -861,6 +886,9 @@ fn bodies(
     // own position error)
     let mut thick = vec![0f64; dem.data.len()];
     let mut seed = vec![false; dem.data.len()];
+    // what of a cell's thickness the wall's foot could be, followed along its gradual
+    // departures
+    let mut foot_could_be = vec![0f64; dem.data.len()];
     // (cell, s, normal residual, cos) of every cell below the wall band
     let mut placed: Vec<(usize, f64, f64, f64)> = Vec::new();
     for &(i, s, n, z) in cells {
@@ -877,6 +905,7 @@ fn bodies(
         if t * cos > GROW_THICKNESS_M {
             thick[i] = t;
             seed[i] = t * cos > p.min_thickness_m;
+            foot_could_be[i] = (base.at_followed(s, n).0 - b).clamp(0.0, t);
         }
     }
     let (w, h) = (dem.width, dem.height);
@@ -950,7 +979,7 @@ fn bodies(
         vertical[k] = sigma[reach].hypot(BASELINE_TOLERANCE_M) / cos.max(0.2);
     }
     for b in out.iter_mut() {
-        b.baseline_uncertainty_m3 = b.cells.iter().map(|&k| vertical[k] * area).sum();
+        b.baseline_uncertainty_m3 = b.cells.iter().map(|&k| (vertical[k] + foot_could_be[k]) * area).sum();
     }
     let mut grid = Grid { data: vec![dem.nodata; dem.data.len()], ..dem.clone() };
     for b in &out {

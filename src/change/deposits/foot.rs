@@ -110,19 +110,68 @@ pub fn observed(
 }
 
 /// The foot along the chainage from one epoch's offsets (`observed`): per level,
-/// their outer envelope; 0 (the wall line) where none was seen.
-pub fn envelope(offsets: &[Profile]) -> Vec<Profile> {
+/// their outer envelope; 0 (the wall line) where none was seen. Second, the same
+/// foot where it follows its own course along the inward departures that come or go
+/// gradually ([`GRADUAL_M_PER_M`]): the foot a body there may be, for its baseline's
+/// uncertainty.
+pub fn envelope(offsets: &[Profile]) -> (Vec<Profile>, Vec<Profile>) {
     let mut out = vec![[0.0; LEVELS]; offsets.len()];
+    let mut own = out.clone();
     for k in 0..LEVELS {
         let level: Vec<f64> = offsets.iter().map(|p| p[k]).collect();
-        for (i, v) in upper_envelope(&level).into_iter().enumerate() {
-            out[i][k] = v.clamp(-MAX_INWARD_M, REACH_M);
+        let (z, tol) = upper_envelope(&level);
+        let followed = following_gradual_departures(&level, &z, tol);
+        for i in 0..level.len() {
+            out[i][k] = z[i].clamp(-MAX_INWARD_M, REACH_M);
+            own[i][k] = followed[i].clamp(-MAX_INWARD_M, REACH_M);
+        }
+    }
+    (out, own)
+}
+
+/// A departure inside the envelope whose depth reaches half its most at least
+/// `1 / GRADUAL_M_PER_M` metres of chainage per metre of that half from one of its
+/// ends comes or goes as a wall's foot changes shape (a U foot widening over tens of
+/// metres), not as a deposit ends (at its face, in a few metres). Gradual at both
+/// ends it is likely the foot; at one, it may be either (a lobe tapering upstream).
+pub const GRADUAL_M_PER_M: f64 = 0.1;
+
+/// `z` where, along the runs of offsets more than `tol` inside it that depart
+/// gradually at one end at least, the offsets themselves (a running median over
+/// ± 2 m) stand instead.
+fn following_gradual_departures(y: &[f64], z: &[f64], tol: f64) -> Vec<f64> {
+    let n = y.len();
+    let inside: Vec<bool> = (0..n).map(|i| y[i].is_finite() && y[i] <= z[i] - tol).collect();
+    let local = super::running_median(y, 2);
+    let mut out = z.to_vec();
+    let mut i = 0;
+    while i < n {
+        if !inside[i] {
+            i += 1;
+            continue;
+        }
+        let a = i;
+        while i < n && (inside[i] || !y[i].is_finite()) {
+            i += 1;
+        }
+        let depth: Vec<f64> = (a..i).map(|k| z[k] - y[k]).collect();
+        let half = 0.5 * depth.iter().copied().filter(|v| v.is_finite()).fold(0.0, f64::max);
+        // metres from each end to where the depth first reaches that half
+        let from_start = depth.iter().position(|v| *v >= half).unwrap_or(0) + 1;
+        let from_end = depth.len() - depth.iter().rposition(|v| *v >= half).unwrap_or(depth.len() - 1);
+        if half < GRADUAL_M_PER_M * from_start.max(from_end) as f64 {
+            for k in a..i {
+                if local[k].is_finite() {
+                    out[k] = local[k];
+                }
+            }
         }
     }
     out
 }
 
-/// The outer envelope of `y` (NaN = missing). It starts from a running median over
+/// The outer envelope of `y` (NaN = missing), and the tolerance it took offsets
+/// inside it by. It starts from a running median over
 /// ± [`MEDIAN_HALF_M`], which no deposit or undercut shorter than that moves; the
 /// offsets more than [`TOL_M`] (or 2.5 robust σ of their noise) inside it, or
 /// [`OUTER_TOL_M`] outside, are left out and a Whittaker smoother fitted to the rest;
@@ -130,11 +179,11 @@ pub fn envelope(offsets: &[Profile]) -> Vec<Profile> {
 /// follows a foot that curves either way (a one-sided fit lies above a concave foot
 /// like a tangent, and trimming without end ratchets outwards). Missing everywhere
 /// (or nearly) gives 0.
-fn upper_envelope(y: &[f64]) -> Vec<f64> {
+fn upper_envelope(y: &[f64]) -> (Vec<f64>, f64) {
     let seen = y.iter().filter(|v| v.is_finite()).count();
     if seen < 3 {
         let m = y.iter().copied().filter(|v| v.is_finite()).fold(f64::NAN, f64::max);
-        return vec![if m.is_finite() { m } else { 0.0 }; y.len()];
+        return (vec![if m.is_finite() { m } else { 0.0 }; y.len()], TOL_M);
     }
     let lambda = (PERIOD_M / std::f64::consts::TAU).powi(4);
     // the offsets' noise from their differences metre to metre, which a deposit
@@ -159,7 +208,7 @@ fn upper_envelope(y: &[f64]) -> Vec<f64> {
         }
         z = whittaker(&yy, &w, lambda);
     }
-    z
+    (z, tol)
 }
 
 /// The Whittaker smoother: `z` minimising `Σ wᵢ(yᵢ − zᵢ)² + λ Σ (Δ²z)ᵢ²`, the
@@ -272,12 +321,43 @@ mod tests {
                 foot(i) + noise - if (280..326).contains(&i) { 5.0 } else { 0.0 }
             })
             .collect();
-        let z = upper_envelope(&y);
+        let (z, _) = upper_envelope(&y);
         let (at, worst) =
             (20..580).map(|i| (i, (z[i] - foot(i)).abs())).fold((0, 0.0), |a, b| if b.1 > a.1 { b } else { a });
         assert!(worst < 0.2, "envelope off the foot by {worst:.2} m at {at}");
         let dip = (280..326).map(|i| foot(i) - z[i]).fold(0.0, f64::max);
         assert!(dip < 0.15, "the envelope sinks {dip:.2} m into the deposit");
+    }
+
+    #[test]
+    fn a_foot_that_widens_gradually_is_followed_a_deposit_is_not() {
+        // one level's offsets: a U foot widening to 3 m inside the wall line over 40 m
+        // and narrowing over 40 m (200–280 m), and a deposit 46 m long and 3 m deep
+        // whose ends fall in 2 m (400–445 m), with scanner noise
+        let y: Vec<f64> = (0..600)
+            .map(|i: usize| {
+                let x = i as f64;
+                let u = if (200.0..280.0).contains(&x) { -3.0 * (1.0 - ((x - 240.0) / 40.0).abs()) } else { 0.0 };
+                let d =
+                    if (400..446).contains(&i) { -3.0 * ((i - 400).min(445 - i) as f64 / 2.0).min(1.0) } else { 0.0 };
+                u + d + 0.05 * ((i * 7919 % 13) as f64 / 6.0 - 1.0)
+            })
+            .collect();
+        let offsets: Vec<Profile> = y.iter().map(|v| [*v; LEVELS]).collect();
+        let (stiff, followed) = envelope(&offsets);
+        let foot =
+            |i: usize| if (200..280).contains(&i) { -3.0 * (1.0 - ((i as f64 - 240.0) / 40.0).abs()) } else { 0.0 };
+        // the foot followed along its gradual departure, to within the noise
+        let off = (205..275).map(|i| (followed[i][0] - foot(i)).abs()).fold(0.0, f64::max);
+        assert!(off < 0.3, "the followed foot is {off:.2} m off the U");
+        // the stiff envelope bridges the U as it would a deposit, more than a metre
+        // outside it at its deepest
+        assert!(stiff[240][0] - foot(240) > 1.0, "stiff envelope at the U's deepest: {:.2}", stiff[240][0]);
+        // the deposit, abrupt at its ends, is bridged by both
+        for e in [&stiff, &followed] {
+            let dip = (402..444).map(|i| -e[i][0]).fold(0.0, f64::max);
+            assert!(dip < 0.2, "an envelope sinks {dip:.2} m into the deposit");
+        }
     }
 
     #[test]
