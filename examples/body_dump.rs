@@ -24,7 +24,7 @@ fn main() {
     let (s0, s1): (f64, f64) = (a[3].parse().unwrap(), a[4].parse().unwrap());
     let sign: f64 = a[5].parse().unwrap();
     let p = Params::default();
-    let dp = DemParams { cell_m: p.dem_cell_m, fill_m: p.dem_fill_m };
+    let dp = DemParams::from(&p);
     let map = read_las(&dir.join("map_corrected.laz")).unwrap().cloud;
     let path = ascdams::pipeline::tables::read_path(&dir.join("trajectory_smoothed.csv")).unwrap();
     let dem = build(&PointCloud::from_xyz(map.xyz), &dp);
@@ -35,11 +35,7 @@ fn main() {
     let to_dem = build(&PointCloud::from_xyz(to.xyz), &dp);
     if let Ok(st) = std::env::var("BODY") {
         let st: f64 = st.parse().unwrap();
-        let dpar = DepositParams {
-            min_thickness_m: p.deposit_min_thickness_m,
-            min_volume_m3: p.deposit_min_volume_m3,
-            match_m: p.deposit_match_m,
-        };
+        let dpar = DepositParams::from(&p);
         let [from, to] = bodies_of_pair(&dem.z, Some(&to_dem.z), &loc, ch.length(), &dpar);
         let later = std::env::var("LATER").is_ok();
         let ((bodies, thick, _), grid) = if later { (to, &to_dem.z) } else { (from, &dem.z) };

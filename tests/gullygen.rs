@@ -234,10 +234,10 @@ fn num_at(v: &Value, k: usize) -> f64 {
 
 /// Issue 21: with a barometer and no end point, the orthophoto's channel alone
 /// (whose centreline lies metres off the bed where one wall is lit), the walk
-/// fitted beside it (`walk_beside_centreline`, the default), brings the walk within 0.8 % and
-/// keeps it on the bed; two control points a third and two thirds
-/// along each walk bring it under 0.15 %; gullygen's heading drifts in time, not in
-/// path walked.
+/// fitted beside it (`walk_beside_centreline`, the default), brings the walk within
+/// 0.8 % and keeps it on the bed; two control points a third and two thirds along
+/// each walk bring it under 0.15 %; gullygen's heading drifts in time, not in path
+/// walked.
 #[test]
 fn gullygen_control_points_pin_the_correction() {
     let Some(gullygen) = generator() else { return };

@@ -781,11 +781,11 @@ pub fn baselines(
     // (the walls, the walls with feet following their gradual departures)
     let walls_of = |bins: &[Vec<(f64, f64)>]| {
         let sides = [(0, 1.0), (1, -1.0)].map(|(side, sign)| {
-            let (feet, own) = foot::envelope(&foot::observed(bins, &bed, &cross, &toe[side], &slope[side], sign));
+            let (feet, followed) = foot::envelope(&foot::observed(bins, &bed, &cross, &toe[side], &slope[side], sign));
             let wall = |f: &[foot::Profile]| -> Vec<_> {
                 (0..bins.len()).map(|i| foot::polyline(toe[side][i], slope[side][i], &f[i])).collect()
             };
-            (wall(&feet), wall(&own))
+            (wall(&feet), wall(&followed))
         });
         let [(l, lf), (r, rf)] = sides;
         ([l, r], [lf, rf])

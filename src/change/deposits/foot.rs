@@ -116,17 +116,17 @@ pub fn observed(
 /// uncertainty.
 pub fn envelope(offsets: &[Profile]) -> (Vec<Profile>, Vec<Profile>) {
     let mut out = vec![[0.0; LEVELS]; offsets.len()];
-    let mut own = out.clone();
+    let mut followed_out = out.clone();
     for k in 0..LEVELS {
         let level: Vec<f64> = offsets.iter().map(|p| p[k]).collect();
         let (z, tol) = upper_envelope(&level);
         let followed = following_gradual_departures(&level, &z, tol);
         for i in 0..level.len() {
             out[i][k] = z[i].clamp(-MAX_INWARD_M, REACH_M);
-            own[i][k] = followed[i].clamp(-MAX_INWARD_M, REACH_M);
+            followed_out[i][k] = followed[i].clamp(-MAX_INWARD_M, REACH_M);
         }
     }
-    (out, own)
+    (out, followed_out)
 }
 
 /// A departure inside the envelope whose depth reaches half its most at least
@@ -134,7 +134,7 @@ pub fn envelope(offsets: &[Profile]) -> (Vec<Profile>, Vec<Profile>) {
 /// ends comes or goes as a wall's foot changes shape (a U foot widening over tens of
 /// metres), not as a deposit ends (at its face, in a few metres). Gradual at both
 /// ends it is likely the foot; at one, it may be either (a lobe tapering upstream).
-pub const GRADUAL_M_PER_M: f64 = 0.1;
+const GRADUAL_M_PER_M: f64 = 0.1;
 
 /// `z` where, along the runs of offsets more than `tol` inside it that depart
 /// gradually at one end at least, the offsets themselves (a running median over
