@@ -86,7 +86,7 @@ fn process_stages(c: &mut Criterion) {
         })
     });
     g.bench_function("WEVG", |b| b.iter(|| smooth::wevg(black_box(&corrected), &wp)));
-    g.bench_function("colouring", |b| b.iter(|| colour::recolour(black_box(&smoothed), &cp)));
+    g.bench_function("colouring", |b| b.iter(|| colour::recolour(black_box(smoothed.clone()), &cp)));
     g.bench_function("sections", |b| {
         b.iter(|| sections::cut_epoch(black_box(&corrected.xyz), &corr.smooth_corrected, &stations, &sp))
     });

@@ -33,19 +33,18 @@ pub struct ColourStats {
     pub dropped: usize,
 }
 
-/// Recolours `cloud` in place of a copy; a cloud without colour is returned as is.
-pub fn recolour(cloud: &PointCloud, p: &ColourParams) -> (PointCloud, ColourStats) {
+/// Recolours `cloud` (taken, so that no copy of a map is made); a cloud without
+/// colour is returned as it is.
+pub fn recolour(cloud: PointCloud, p: &ColourParams) -> (PointCloud, ColourStats) {
     let Some(rgb) = &cloud.rgb else {
-        return (
-            cloud.clone(),
-            ColourStats { coloured_before: 0, recoloured: 0, still_uncoloured: cloud.len(), dropped: 0 },
-        );
+        let n = cloud.len();
+        return (cloud, ColourStats { coloured_before: 0, recoloured: 0, still_uncoloured: n, dropped: 0 });
     };
     let coloured: Vec<usize> = (0..cloud.len()).filter(|&i| rgb[i] != [0, 0, 0]).collect();
     let mut stats = ColourStats { coloured_before: coloured.len(), recoloured: 0, still_uncoloured: 0, dropped: 0 };
     if coloured.is_empty() {
         stats.still_uncoloured = cloud.len();
-        return (cloud.clone(), stats);
+        return (cloud, stats);
     }
     let origin = cloud.xyz[coloured[0]];
     let pts: Vec<[f64; 3]> = coloured.iter().map(|&i| cloud.xyz[i]).collect();
@@ -90,7 +89,7 @@ pub fn recolour(cloud: &PointCloud, p: &ColourParams) -> (PointCloud, ColourStat
     crate::progress::end();
     stats.recoloured = new.iter().zip(rgb).filter(|(n, o)| **o == [0, 0, 0] && **n != [0, 0, 0]).count();
     stats.still_uncoloured = new.iter().filter(|c| **c == [0, 0, 0]).count();
-    let mut out = cloud.clone();
+    let mut out = cloud;
     out.rgb = Some(new);
     if p.drop_uncoloured && stats.still_uncoloured > 0 {
         let keep: Vec<usize> = (0..out.len()).filter(|&i| out.rgb.as_ref().unwrap()[i] != [0, 0, 0]).collect();
@@ -121,13 +120,13 @@ mod tests {
                 })
                 .collect(),
         );
-        let (out, st) = recolour(&c, &ColourParams { k: 2, max_distance_m: 1.0, drop_uncoloured: false });
+        let (out, st) = recolour(c.clone(), &ColourParams { k: 2, max_distance_m: 1.0, drop_uncoloured: false });
         let rgb = out.rgb.as_ref().unwrap();
         assert_eq!(rgb[10], [1000, 2000, 3000]);
         assert_eq!(rgb[80], [9000, 9000, 9000]);
         assert_eq!(rgb[100], [0, 0, 0], "nothing coloured within reach");
         assert_eq!(st.still_uncoloured, 1);
-        let (out, st) = recolour(&c, &ColourParams { k: 2, max_distance_m: 1.0, drop_uncoloured: true });
+        let (out, st) = recolour(c, &ColourParams { k: 2, max_distance_m: 1.0, drop_uncoloured: true });
         assert_eq!((out.len(), st.dropped), (100, 1));
     }
 }

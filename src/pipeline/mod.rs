@@ -300,7 +300,7 @@ pub fn process_epoch(
     let smoothed = smooth::wevg(&corrected_map, &WevgParams::from(&e.params));
     tick("WEVG");
     progress(&format!("epoch {}: colouring", e.id));
-    let (smoothed, colour_stats) = colour::recolour(&smoothed, &ColourParams::from(&e.params));
+    let (smoothed, colour_stats) = colour::recolour(smoothed, &ColourParams::from(&e.params));
     tick("colouring");
     let path = Chainage::new(corr.as_ref().map_or(&[][..], |c| &c.smooth_corrected));
     let sp = SectionParams::from(&e.params);

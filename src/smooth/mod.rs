@@ -105,7 +105,17 @@ pub fn wevg_points<const D: usize>(pts: &[[f64; D]], p: &WevgParams) -> Vec<[f64
 pub fn wevg(cloud: &PointCloud, p: &WevgParams) -> PointCloud {
     // smoothed first, so that the copy of the attributes is not made at WEVG's peak
     let xyz = wevg_points(&cloud.xyz, p);
-    PointCloud { xyz, ..cloud.clone() }
+    // every column but the coordinates, which are replaced
+    let PointCloud { rgb, intensity, time, keyframe, unit, scalars, .. } = cloud;
+    PointCloud {
+        xyz,
+        rgb: rgb.clone(),
+        intensity: intensity.clone(),
+        time: time.clone(),
+        keyframe: keyframe.clone(),
+        unit: unit.clone(),
+        scalars: scalars.clone(),
+    }
 }
 
 #[cfg(test)]
