@@ -62,7 +62,13 @@ fn epochs_that_cannot_be_registered_report_no_volumes() {
 
     // the later epoch shifted 30 m east, its trajectory with it (beyond any search)
     let shift = |v: &[[f64; 3]]| -> Vec<[f64; 3]> { v.iter().map(|p| [p[0] + 30.0, p[1], p[2]]).collect() };
-    refused(&summary((&a.xyz, &a.path), (&shift(&b.xyz), &shift(&b.path))), "30 m shift");
+    let shifted = summary((&a.xyz, &a.path), (&shift(&b.xyz), &shift(&b.path)));
+    refused(&shifted, "30 m shift");
+    // the fine fit may slide most reaches the whole 30 m back along the walls; those
+    // are refused as beyond the search, however well their surfaces then agree
+    let r = &shifted.registration.reaches;
+    let beyond = r.iter().filter(|x| x.beyond_search && !x.ok).count();
+    assert!(beyond * 2 > r.len(), "30 m shift: {beyond} of {} reaches beyond the search", r.len());
 
     // a survey of another gully laid over this one's trajectory
     let other = processed(&dir.path().join("other"), 3, 80_000);

@@ -53,6 +53,8 @@ const MAX_MOVING_GRID: usize = 800_000;
 const NORMAL_K: usize = 12;
 /// Fine-fit iterations per reach, at most.
 const MAX_ITERATIONS: usize = 15;
+/// The fine fit's damping, a fraction of its normal matrix's trace.
+const DAMPING: f64 = 1e-6;
 /// Fewest stable pairs a reach's transform is fitted from.
 const MIN_REACH_PAIRS: usize = 300;
 /// Reach centres are this far apart along the chainage (m).
@@ -232,6 +234,16 @@ impl Alignment {
     /// Moves a later-epoch point by the rigid summary alone.
     pub fn apply(&self, p: [f64; 3]) -> [f64; 3] {
         rigid(&self.rotation, self.centre, self.translation, p)
+    }
+
+    /// The largest horizontal shift of the reaches that cover stations `a` to `b`
+    /// (m): those centred in the range and the two round it.
+    pub fn shift_over(&self, a: f64, b: f64) -> f64 {
+        let shift = |r: &Reach| r.translation[0].hypot(r.translation[1]);
+        let r = &self.reaches;
+        let (lo, hi) = (r.partition_point(|x| x.station_m <= a), r.partition_point(|x| x.station_m < b));
+        let near = lo.saturating_sub(1)..(hi + 1).min(r.len());
+        r[near].iter().map(shift).fold(0.0, f64::max)
     }
 
     /// The largest one-sigma translation uncertainty of the reaches round `s` (m).
@@ -569,8 +581,11 @@ fn fine_fit(
         stats.stable = n;
         stats.band = band;
         stats.rms = (r2 / wsum.max(1e-12)).sqrt();
-        // damped: a direction the reach's relief leaves free keeps its coarse value
-        let damp = 1e-4 * a.trace();
+        // damped, only enough to keep the solve conditioned: a direction the reach's
+        // relief leaves free has no gradient and keeps its coarse value. (At 1e-4 of
+        // the trace, the damping shrank the step along a weak direction to a third or
+        // less, and most fits stopped at MAX_ITERATIONS short of their minimum.)
+        let damp = DAMPING * a.trace();
         let a_d = a + Matrix6::identity() * damp;
         let x = a_d.lu().solve(&b)?;
         // the translation's covariance: the residual variance through the normal
@@ -1181,8 +1196,15 @@ pub struct ReachCheck {
     /// however small the median.
     #[serde(default)]
     pub ambiguous: bool,
-    /// The median is within the tolerance, the fit is not ambiguous, and the reach
-    /// has points to judge by.
+    /// The fit moved the reach farther than the coarse search looks ([`SEARCH_M`]
+    /// horizontally): it slid there along the walls from the search's edge, and no
+    /// position round it was searched. In a channel that looks alike along its
+    /// length, such a slide fits anywhere, however small the median; corrected
+    /// epochs this far apart are no drift the tool can vouch for.
+    #[serde(default)]
+    pub beyond_search: bool,
+    /// The median is within the tolerance, the fit is neither ambiguous nor beyond
+    /// the search, and the reach has points to judge by.
     pub ok: bool,
 }
 
@@ -1288,6 +1310,7 @@ pub fn check(
             let (median_m, p90_m) = (pct(v, 0.5), pct(v, 0.9));
             let weak = alignment.weak_sigma_over(a, b);
             let ambiguous = weak > AMBIGUOUS_TOLERANCES * tolerance_m;
+            let beyond_search = alignment.shift_over(a, b) > SEARCH_M;
             ReachCheck {
                 station_m: 0.5 * (a + b),
                 station_from_m: a,
@@ -1297,7 +1320,8 @@ pub fn check(
                 points: v.len(),
                 weak_sigma_m: weak,
                 ambiguous,
-                ok: v.len() >= MIN_CHECK_POINTS && median_m <= tolerance_m && !ambiguous,
+                beyond_search,
+                ok: v.len() >= MIN_CHECK_POINTS && median_m <= tolerance_m && !ambiguous && !beyond_search,
             }
         })
         .collect();

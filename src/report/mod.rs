@@ -239,6 +239,7 @@ struct ReachRow {
     cells: Vec<String>,
     ok: bool,
     ambiguous: bool,
+    beyond_search: bool,
 }
 
 /// A deposit's row.
@@ -598,6 +599,7 @@ fn comparison(c: &ComparisonFacts) -> ComparisonView {
                 ],
                 ok: r.ok,
                 ambiguous: r.ambiguous,
+                beyond_search: r.beyond_search,
             }
         })
         .collect();
