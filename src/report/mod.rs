@@ -267,6 +267,8 @@ struct ComparisonView {
     /// The reaches whose height or gradient was levelled to their neighbours'.
     levelled: Option<String>,
     tolerance: String,
+    /// How far the coarse search looks (m): a reach moved farther fails.
+    search_m: f64,
     reg_median: String,
     reg_p90: String,
     reach_rows: Vec<ReachRow>,
@@ -709,6 +711,7 @@ fn comparison(c: &ComparisonFacts) -> ComparisonView {
             n.v("alignment.rms_residual_after_m", a.rms_residual_after_m, 3),
         ],
         tolerance: n.v("registration.tolerance_m", reg.tolerance_m, 2),
+        search_m: crate::change::align::SEARCH_M,
         reg_median: n.v("registration.median_m", reg.median_m, 3),
         reg_p90: n.v("registration.p90_m", reg.p90_m, 3),
         reach_rows,
