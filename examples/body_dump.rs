@@ -58,7 +58,7 @@ fn main() {
     let (base, _) = baselines(&cells, Some(&placed_cells(&to_dem.z, &loc)), ch.length());
     let side = if sign > 0.0 { 0 } else { 1 };
     for i in (s0.max(0.0) as usize)..=(s1 as usize).min(base.bed.len() - 1) {
-        let wall: Vec<String> = base.walls[side][i].iter().map(|p| format!("{:.1}@{:.2}", p.0, p.1)).collect();
+        let wall: Vec<String> = base.walls.stiff[side][i].iter().map(|p| format!("{:.1}@{:.2}", p.0, p.1)).collect();
         println!(
             "{i} m: bed {:.2}, wall line toe {:.2} spread {:.2}, wall {}",
             base.bed[i],

@@ -236,14 +236,21 @@ impl Alignment {
         rigid(&self.rotation, self.centre, self.translation, p)
     }
 
-    /// The largest horizontal shift of the reaches that cover stations `a` to `b`
-    /// (m): those centred in the range and the two round it.
-    pub fn shift_over(&self, a: f64, b: f64) -> f64 {
-        let shift = |r: &Reach| r.translation[0].hypot(r.translation[1]);
+    /// The reaches that cover stations `a` to `b`: those centred in the range and
+    /// the one either side of it.
+    fn covering(&self, a: f64, b: f64) -> &[Reach] {
         let r = &self.reaches;
-        let (lo, hi) = (r.partition_point(|x| x.station_m <= a), r.partition_point(|x| x.station_m < b));
-        let near = lo.saturating_sub(1)..(hi + 1).min(r.len());
-        r[near].iter().map(shift).fold(0.0, f64::max)
+        if r.is_empty() {
+            return r;
+        }
+        let lo = r.partition_point(|x| x.station_m <= a).saturating_sub(1);
+        let hi = r.partition_point(|x| x.station_m <= b).min(r.len() - 1);
+        &r[lo..=hi]
+    }
+
+    /// The largest horizontal shift of the reaches that cover stations `a` to `b` (m).
+    pub fn shift_over(&self, a: f64, b: f64) -> f64 {
+        self.covering(a, b).iter().map(|r| r.translation[0].hypot(r.translation[1])).fold(0.0, f64::max)
     }
 
     /// The largest one-sigma translation uncertainty of the reaches round `s` (m).
@@ -259,10 +266,9 @@ impl Alignment {
     }
 
     /// The largest one-sigma translation uncertainty of the reaches that cover
-    /// stations `a` to `b` (m): those centred in the range and the two round it.
+    /// stations `a` to `b` (m).
     pub fn weak_sigma_over(&self, a: f64, b: f64) -> f64 {
-        let inside = self.reaches.iter().filter(|r| r.station_m >= a && r.station_m <= b).map(|r| r.weak_sigma_m);
-        inside.fold(self.weak_sigma_at(a).max(self.weak_sigma_at(b)), f64::max)
+        self.covering(a, b).iter().map(|r| r.weak_sigma_m).fold(0.0, f64::max)
     }
 }
 

@@ -307,14 +307,25 @@ pub struct Baseline {
     /// Index 0: left (n > 0), 1: right.
     pub toe: [Vec<f64>; 2],
     pub slope: [Vec<f64>; 2],
-    /// The bed the walls were measured from (the reference epoch's), and each side's
-    /// wall per metre as heights above it and offsets `|n|` (`foot::polyline`).
+    /// The bed the walls were measured from (the reference epoch's), and the walls.
     pub wall_bed: Vec<f64>,
-    pub walls: [Vec<[(f64, f64); foot::LEVELS + 1]>; 2],
-    /// The same walls with each foot following its own course where it departs
-    /// inwards gradually along the chainage (`foot::envelope`): what a body there
-    /// may be instead, counted in its baseline's uncertainty.
-    pub walls_followed: [Vec<[(f64, f64); foot::LEVELS + 1]>; 2],
+    pub walls: Walls,
+}
+
+/// One side's wall at one metre: heights above the wall bed and offsets `|n|`
+/// (`foot::polyline`).
+pub type WallLine = [(f64, f64); foot::LEVELS + 1];
+
+/// Each side's wall per metre (index 0: left, 1: right), with its foot as the
+/// baseline takes it and as it may be instead.
+#[derive(Debug, Clone)]
+pub struct Walls {
+    /// The foot as the outer envelope of its offsets (`foot::envelope`).
+    pub stiff: [Vec<WallLine>; 2],
+    /// The foot following its own course where it departs inwards gradually along
+    /// the chainage: what a body there may be instead, counted in its baseline's
+    /// uncertainty.
+    pub followed: [Vec<WallLine>; 2],
 }
 
 impl Baseline {
@@ -351,15 +362,15 @@ impl Baseline {
     /// slope there (1 on the bed, small on a steep wall): the higher of the bed and
     /// the wall.
     pub fn at(&self, s: f64, n: f64) -> (f64, f64) {
-        self.on_walls(&self.walls, s, n)
+        self.on_walls(&self.walls.stiff, s, n)
     }
 
     /// [`Baseline::at`] with each wall's foot following its own gradual departures.
     pub fn at_followed(&self, s: f64, n: f64) -> (f64, f64) {
-        self.on_walls(&self.walls_followed, s, n)
+        self.on_walls(&self.walls.followed, s, n)
     }
 
-    fn on_walls(&self, walls: &[Vec<[(f64, f64); foot::LEVELS + 1]>; 2], s: f64, n: f64) -> (f64, f64) {
+    fn on_walls(&self, walls: &[Vec<WallLine>; 2], s: f64, n: f64) -> (f64, f64) {
         let i = (s.max(0.0) as usize).min(self.bed.len() - 1);
         let side = if n >= 0.0 { 0 } else { 1 };
         let bed = self.bed[i] + self.cross.at(i, n);
@@ -778,23 +789,21 @@ pub fn baselines(
     // the walls' feet, each epoch its own (offsets from the shared wall lines over the
     // reference bed): where a bank retreated between the surveys, the reference's
     // wall stands in front of the later one's and is no deposit
-    // (the walls, the walls with feet following their gradual departures)
     let walls_of = |bins: &[Vec<(f64, f64)>]| {
-        let sides = [(0, 1.0), (1, -1.0)].map(|(side, sign)| {
+        let [(l, lf), (r, rf)] = [(0, 1.0), (1, -1.0)].map(|(side, sign)| {
             let (feet, followed) = foot::envelope(&foot::observed(bins, &bed, &cross, &toe[side], &slope[side], sign));
             let wall = |f: &[foot::Profile]| -> Vec<_> {
                 (0..bins.len()).map(|i| foot::polyline(toe[side][i], slope[side][i], &f[i])).collect()
             };
             (wall(&feet), wall(&followed))
         });
-        let [(l, lf), (r, rf)] = sides;
-        ([l, r], [lf, rf])
+        Walls { stiff: [l, r], followed: [lf, rf] }
     };
-    let (walls, walls_followed) = walls_of(&bin_from);
-    let (to_walls, to_followed) = if same { (walls.clone(), walls_followed.clone()) } else { walls_of(&bin_to) };
-    let from_base = Baseline { wall_bed: bed.clone(), bed, cross, toe, slope, walls, walls_followed };
+    let walls = walls_of(&bin_from);
+    let to_walls = if same { walls.clone() } else { walls_of(&bin_to) };
+    let from_base = Baseline { wall_bed: bed.clone(), bed, cross, toe, slope, walls };
     let to_bed = if same { from_base.bed.clone() } else { fit_bed(&bin_to, &from_base.cross) };
-    let to_base = Baseline { walls: to_walls, walls_followed: to_followed, ..from_base.on_bed(to_bed) };
+    let to_base = Baseline { walls: to_walls, ..from_base.on_bed(to_bed) };
     (from_base, to_base)
 }
 
@@ -817,11 +826,7 @@ pub fn bodies_of_pair(
     };
     let to_cells = placed_cells(to, path);
     let (bf, bt) = baselines(&from_cells, Some(&to_cells), length_m);
-    let bt = Baseline {
-        walls: bt.walls.clone(),
-        walls_followed: bt.walls_followed.clone(),
-        ..bf.on_bed(later_bed(from, to, &from_cells, &bf, &bt))
-    };
+    let bt = Baseline { walls: bt.walls.clone(), ..bf.on_bed(later_bed(from, to, &from_cells, &bf, &bt)) };
     let (a, ga) = bodies(from, &from_cells, &bf, path, length_m, p);
     let (b, gb) = bodies(to, &to_cells, &bt, path, length_m, p);
     [(a, ga, bf), (b, gb, bt)]
@@ -1204,7 +1209,7 @@ mod tests {
         for i in 0..base.bed.len() {
             base.slope[0][i] = 0.0;
             base.toe[0][i] = 6.0;
-            base.walls[0][i] = foot::polyline(6.0, 0.0, &[0.0; foot::LEVELS]);
+            base.walls.stiff[0][i] = foot::polyline(6.0, 0.0, &[0.0; foot::LEVELS]);
         }
         let (z, _) = base.at(50.5, 8.0);
         assert!(z - base.bed_at_n(50.5, 8.0) > MAX_HEIGHT_M, "2 m behind a vertical wall's foot: {z:.2}");
