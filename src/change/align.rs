@@ -282,6 +282,68 @@ pub struct Surface {
     /// The median distance between neighbouring points (m): a sparse cloud's
     /// nearest point to a true pair is this far off along the surface.
     spacing_m: f64,
+    /// Where the reference is: [`Near`].
+    near: Near,
+}
+
+/// A pair sought no farther than this (m) is sought only in the cubes of this size
+/// next to the reference's. An exact nearest-point search from far off the surface
+/// (an epoch the fit slides metres away) visits much of the tree to prove its
+/// answer: the unit test of a 30 m shift spent 95 % of its 68 s there, 9 s with
+/// this.
+const NEAR_CELL_M: f64 = 2.5;
+
+/// The reference's extent on a grid of [`NEAR_CELL_M`] columns: per column, the
+/// lowest and highest cube (of that size) of a reference point in it or in the
+/// eight columns around it. A point whose cube lies more than one cube below or
+/// above that range, or outside the grid, has no reference point within
+/// `NEAR_CELL_M`.
+struct Near {
+    origin: [f64; 2],
+    width: usize,
+    height: usize,
+    /// `(lowest, highest)` cube per column, row-major; `(i32::MAX, i32::MIN)` where empty.
+    z: Vec<(i32, i32)>,
+}
+
+impl Near {
+    fn new(pts: &[[f64; 3]]) -> Near {
+        let lo = |a: usize| pts.iter().map(|p| p[a]).fold(f64::INFINITY, f64::min);
+        let hi = |a: usize| pts.iter().map(|p| p[a]).fold(f64::NEG_INFINITY, f64::max);
+        // one empty column of margin on each side
+        let origin = [lo(0) - NEAR_CELL_M, lo(1) - NEAR_CELL_M];
+        let width = ((hi(0) - origin[0]) / NEAR_CELL_M) as usize + 2;
+        let height = ((hi(1) - origin[1]) / NEAR_CELL_M) as usize + 2;
+        let mut own = vec![(i32::MAX, i32::MIN); width * height];
+        for p in pts {
+            let k = ((p[1] - origin[1]) / NEAR_CELL_M) as usize * width + ((p[0] - origin[0]) / NEAR_CELL_M) as usize;
+            let c = (p[2] / NEAR_CELL_M).floor() as i32;
+            own[k] = (own[k].0.min(c), own[k].1.max(c));
+        }
+        let mut z = own.clone();
+        for r in 1..height - 1 {
+            for c in 1..width - 1 {
+                let k = r * width + c;
+                for n in
+                    [k - width - 1, k - width, k - width + 1, k - 1, k + 1, k + width - 1, k + width, k + width + 1]
+                {
+                    z[n] = (z[n].0.min(own[k].0), z[n].1.max(own[k].1));
+                }
+            }
+        }
+        Near { origin, width, height, z }
+    }
+
+    /// Whether a reference point may lie within [`NEAR_CELL_M`] of `q`.
+    fn may_reach(&self, q: &Vector3<f64>) -> bool {
+        let (x, y) = ((q.x - self.origin[0]) / NEAR_CELL_M, (q.y - self.origin[1]) / NEAR_CELL_M);
+        if !(x >= 0.0 && y >= 0.0 && (x as usize) < self.width && (y as usize) < self.height) {
+            return false;
+        }
+        let (a, b) = self.z[y as usize * self.width + x as usize];
+        let c = (q.z / NEAR_CELL_M).floor() as i32;
+        a <= c.saturating_add(1) && c.saturating_sub(1) <= b
+    }
 }
 
 impl Surface {
@@ -304,7 +366,8 @@ impl Surface {
                 .map(|q| tree.query(q).nearest_n::<SquaredEuclidean<f64>>(k2).execute()[1].distance.sqrt())
                 .collect(),
         );
-        Some(Surface { centre, pts, normals, tree, spacing_m })
+        let near = Near::new(&pts);
+        Some(Surface { centre, pts, normals, tree, spacing_m, near })
     }
 
     fn rel(&self, p: [f64; 3]) -> Vector3<f64> {
@@ -315,6 +378,9 @@ impl Surface {
     /// reference point's normal, that normal, and the squared distance to that point;
     /// none beyond `max_m`.
     fn pair(&self, q: &Vector3<f64>, max_m: f64) -> Option<(f64, Vector3<f64>, f64)> {
+        if max_m <= NEAR_CELL_M && !self.near.may_reach(q) {
+            return None;
+        }
         let nn = self.tree.query(&[q.x, q.y, q.z]).nearest_one::<SquaredEuclidean<f64>>().execute();
         if nn.distance > max_m * max_m {
             return None;
@@ -1505,6 +1571,32 @@ mod tests {
         let none = changed_cells(&surface, &plain, o, (&Rotation3::identity(), &Vector3::zeros()), 0.15);
         eprintln!("without the patch: {}", none.len());
         assert!(none.len() <= 3, "{}", none.len());
+    }
+
+    /// `Near` never rules out a query that has a reference point within
+    /// `NEAR_CELL_M`, and rules out those farther than four of them from every one.
+    #[test]
+    fn the_reference_extent_rules_out_only_what_is_far() {
+        let reference = channel(true);
+        let near = Near::new(&reference);
+        let tree: ImmutableKdTree<f64, 3> = ImmutableKdTree::new_from_slice(&reference).expect("points");
+        let (mut close, mut far, mut far_ruled_out) = (0, 0, 0);
+        for k in 0..40_000u64 {
+            // a deterministic scatter over and round the channel's box
+            let h = |m: u64| ((k.wrapping_mul(m) >> 7) % 100_000) as f64 / 100_000.0;
+            let q = Vector3::new(-20.0 + 280.0 * h(2_654_435_761), -40.0 + 80.0 * h(40_503), -15.0 + 40.0 * h(97_531));
+            let d = tree.query(&[q.x, q.y, q.z]).nearest_one::<SquaredEuclidean<f64>>().execute().distance.sqrt();
+            if d <= NEAR_CELL_M {
+                close += 1;
+                assert!(near.may_reach(&q), "{q:?} is {d:.2} m from the reference");
+            } else if d > 4.0 * NEAR_CELL_M {
+                far += 1;
+                far_ruled_out += usize::from(!near.may_reach(&q));
+            }
+        }
+        eprintln!("{close} near, {far} far of which {far_ruled_out} ruled out");
+        assert!(close > 1000 && far > 1000, "{close} {far}");
+        assert_eq!(far_ruled_out, far);
     }
 
     #[test]
