@@ -432,10 +432,11 @@ fn default_pair_compared_with_itself() {
 /// The common chainage within 5 m of the truth, the DoD's erosion and deposition
 /// within 15 % of it, and its net within its stated 95 % uncertainty and within
 /// 40 %: NOT the 10 % (or 30 m³). With the map hung from the walking line
-/// and the units on the smoothed path, the net reads 22–34 % low on synth seeds 1,
-/// 3 and 7 at full size (erosion within 6 %, deposition 6–11 % low: thin edges of
-/// deposits under the level of detection); it met 10 % before, where erosion read
-/// as low as deposition.
+/// and the units on the smoothed path, the net reads 10–20 % low on synth seeds 1,
+/// 3 and 7 at full size with their default drift (`benches/accuracy.sh` at 736b92c:
+/// erosion 3–6 % low, deposition 6–8 % low, thin edges of deposits under the level
+/// of detection; 22–34 % low at 54f7f86); it met 10 % before, where erosion read as
+/// low as deposition.
 fn budget_against_truth(case: &str, s: &Value, t: &ascdams::synth::ComparisonTruth) {
     let f = |k: &str| s[k].as_f64().unwrap_or_else(|| panic!("summary.json has no number {k}"));
     let range = [s["station_range_m"][0].as_f64().unwrap(), s["station_range_m"][1].as_f64().unwrap()];
