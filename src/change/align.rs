@@ -64,6 +64,9 @@ pub const REACH_HALF_M: f64 = 30.0;
 /// The coarse search's horizontal reach (m) and yaw (degrees) either way.
 pub const SEARCH_M: f64 = 12.0;
 pub const SEARCH_DEG: f64 = 3.0;
+/// A reach's fit stops once it has moved the reach this much (m) beyond
+/// [`SEARCH_M`] across the ground.
+const GIVE_UP_BEYOND_M: f64 = 3.0;
 /// A surface whose normal is steeper than this from the vertical (|n_z| below it)
 /// is a wall, bank or lip: stable ground. Flatter ones (the bed, terraces, deposit
 /// tops) are where material settles and beds aggrade, and a uniform aggradation over
@@ -674,6 +677,11 @@ fn fine_fit(
         let step = Rotation3::new(Vector3::new(x[0], x[1], x[2]));
         rot = step * rot;
         t = step * t + Vector3::new(x[3], x[4], x[5]);
+        // a reach slid this far is not registered whatever its fit ends at
+        // (`ReachCheck::beyond_search`): no use fitting it further
+        if t.x.hypot(t.y) > SEARCH_M + GIVE_UP_BEYOND_M {
+            break;
+        }
         let settled = band >= prev_band;
         prev_band = band;
         if settled && x.fixed_rows::<3>(0).norm() < 2e-5 && x.fixed_rows::<3>(3).norm() < 1e-3 {
