@@ -295,6 +295,8 @@ pub struct Surface {
 /// answer: the unit test of a 30 m shift spent 95 % of its 68 s there, 9 s with
 /// this.
 const NEAR_CELL_M: f64 = 2.5;
+/// At most this many columns (8 bytes each): a longer survey's are larger.
+const NEAR_MAX_COLUMNS: usize = 4_000_000;
 
 /// The reference's extent on a grid of [`NEAR_CELL_M`] columns: per column, the
 /// lowest and highest cube (of that size) of a reference point in it or in the
@@ -302,6 +304,9 @@ const NEAR_CELL_M: f64 = 2.5;
 /// above that range, or outside the grid, has no reference point within
 /// `NEAR_CELL_M`.
 struct Near {
+    /// The columns' and cubes' size (m): `NEAR_CELL_M`, or more over an extent of
+    /// more than [`NEAR_MAX_COLUMNS`] of them.
+    cell: f64,
     origin: [f64; 2],
     width: usize,
     height: usize,
@@ -313,14 +318,16 @@ impl Near {
     fn new(pts: &[[f64; 3]]) -> Near {
         let lo = |a: usize| pts.iter().map(|p| p[a]).fold(f64::INFINITY, f64::min);
         let hi = |a: usize| pts.iter().map(|p| p[a]).fold(f64::NEG_INFINITY, f64::max);
+        let area = (hi(0) - lo(0) + 2.0 * NEAR_CELL_M) * (hi(1) - lo(1) + 2.0 * NEAR_CELL_M);
+        let cell = NEAR_CELL_M.max((area / NEAR_MAX_COLUMNS as f64).sqrt());
         // one empty column of margin on each side
-        let origin = [lo(0) - NEAR_CELL_M, lo(1) - NEAR_CELL_M];
-        let width = ((hi(0) - origin[0]) / NEAR_CELL_M) as usize + 2;
-        let height = ((hi(1) - origin[1]) / NEAR_CELL_M) as usize + 2;
+        let origin = [lo(0) - cell, lo(1) - cell];
+        let width = ((hi(0) - origin[0]) / cell) as usize + 2;
+        let height = ((hi(1) - origin[1]) / cell) as usize + 2;
         let mut own = vec![(i32::MAX, i32::MIN); width * height];
         for p in pts {
-            let k = ((p[1] - origin[1]) / NEAR_CELL_M) as usize * width + ((p[0] - origin[0]) / NEAR_CELL_M) as usize;
-            let c = (p[2] / NEAR_CELL_M).floor() as i32;
+            let k = ((p[1] - origin[1]) / cell) as usize * width + ((p[0] - origin[0]) / cell) as usize;
+            let c = (p[2] / cell).floor() as i32;
             own[k] = (own[k].0.min(c), own[k].1.max(c));
         }
         let mut z = own.clone();
@@ -334,17 +341,17 @@ impl Near {
                 }
             }
         }
-        Near { origin, width, height, z }
+        Near { cell, origin, width, height, z }
     }
 
-    /// Whether a reference point may lie within [`NEAR_CELL_M`] of `q`.
+    /// Whether a reference point may lie within `self.cell` of `q`.
     fn may_reach(&self, q: &Vector3<f64>) -> bool {
-        let (x, y) = ((q.x - self.origin[0]) / NEAR_CELL_M, (q.y - self.origin[1]) / NEAR_CELL_M);
+        let (x, y) = ((q.x - self.origin[0]) / self.cell, (q.y - self.origin[1]) / self.cell);
         if !(x >= 0.0 && y >= 0.0 && (x as usize) < self.width && (y as usize) < self.height) {
             return false;
         }
         let (a, b) = self.z[y as usize * self.width + x as usize];
-        let c = (q.z / NEAR_CELL_M).floor() as i32;
+        let c = (q.z / self.cell).floor() as i32;
         a <= c.saturating_add(1) && c.saturating_sub(1) <= b
     }
 }
@@ -381,7 +388,7 @@ impl Surface {
     /// reference point's normal, that normal, and the squared distance to that point;
     /// none beyond `max_m`.
     fn pair(&self, q: &Vector3<f64>, max_m: f64) -> Option<(f64, Vector3<f64>, f64)> {
-        if max_m <= NEAR_CELL_M && !self.near.may_reach(q) {
+        if max_m <= self.near.cell && !self.near.may_reach(q) {
             return None;
         }
         let nn = self.tree.query(&[q.x, q.y, q.z]).nearest_one::<SquaredEuclidean<f64>>().execute();
@@ -1605,6 +1612,15 @@ mod tests {
         eprintln!("{close} near, {far} far of which {far_ruled_out} ruled out");
         assert!(close > 1000 && far > 1000, "{close} {far}");
         assert_eq!(far_ruled_out, far);
+        // a survey 20 km corner to corner: larger columns, as many as allowed
+        let long = [[0.0, 0.0, 0.0], [14_000.0, 14_000.0, 900.0]];
+        let near = Near::new(&long);
+        assert!(near.cell > NEAR_CELL_M && near.width * near.height <= NEAR_MAX_COLUMNS + 4 * 5700, "{}", near.cell);
+        for p in long {
+            let q = Vector3::new(p[0] + 0.7 * near.cell, p[1] - 0.7 * near.cell, p[2] + 0.7 * near.cell);
+            assert!(near.may_reach(&q), "{q:?}");
+        }
+        assert!(!near.may_reach(&Vector3::new(7000.0, 7000.0, 450.0)));
     }
 
     #[test]
