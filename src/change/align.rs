@@ -316,14 +316,15 @@ struct Near {
 
 impl Near {
     fn new(pts: &[[f64; 3]]) -> Near {
-        let lo = |a: usize| pts.iter().map(|p| p[a]).fold(f64::INFINITY, f64::min);
-        let hi = |a: usize| pts.iter().map(|p| p[a]).fold(f64::NEG_INFINITY, f64::max);
-        let area = (hi(0) - lo(0) + 2.0 * NEAR_CELL_M) * (hi(1) - lo(1) + 2.0 * NEAR_CELL_M);
+        let (lo, hi) = pts.iter().fold(([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]), |(lo, hi), p| {
+            ([lo[0].min(p[0]), lo[1].min(p[1])], [hi[0].max(p[0]), hi[1].max(p[1])])
+        });
+        let area = (hi[0] - lo[0] + 2.0 * NEAR_CELL_M) * (hi[1] - lo[1] + 2.0 * NEAR_CELL_M);
         let cell = NEAR_CELL_M.max((area / NEAR_MAX_COLUMNS as f64).sqrt());
         // one empty column of margin on each side
-        let origin = [lo(0) - cell, lo(1) - cell];
-        let width = ((hi(0) - origin[0]) / cell) as usize + 2;
-        let height = ((hi(1) - origin[1]) / cell) as usize + 2;
+        let origin = [lo[0] - cell, lo[1] - cell];
+        let width = ((hi[0] - origin[0]) / cell) as usize + 2;
+        let height = ((hi[1] - origin[1]) / cell) as usize + 2;
         let mut own = vec![(i32::MAX, i32::MIN); width * height];
         for p in pts {
             let k = ((p[1] - origin[1]) / cell) as usize * width + ((p[0] - origin[0]) / cell) as usize;

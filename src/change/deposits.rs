@@ -826,7 +826,8 @@ pub fn bodies_of_pair(
     };
     let to_cells = placed_cells(to, path);
     let (bf, bt) = baselines(&from_cells, Some(&to_cells), length_m);
-    let bt = Baseline { walls: bt.walls.clone(), ..bf.on_bed(later_bed(from, to, &from_cells, &bf, &bt)) };
+    let bed = later_bed(from, to, &from_cells, &bf, &bt);
+    let bt = Baseline { walls: bt.walls, ..bf.on_bed(bed) };
     let (a, ga) = bodies(from, &from_cells, &bf, path, length_m, p);
     let (b, gb) = bodies(to, &to_cells, &bt, path, length_m, p);
     [(a, ga, bf), (b, gb, bt)]
