@@ -299,6 +299,11 @@ struct SynthArgs {
     /// Both epochs survey the first epoch's gully (a repeat survey: no true change).
     #[arg(long)]
     no_change: bool,
+    /// Also write each map point's true position, what it lies on and the deposit on
+    /// it (truth/<epoch>_points_true.laz, in the map's order), for scoring the
+    /// registration point by point (benches/registration_truth.py).
+    #[arg(long)]
+    true_points: bool,
     /// Also write plots/dom.png and plots/sections.png.
     #[arg(long)]
     plots: bool,
@@ -322,6 +327,7 @@ fn synth_options(a: &SynthArgs) -> SynthOptions {
     o.dom_pixel_m = a.dom_pixel_m;
     o.weather_drift_pa_per_h = a.weather_drift_pa_per_h;
     o.no_change = a.no_change;
+    o.true_points = a.true_points;
     o
 }
 

@@ -188,3 +188,46 @@ fn walk(d: &Path) -> Vec<std::path::PathBuf> {
     }
     out
 }
+
+#[test]
+fn true_points_lie_on_the_model_in_the_maps_order() {
+    let dir = tempfile::tempdir().unwrap();
+    let opts = SynthOptions { true_points: true, ..SynthOptions::default().with_points(20_000) };
+    let generated = generate(dir.path(), &opts, &|_| {}).unwrap();
+    let g = &generated.gully;
+    for (k, (s, epoch)) in generated.surveys.iter().zip([Epoch::From, Epoch::To]).enumerate() {
+        let id = &opts.epochs[k].id;
+        let t = ascdams::io::las::read_las(&dir.path().join(format!("truth/{id}_points_true.laz"))).unwrap().cloud;
+        // one true point per map point, in the map's order
+        assert_eq!(t.len(), s.map.len(), "{id}");
+        let far = t.xyz.iter().zip(&s.true_points).filter(|(a, b)| (0..3).any(|i| (a[i] - b[i]).abs() > 0.002)).count();
+        assert_eq!(far, 0, "{id}: true points out of the map's order");
+        let (part, deposit) = (&t.scalars["part"], &t.scalars["deposit_m"]);
+        // a bed point bare in this epoch lies on the floor; one under a deposit lies
+        // the deposit's thickness above the bare February floor there
+        let (mut bare, mut covered) = (Vec::new(), Vec::new());
+        for (i, p) in t.xyz.iter().enumerate() {
+            if part[i] != 0.0 {
+                continue;
+            }
+            let Some(floor) = g.floor_z(p[0], p[1], Epoch::From) else { continue };
+            if deposit[i] == 0.0 && epoch == Epoch::From {
+                bare.push((p[2] - floor).abs());
+            } else if deposit[i] > 0.3 && epoch == Epoch::To {
+                covered.push((p[2] - floor - deposit[i]).abs());
+            }
+        }
+        let median = |mut v: Vec<f64>| -> f64 {
+            v.sort_by(f64::total_cmp);
+            v[v.len() / 2]
+        };
+        assert!(part.iter().filter(|&&v| v == 1.0).count() > t.len() / 4, "{id}: walls");
+        if epoch == Epoch::From {
+            assert!(bare.len() > 1000 && median(bare) < 0.01, "{id}: bare bed off the floor");
+        } else {
+            // the aggradation (0.6 m) and the deposits: hundreds of covered bed points
+            let n = covered.len();
+            assert!(n > 100 && median(covered) < 0.02, "{id}: covered bed: {n} points");
+        }
+    }
+}

@@ -79,6 +79,11 @@ pub struct SynthOptions {
     /// drift and noise): every true change is zero.
     #[serde(default)]
     pub no_change: bool,
+    /// Also write `truth/<epoch>_points_true.laz`: each map point's true position
+    /// (world, before the range noise), in the map's order, with what it lies on
+    /// (`part`: 0 bed, 1 wall, 2 hillslope) and the deposit on it (`deposit_m`).
+    #[serde(default)]
+    pub true_points: bool,
 }
 
 /// One epoch's survey and drift.
@@ -119,6 +124,7 @@ impl Default for SynthOptions {
             barometer_noise_pa: 5.0,
             weather_drift_pa_per_h: 3.0,
             no_change: false,
+            true_points: false,
         }
     }
 }
@@ -469,6 +475,12 @@ pub fn generate(out: &Path, opts: &SynthOptions, progress: &dyn Fn(&str)) -> Res
         } else {
             None
         };
+        if opts.true_points {
+            let mut t = PointCloud { xyz: s.true_points.clone(), ..PointCloud::default() };
+            t.scalars.insert("part".into(), s.true_part.iter().map(|&v| v as f64).collect());
+            t.scalars.insert("deposit_m".into(), s.true_deposit_m.iter().map(|&v| v as f64).collect());
+            write_las(&out.join("truth").join(format!("{}_points_true.laz", e.id)), &t, &LasWriteOptions::default())?;
+        }
         let truth_traj = out.join("truth").join(format!("{}_trajectory.csv", e.id));
         write_trajectory_csv(&truth_traj, &s.truth)?;
         let start = s.truth.xyz[0];
