@@ -16,9 +16,12 @@
 #   (benches/gullygen_control.py), through `process` and `score.py dbadc`;
 # - the synth pairs' correction again without their end point (`process`);
 # - for each, benches/score_flags.py: the end's miss against the uncertainty the
-#   correction states there, and which bodies the report flags `baseline_poor`.
+#   correction states there, and which bodies the report flags `baseline_poor`;
+#   and benches/registration_truth.py: the registration against every map point's
+#   true position (synth `--true-points`, gullygen `--dump-true-points`).
 # Every finding is printed; the log of each case is in $WORK/<case>.score.
-# Python with numpy and laspy is needed for gullygen (PY, default target/python's).
+# Python with numpy, scipy and laspy (PY, default target/python's, as scripts/setup test
+# installs it) runs gullygen and benches/registration_truth.py.
 # The tables of docs/accuracy.md: python3 benches/accuracy_table.py $WORK.
 set -uo pipefail
 cd "$(dirname "$0")/.."
@@ -36,12 +39,13 @@ score_synth() { # name, synth flags...
   local name=$1; shift
   local s="$WORK/$name"
   rm -rf "$s" "$s.out"
-  "$BIN" synth --quiet --out "$s" "$@" > /dev/null
+  "$BIN" synth --quiet --out "$s" --true-points "$@" > /dev/null
   if ! "$BIN" --quiet run "$s/catalogue.toml" --out "$s.out" > "$s.log" 2>&1; then
     echo "== $name: run failed"; tail -3 "$s.log"; return
   fi
   echo "== synth $name ($*)"
-  { python3 benches/score_synth.py "$s" "$s.out"; python3 benches/score_flags.py "$s" "$s.out"; } | tee "$s.score"
+  { python3 benches/score_synth.py "$s" "$s.out"; python3 benches/score_flags.py "$s" "$s.out"
+    "$PY" benches/registration_truth.py "$s" "$s.out" | tail -1; } | tee "$s.score"
 }
 
 score_synth seed1 --seed 1
@@ -63,7 +67,7 @@ done
 if [ -f "$GG/gullygen.py" ]; then
   for c in paper:1 paper:2 paper:3 steep:7 steep:8 steep:9 nobaro:1; do
     kind=${c%:*} seed=${c#*:} d="$WORK/$kind$seed"
-    [ -f "$d/truth.json" ] || "$PY" "$GG/gullygen.py" --out "$d" --case "$kind" --seed "$seed" > "$d.gen.log" 2>&1
+    [ -f "$d/truth/2023-11_points_true.npz" ] || "$PY" "$GG/gullygen.py" --out "$d" --case "$kind" --seed "$seed" --dump-true-points > "$d.gen.log" 2>&1
     rm -rf "$d.out"
     if ! "$BIN" --quiet run "$d/catalogue.toml" --out "$d.out" > "$d.log" 2>&1; then
       echo "== gullygen $kind $seed: run failed"; tail -3 "$d.log"; continue
@@ -71,7 +75,8 @@ if [ -f "$GG/gullygen.py" ]; then
     echo "== gullygen $kind seed $seed"
     { "$PY" "$GG/score.py" dbadc "$d" "$d.out" 2023-02,2023-11 | grep end-point
       "$PY" "$GG/score.py" change "$d" "$d.out"
-      python3 benches/score_flags.py "$d" "$d.out"; } | tee "$d.score"
+      python3 benches/score_flags.py "$d" "$d.out"
+      "$PY" benches/registration_truth.py "$d" "$d.out" | tail -1; } | tee "$d.score"
     if [ "$kind" != nobaro ]; then
       for v in cp1:0.5 cp:0.333,0.667; do
         tag=${v%:*} at=${v#*:}

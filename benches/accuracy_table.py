@@ -50,9 +50,9 @@ for name, label in cases + [(f'noend{s}', f'`synth --seed {s}`, end point remove
           f"{pair({k: v[0] for k, v in ends(one).items()}) if one else ''} | {pair({k: v[0] for k, v in ends(two).items()}) if two else ''} |")
 
 print('\n### The change (compare)\n')
-print('Tool (truth) in m³. "Deposits right": true deposits over 100 m³ found with their volume within 15 % in each epoch and their migration within 1 m; "false bodies": bodies over 100 m³ that are no deposit, outside the aggradation reach (of them, how many the report flags `baseline_poor`). Registration: median |distance| between the aligned epochs over the compared range, and the worst 50-m reach\'s median.\n')
-print('| case | net | erosion | deposition | deposits right | deposit volumes: median / worst error (%) | false bodies (flagged) | true deposits flagged | registration median / worst reach (m) |')
-print('|---|---|---|---|---|---|---|---|---|')
+print('Tool (truth) in m³. "Deposits right": true deposits over 100 m³ found with their volume within 15 % in each epoch and their migration within 1 m; "false bodies": bodies over 100 m³ that are no deposit, outside the aggradation reach (of them, how many the report flags `baseline_poor`). Registration: median |distance| between the aligned epochs over the compared range, and the worst 50-m reach\'s median; against every map point\'s truth (`benches/registration_truth.py`): per 50-m reach the median error of the aligned later epoch\'s points against where the reference\'s map puts the same true place, on unchanged bed vertically and on walls along the channel; the rms over the reaches (the worst reach).\n')
+print('| case | net | erosion | deposition | deposits right | deposit volumes: median / worst error (%) | false bodies (flagged) | true deposits flagged | registration median / worst reach (m) | registration against point truth: bed vertical / walls along the channel (m) |')
+print('|---|---|---|---|---|---|---|---|---|---|')
 
 
 def volume_errors(text):
@@ -76,15 +76,17 @@ for name, label in cases:
     reg = json.load(open(s[0]))['registration'] if s else None
     worst = max((x['median_m'] for x in reg['reaches'] if x['median_m'] == x['median_m']), default=float('nan')) if reg else float('nan')
     if not m:
-        print(f'| {label} | registration refused | | | | | | |')
+        print(f'| {label} | registration refused | | | | | | | |')
         continue
+    rt = re.search(r'bed vertical ([\d.]+) m \(worst ([\d.]+)\).*walls along the channel ([\d.]+) m \(worst ([\d.]+)\)', t)
+    rtcol = f'{rt.group(1)} ({rt.group(2)}) / {rt.group(3)} ({rt.group(4)})' if rt else ''
     v = [float(x) for x in m.groups()]
     ve = sorted(volume_errors(t))
     pooled['gullygen' if 'gullygen' in label else 'synth'] += ve
     vcol = f'{100 * ve[len(ve) // 2]:.1f} / {100 * ve[-1]:.1f}' if ve else ''
     print(f"| {label} | {v[0]:+.0f} ({v[1]:+.0f}) | {v[2]:.0f} ({v[3]:.0f}) | {v[4]:.0f} ({v[5]:.0f}) | {r.group(1)} of {r.group(2)} | "
           f"{vcol} | {r.group(3)} ({f.group(3) if f else '?'}) | {f.group(1) + ' of ' + f.group(2) if f else ''} | "
-          f"{reg['median_m']:.3f} / {worst:.3f} |")
+          f"{reg['median_m']:.3f} / {worst:.3f} | {rtcol} |")
 print()
 for k, ve in pooled.items():
     if ve:
