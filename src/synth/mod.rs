@@ -420,6 +420,38 @@ pub struct Generated {
     pub dom: dom::DomImage,
 }
 
+/// `truth/<epoch>_points_true.laz` (`SynthOptions::true_points`): each map point's
+/// true position, `part` (0 bed or a notch's floor, 1 a wall or a notch's wall or
+/// roof, 2 hillslope) and `deposit_m`, the deposit or aggradation on it in `epoch`.
+fn write_true_points(path: &Path, g: &Gully, s: &survey::Survey, epoch: Epoch) -> Result<()> {
+    use gully::Part;
+    use rayon::prelude::*;
+    let (part, deposit): (Vec<f64>, Vec<f64>) = s
+        .true_points
+        .par_iter()
+        .zip(&s.true_part)
+        .map(|(p, &on)| {
+            let code = match on {
+                Part::Bed | Part::NotchFloor => 0.0,
+                Part::Wall | Part::NotchWall | Part::NotchRoof => 1.0,
+                Part::Hillslope => 2.0,
+            };
+            // deposits lie on the bed, a notch's floor and the walls' upward faces
+            // (`Gully::surface_point`)
+            let d = if matches!(on, Part::Bed | Part::NotchFloor | Part::Wall) {
+                g.deposit_thickness(p[0], p[1], g.locate(p[0], p[1]).0, on == Part::Bed, epoch)
+            } else {
+                0.0
+            };
+            (code, d)
+        })
+        .unzip();
+    let mut t = PointCloud { xyz: s.true_points.clone(), ..PointCloud::default() };
+    t.scalars.insert("part".into(), part);
+    t.scalars.insert("deposit_m".into(), deposit);
+    write_las(path, &t, &LasWriteOptions::default())
+}
+
 fn fmt_point(v: &[f64]) -> String {
     format!("[{}]", v.iter().map(|x| format!("{x:.3}")).collect::<Vec<_>>().join(", "))
 }
@@ -476,10 +508,8 @@ pub fn generate(out: &Path, opts: &SynthOptions, progress: &dyn Fn(&str)) -> Res
             None
         };
         if opts.true_points {
-            let mut t = PointCloud { xyz: s.true_points.clone(), ..PointCloud::default() };
-            t.scalars.insert("part".into(), s.true_part.iter().map(|&v| v as f64).collect());
-            t.scalars.insert("deposit_m".into(), s.true_deposit_m.iter().map(|&v| v as f64).collect());
-            write_las(&out.join("truth").join(format!("{}_points_true.laz", e.id)), &t, &LasWriteOptions::default())?;
+            let epoch = if i == 0 || opts.no_change { Epoch::From } else { Epoch::To };
+            write_true_points(&out.join("truth").join(format!("{}_points_true.laz", e.id)), &g, s, epoch)?;
         }
         let truth_traj = out.join("truth").join(format!("{}_trajectory.csv", e.id));
         write_trajectory_csv(&truth_traj, &s.truth)?;

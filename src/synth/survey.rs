@@ -190,11 +190,8 @@ pub struct Survey {
     pub true_points: Vec<[f64; 3]>,
     /// Whether a point's colour is in the camera view (else stored as 0).
     pub true_colour: Vec<[u8; 3]>,
-    /// What each map point lies on: 0 the bed (or a notch's floor), 1 a wall (or a
-    /// notch's wall or roof), 2 the hillslope; and the thickness of deposit or
-    /// aggradation on it in its epoch (m).
-    pub true_part: Vec<u8>,
-    pub true_deposit_m: Vec<f32>,
+    /// The part of the cross section each map point lies on.
+    pub true_part: Vec<Part>,
     pub barometer: Barometer,
     /// Each keyframe's drift.
     pub drift: DriftProfile,
@@ -300,8 +297,8 @@ pub fn walk(
             let sensor = Vector3::from(truth[k]);
             let half_fov = spec.camera_half_fov_deg.to_radians();
             // (sway error, true point, colour, in the camera's view, intensity, time,
-            // what it lies on and the deposit there)
-            type Sample = ([f64; 3], [f64; 3], [u8; 3], bool, u16, f64, (u8, f32));
+            // the part it lies on)
+            type Sample = ([f64; 3], [f64; 3], [u8; 3], bool, u16, f64, Part);
             let mut out: Vec<Sample> = Vec::with_capacity(per_kf);
             let scale_s = 8.0_f64;
             let atan_r = (spec.max_range_m / scale_s).atan();
@@ -341,11 +338,6 @@ pub fn walk(
                 }
                 let p = g.surface_point(s, side, n_abs, z_rel, part, epoch);
                 let rel = Vector3::from(p) - sensor;
-                let on = match part {
-                    Part::Bed | Part::NotchFloor => 0u8,
-                    Part::Wall | Part::NotchWall | Part::NotchRoof => 1,
-                    Part::Hillslope => 2,
-                };
                 let d = rel.norm();
                 if d > spec.max_range_m || d < 0.5 {
                     continue;
@@ -367,13 +359,7 @@ pub fn walk(
                     Part::Wall | Part::Hillslope => 75,
                     _ => 60,
                 } + rng.random_range(0..20u16);
-                let deposit = if matches!(part, Part::Bed | Part::NotchFloor | Part::Wall) {
-                    let [x, y, _] = p;
-                    g.deposit_thickness(x, y, s, part == Part::Bed, epoch) as f32
-                } else {
-                    0.0
-                };
-                out.push((err, p, colour, seen, intensity, times[k] + rng.random_range(0.0..0.1), (on, deposit)));
+                out.push((err, p, colour, seen, intensity, times[k] + rng.random_range(0.0..0.1), part));
             }
             out
         })
@@ -389,17 +375,15 @@ pub fn walk(
     let mut true_points = Vec::with_capacity(n);
     let mut true_colour = Vec::with_capacity(n);
     let mut true_part = Vec::with_capacity(n);
-    let mut true_deposit_m = Vec::with_capacity(n);
     let colour_noise = 6u8;
     let mut crng = ChaCha8Rng::seed_from_u64(seed ^ 0xC010_0C01);
     let anchor = Anchor::new(&smooth, &slam_smooth, &profile);
     for (k, chunk) in chunks.into_iter().enumerate() {
-        for (err, p, c, seen, i, t, (on, deposit)) in chunk {
+        for (err, p, c, seen, i, t, part) in chunk {
             map.xyz.push(anchor.to_slam(p, err));
             true_points.push(p);
             true_colour.push(c);
-            true_part.push(on);
-            true_deposit_m.push(deposit);
+            true_part.push(part);
             let stored = if seen {
                 let j = |v: u8, r: &mut ChaCha8Rng| {
                     (v as i32 + r.random_range(-(colour_noise as i32)..=colour_noise as i32)).clamp(1, 255) as u16 * 257
@@ -428,7 +412,6 @@ pub fn walk(
         true_points,
         true_colour,
         true_part,
-        true_deposit_m,
         barometer,
         drift: profile,
     }
