@@ -32,6 +32,21 @@ fn main() {
         for q in &c.centreline {
             writeln!(f, "{},{}", q[0], q[1]).unwrap();
         }
+        if let Some(f) = &r.footprint {
+            println!(
+                "{}: footprint scale {:.4} rotation {:.2} deg, information {:.4} -> {:.4} over {} cells{}",
+                e.id,
+                f.scale,
+                f.rotation_deg,
+                f.information_before,
+                f.information_after,
+                f.cells,
+                if f.applied { "" } else { " (not applied)" }
+            );
+        }
+        if let Some(o) = &r.outside_channel {
+            println!("{}: {} keyframes outside the DOM's channel, farthest {:.1} m", e.id, o.keyframes, o.farthest_m);
+        }
         if let Some(k) = &r.keyframe_horizontal_uncertainty_m {
             println!("{}: sigma at the end {:.2} m", e.id, k[k.len() - 1]);
         }

@@ -53,6 +53,10 @@ pub struct Params {
     /// the bed (docs/accuracy.md). On by default; `false` holds the walk to the
     /// centreline itself, as before.
     pub walk_beside_centreline: bool,
+    /// DBADC: without an end point or control points, refine the fit's scale and
+    /// rotation to where the map's footprint agrees most with the DOM
+    /// (`correct::footprint`). On by default; `false` keeps the centreline fit's.
+    pub fit_map_footprint: bool,
     /// DBADC: Bradley–Roth window, metres on the ground: a few channel widths, so a
     /// window over the bed still holds walls and slopes to compare with.
     pub bradley_window_m: f64,
@@ -123,6 +127,7 @@ impl Default for Params {
             unit_path: UnitPath::Smoothed,
             vertical: VerticalMode::Factor,
             walk_beside_centreline: true,
+            fit_map_footprint: true,
             bradley_window_m: 60.0,
             bradley_t: 0.15,
             wevg_density_k: 8,

@@ -16,6 +16,10 @@ fn process(catalogue: &Path, out: &Path) -> std::process::Output {
     bin().args(["process", "--quiet"]).arg(catalogue).arg("--out").arg(out).output().unwrap()
 }
 
+fn read_json(path: &Path) -> serde_json::Value {
+    serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap()
+}
+
 fn assert_corrected(g: &Generated, out: &Path, case: &str) {
     for (i, s) in g.surveys.iter().enumerate() {
         let id = &g.truth.options.epochs[i].id;
@@ -75,6 +79,7 @@ fn assert_corrected(g: &Generated, out: &Path, case: &str) {
         assert!(median < 0.3, "{case} {id}: median {median}");
         assert!(map.cloud.unit.is_some() && map.cloud.rgb.is_some(), "unit index and colour travel");
         assert!(dir.join("correction.png").exists());
+        assert_eq!(c["outside_channel"]["keyframes"], 0, "{case} {id}: {}", c["outside_channel"]);
     }
 }
 
@@ -464,6 +469,11 @@ fn control_points_pin_a_drift_that_no_similarity_undoes() {
             };
             let (before, after) = (err(&plain), err(&pinned));
             eprintln!("seed {seed} {id}: DOM alone {before:?}\nseed {seed} {id}: two control points {after:?}");
+            // the DOM alone: the centreline fit refined by the map's footprint
+            // (issue 21's aim, 0.5 %; 0.04-0.43 % before the footprint at full size)
+            let fp = &read_json(&plain.join("epochs").join(id).join("correction.json"))["footprint"];
+            assert_eq!(fp["applied"], true, "seed {seed} {id}: {fp}");
+            assert!(before.displacement_error_pct < 0.5, "seed {seed} {id}: DOM alone {before:?}");
             // synth's DOM centreline has no bias, so the DOM alone is as good as the
             // points here (gullygen's test shows them help where it is biased): they
             // must not cost more than their accuracy
@@ -472,9 +482,8 @@ fn control_points_pin_a_drift_that_no_similarity_undoes() {
                 after.end_point_bias_m < before.end_point_bias_m + 0.9,
                 "seed {seed} {id}: the control points made it worse: {before:?} → {after:?}"
             );
-            let c: serde_json::Value =
-                serde_json::from_slice(&std::fs::read(pinned.join("epochs").join(id).join("correction.json")).unwrap())
-                    .unwrap();
+            let c = read_json(&pinned.join("epochs").join(id).join("correction.json"));
+            assert!(c["footprint"].is_null(), "seed {seed} {id}: control points leave the centreline fit as it is");
             let cps = c["control_points"].as_array().unwrap();
             assert_eq!(cps.len(), 2);
             for cp in cps {

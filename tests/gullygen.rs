@@ -234,8 +234,9 @@ fn num_at(v: &Value, k: usize) -> f64 {
 
 /// Issue 21: with a barometer and no end point, the orthophoto's channel alone
 /// (whose centreline lies metres off the bed where one wall is lit), the walk
-/// fitted beside it (`walk_beside_centreline`, the default), brings the walk within
-/// 0.8 % and keeps it on the bed; two control points a third and two thirds along
+/// fitted beside it (`walk_beside_centreline`, the default) and the map's footprint
+/// laid on the DOM (`fit_map_footprint`), brings the walk within 0.5 % and keeps it
+/// on the bed; two control points a third and two thirds along
 /// each walk bring it under 0.15 %; gullygen's heading drifts in time, not in path
 /// walked.
 #[test]
@@ -276,10 +277,12 @@ fn gullygen_control_points_pin_the_correction() {
         "gullygen paper 3: end-point error {before:?} % from the orthophoto alone, {after:?} % with two control points"
     );
     // the orthophoto alone: the walk kept beside its centreline (which lies 5–10 m
-    // off the bed all the way here) ends within 0.8 % (0.53 and 1.32 % when the
-    // walk was held to the centreline itself), and no keyframe leaves the bed
+    // off the bed all the way here), then the map's footprint laid on the DOM,
+    // ends within issue 21's 0.5 % (0.06 and 0.72 % at full size before the
+    // footprint, 0.53 and 1.32 % when the walk was held to the centreline itself),
+    // and no keyframe leaves the bed
     for b in &before {
-        assert!(*b < 0.8, "end-point error {b:.3} % from the orthophoto alone");
+        assert!(*b < 0.5, "end-point error {b:.3} % from the orthophoto alone");
     }
     let off_bed = keyframes_off_the_bed(&dir.path().join("plain"), dir.path());
     eprintln!("gullygen paper 3: keyframes off the bed (count, farthest m) {off_bed:?}");

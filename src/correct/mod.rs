@@ -19,6 +19,7 @@
 
 pub mod channel;
 pub mod fit;
+pub mod footprint;
 pub mod path;
 pub mod quality;
 pub mod vertical;
@@ -94,6 +95,8 @@ pub struct Inputs<'a> {
     /// Horizontal standard uncertainty of `start` (m); 0: exact.
     pub start_sigma_m: f64,
     pub control: &'a [ControlPoint],
+    /// The SLAM-frame map, whose footprint on the DOM refines the fit ([`footprint`]).
+    pub map: Option<&'a PointCloud>,
     pub params: &'a Params,
 }
 
@@ -225,6 +228,15 @@ pub struct CorrectionReport {
     /// whether the correction uses it.
     #[serde(default)]
     pub weather_fit: Option<vertical::WeatherFit>,
+    /// The map's footprint on the DOM: the scale and rotation it added to the
+    /// centreline fit's (none with an end point or control points, or with
+    /// `fit_map_footprint = false`).
+    #[serde(default)]
+    pub footprint: Option<footprint::FootprintFit>,
+    /// The corrected keyframes outside the orthophoto's channel: none, where the
+    /// correction holds (null for a georeferenced epoch).
+    #[serde(default)]
+    pub outside_channel: Option<OutsideChannel>,
     pub keyframes: usize,
     pub dense_points: usize,
     pub unit_spacing_m: f64,
@@ -300,7 +312,7 @@ pub fn fit_correction(inp: &Inputs) -> Result<Correction, CorrectError> {
     for (i, cp) in inp.control.iter().enumerate() {
         ties.push(control_tie(i, cp, traj, &smooth)?);
     }
-    let h = fit::fit(&xy, &smooth.frac, base, &centre, &ties, inp.start_sigma_m, width_m, p.walk_beside_centreline);
+    let mut h = fit::fit(&xy, &smooth.frac, base, &centre, &ties, inp.start_sigma_m, width_m, p.walk_beside_centreline);
     if h.residual_m.is_nan() || h.residual_m > MAX_RESIDUAL_WIDTHS * width_m {
         return Err(CorrectError::FitFailed { residual_m: h.residual_m, width_m });
     }
@@ -309,15 +321,16 @@ pub fn fit_correction(inp: &Inputs) -> Result<Correction, CorrectError> {
     // start; or that path smoothed in XY with the keyframes' own elevations (a point
     // hangs from the height the walk had there; the low-pass would cut the bed's
     // steps), starting where the smoothed first keyframe is
-    let (dense, unit_start) = match p.unit_path {
-        UnitPath::Keyframes => (
-            path::densify(&traj.xyz, traj.time.as_deref(), p.unit_spacing_m),
-            [start_xy[0] + h.warp.shift[0], start_xy[1] + h.warp.shift[1]],
-        ),
+    let dense = match p.unit_path {
+        UnitPath::Keyframes => path::densify(&traj.xyz, traj.time.as_deref(), p.unit_spacing_m),
         UnitPath::Smoothed => {
             let units: Vec<[f64; 3]> = smoothed.iter().zip(&traj.xyz).map(|(s, r)| [s[0], s[1], r[2]]).collect();
-            (path::densify(&units, traj.time.as_deref(), p.unit_spacing_m), base(&h.warp))
+            path::densify(&units, traj.time.as_deref(), p.unit_spacing_m)
         }
+    };
+    let unit_start = |w: &Warp| match p.unit_path {
+        UnitPath::Keyframes => [start_xy[0] + w.shift[0], start_xy[1] + w.shift[1]],
+        UnitPath::Smoothed => base(w),
     };
 
     let zs = (traj.xyz[0][2], traj.xyz[traj.len() - 1][2]);
@@ -342,12 +355,31 @@ pub fn fit_correction(inp: &Inputs) -> Result<Correction, CorrectError> {
         VerticalError::Flat { delta_m } => CorrectError::FlatTrajectory { delta_m },
     })?;
 
+    // without an end point or control points, the map's footprint on the DOM
+    // refines the centreline fit's scale and rotation (with control points, the
+    // footprint past the last of them made the end worse: 0.01-0.10 % to 0.07-0.37 %
+    // with two on gullygen)
+    let footprint = match inp.map {
+        Some(map) if p.fit_map_footprint && ties.is_empty() => {
+            let fp = footprint::Footprint::new(map, &dense);
+            let found = footprint::refine(&fp, &dense, unit_start, &h.warp, inp.dom);
+            if found.applied {
+                h.warp = footprint::perturbed(&h.warp, found.scale, found.rotation_deg.to_radians());
+                let placed = fit::place(&xy, &smooth.frac, &h.warp, base(&h.warp));
+                let d: Vec<f64> = placed.iter().map(|&q| centre.signed(q).0 - h.offset_m).collect();
+                h.residual_m = (d.iter().map(|d| d * d).sum::<f64>() / d.len() as f64).sqrt();
+                h.fragment_m = [centre.nearest(placed[0]).1, centre.nearest(placed[placed.len() - 1]).1];
+            }
+            Some(found)
+        }
+        _ => None,
+    };
     let factor_z = |z: f64| inp.start[2] + v.f_e * (z - origin[2]);
     let placed_smooth = fit::place(&xy, &smooth.frac, &h.warp, base(&h.warp));
     let mut smooth_corrected: Vec<[f64; 3]> =
         placed_smooth.iter().zip(&smooth.xyz).map(|(q, t)| [q[0], q[1], factor_z(t[2])]).collect();
     let xy_units: Vec<[f64; 2]> = dense.xyz.iter().map(|q| [q[0], q[1]]).collect();
-    let placed = fit::place(&xy_units, &dense.frac, &h.warp, unit_start);
+    let placed = fit::place(&xy_units, &dense.frac, &h.warp, unit_start(&h.warp));
     let mut dense_corrected: Vec<[f64; 3]> = placed
         .iter()
         .enumerate()
@@ -425,6 +457,8 @@ pub fn fit_correction(inp: &Inputs) -> Result<Correction, CorrectError> {
             barometer_climb_m: v.barometer_climb_m,
             weather_drift_removed_m: v.drift_removed_m,
             weather_fit: v.weather,
+            footprint,
+            outside_channel: None,
             keyframes: traj.len(),
             dense_points: dense.xyz.len(),
             unit_spacing_m: p.unit_spacing_m,
@@ -435,10 +469,43 @@ pub fn fit_correction(inp: &Inputs) -> Result<Correction, CorrectError> {
         dense,
     };
     let t = corr.correct_trajectory(traj);
+    corr.report.outside_channel = Some(outside_channel(&t, &ch, inp.dom));
     corr.report.trajectory_start = t.xyz.first().copied();
     corr.report.trajectory_end = t.xyz.last().copied();
     corr.report.quality = quality::quality(&corr, traj, &t, inp.end, inp.barometer);
     Ok(corr)
+}
+
+/// The corrected keyframes that lie outside the orthophoto's channel (the walker is
+/// always inside it), and the farthest of them from it.
+fn outside_channel(t: &Trajectory, ch: &channel::Channel, dom: &Gray) -> OutsideChannel {
+    let (w, h) = (dom.width, dom.height);
+    let outside: Vec<bool> = ch.mask.iter().map(|m| !m).collect();
+    let mut far: Option<Vec<f64>> = None;
+    let (mut keyframes, mut farthest_m) = (0, 0.0f64);
+    for q in &t.xyz {
+        let d = match dom.pixel_of(q[0], q[1]) {
+            Some((c, r)) if ch.mask[r * w + c] => continue,
+            Some((c, r)) => {
+                let far = far.get_or_insert_with(|| crate::raster::mask::distance_inside(&outside, w, h));
+                far[r * w + c] * dom.pixel_m()
+            }
+            None => f64::INFINITY,
+        };
+        keyframes += 1;
+        farthest_m = farthest_m.max(d);
+    }
+    OutsideChannel { keyframes, farthest_m }
+}
+
+/// `correction.json` `outside_channel`.
+#[derive(Debug, Clone, Copy, Serialize, serde::Deserialize, PartialEq)]
+pub struct OutsideChannel {
+    /// Corrected keyframes outside the orthophoto's channel (its Bradley–Roth mask).
+    pub keyframes: usize,
+    /// How far the farthest of them lies from the channel (m; null off the DOM).
+    #[serde(deserialize_with = "crate::geom::nan_if_null")]
+    pub farthest_m: f64,
 }
 
 /// Whether control point `i` can be tied to the walk `traj`: its time within the
@@ -582,6 +649,8 @@ pub fn georeferenced_report(trajectory: Option<&Trajectory>, dense_points: usize
         barometer_climb_m: None,
         weather_drift_removed_m: None,
         weather_fit: None,
+        footprint: None,
+        outside_channel: None,
         keyframes: trajectory.map_or(0, Trajectory::len),
         dense_points,
         unit_spacing_m: p.unit_spacing_m,
@@ -683,5 +752,27 @@ pub fn trajectory_errors(t: &[[f64; 3]], reference: &[[f64; 3]]) -> TrajectoryEr
         distance_error_pct: 100.0 * (len(t) - len(reference)).abs() / len(reference).max(1e-9),
         elevation_bias_m: dz.iter().sum::<f64>() / n as f64,
         elevation_rmse_m: (dz.iter().map(|v| v * v).sum::<f64>() / n as f64).sqrt(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn keyframes_outside_the_channel_are_counted_with_their_distance() {
+        // a channel 10 pixels wide along x on a 1-m DOM, a walk down its middle
+        // that strays 4 m to one side for three keyframes
+        let (w, h) = (60, 40);
+        let dom = Gray { width: w, height: h, geotransform: [0.0, 1.0, 0.0, 40.0, 0.0, -1.0], data: vec![0.0; w * h] };
+        let mask: Vec<bool> = (0..w * h).map(|k| (15..25).contains(&(k / w))).collect();
+        let ch = channel::Channel { mask, centreline: vec![[0.0, 20.0], [60.0, 20.0]], channel_pixels: 10 * w };
+        let mut xyz: Vec<[f64; 3]> = (0..50).map(|i| [5.0 + i as f64, 20.0, 0.0]).collect();
+        for q in &mut xyz[20..23] {
+            q[1] = 29.5;
+        }
+        let o = outside_channel(&Trajectory { time: None, xyz }, &ch, &dom);
+        assert_eq!(o.keyframes, 3);
+        assert!((o.farthest_m - 5.0).abs() < 0.01, "{o:?}");
     }
 }

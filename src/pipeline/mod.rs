@@ -201,6 +201,7 @@ impl EpochInputs {
                 end: e.end,
                 start_sigma_m: e.start_accuracy_m,
                 control: &e.control,
+                map: Some(&self.map),
                 params: &e.params,
             }),
             _ => unreachable!("the catalogue gives a DBADC epoch its orthophoto and start"),

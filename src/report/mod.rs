@@ -209,6 +209,10 @@ struct CorrectionView {
     elevation_reference: String,
     /// What the barometer's weather fit found, where it was tried.
     weather: Option<String>,
+    /// What the map's footprint on the orthophoto changed, where it was tried.
+    footprint: Option<String>,
+    /// The corrected keyframes outside the orthophoto's channel, where there are any.
+    outside: Option<String>,
     /// (name, end-point bias, displacement error, distance error, elevation bias, RMSE)
     rows: Vec<(&'static str, [String; 5])>,
     uncertainty: Option<String>,
@@ -385,6 +389,32 @@ fn correction_view(e: &EpochFacts) -> CorrectionView {
                     "The barometer's climb may hold weather: fitted apart from SLAM's vertical scale, its drift over the walk would be {drift}, too uncertain to remove (the walk climbs nearly in step with time, so a weather that is not quite linear moves the fit by metres); the elevations at the far end may be off by as much."
                 )
             }
+        }),
+        footprint: c.footprint.as_ref().map(|f| {
+            if f.applied {
+                format!(
+                    "With no end point or control point, the map's footprint on the orthophoto (the map's heights against the DOM's grey levels, where they share the most information) refined the orthophoto centreline fit's scale by a factor of {} and its rotation by {}°: information {} → {} nats over {} cells of a metre. The orthophoto's channel lies {} m to the walk's left of where the map's heights place it (a lit wall as bright as the bed, a shadow). The uncertainty below is the centreline fit's.",
+                    n.v("footprint.scale", f.scale, 4),
+                    n.v("footprint.rotation_deg", f.rotation_deg, 2),
+                    n.v("footprint.information_before", f.information_before, 3),
+                    n.v("footprint.information_after", f.information_after, 3),
+                    f.cells,
+                    n.v("footprint.across_m", f.across_m, 1),
+                )
+            } else {
+                format!(
+                    "The map's footprint on the orthophoto was compared with it but not used: the scale it asks for ({}) lies at the edge of its search, so the map and the orthophoto do not agree on one. The centreline fit stands.",
+                    n.v("footprint.scale", f.scale, 4)
+                )
+            }
+        }),
+        outside: c.outside_channel.filter(|o| o.keyframes > 0).map(|o| {
+            format!(
+                "{} of the {} corrected keyframes lie outside the orthophoto's channel as it was found (its bright band), the farthest {} m from it. The walker was in the channel: either the correction is off there by at least as much, or the band misses part of the bed (a shadow, water).",
+                o.keyframes,
+                c.keyframes,
+                n.show("outside_channel.farthest_m", Some(o.farthest_m).filter(|d| d.is_finite()), 1, "(off the orthophoto)")
+            )
         }),
         rows,
         uncertainty: c.horizontal_uncertainty_max_m.map(|s| n.v("horizontal_uncertainty_max_m", s, 1)),
