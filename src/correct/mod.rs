@@ -5,7 +5,9 @@
 //!
 //! 1. [`channel`]: the channel area in the DOM (Bradley–Roth) and its centreline.
 //! 2. [`path`]: the trajectory's low-pass and densification (Eq. 4–5).
-//! 3. [`fit`]: the horizontal similarity with heading drift (Eq. 1–2, generalised).
+//! 3. [`fit`]: the horizontal similarity with heading drift (Eq. 1–2, generalised),
+//!    and without an end point or control points, [`footprint`]: the map laid on the
+//!    DOM refines its scale and rotation.
 //! 4. [`vertical`]: `f_e` from the barometer or the end elevation (Eq. 3), or a
 //!    continuous barometric correction.
 //! 5. Units (Eq. 9–11): each map point joins the unit of its nearest densified
