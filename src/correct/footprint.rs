@@ -19,7 +19,10 @@
 //! level, the grey levels binned at the DOM's own quantiles; Viola & Wells 1997,
 //! Mastin et al. 2009 for LiDAR and aerial images). It is searched over one scale
 //! factor and one rotation about the start, applied to the whole correction, on a
-//! grid around the centreline fit's own.
+//! grid around the centreline fit's own, with a lateral offset of the image free
+//! beside them: a lit wall as bright as the bed, or a shadow, puts the DOM's edges
+//! metres to one side of the map's, which a rotation about the start would
+//! otherwise take up (docs/accuracy.md, "The map's footprint on the DOM").
 
 use super::fit::{Warp, place};
 use super::path::DensePath;
@@ -42,8 +45,10 @@ const CLASSES: usize = HEIGHT_BOUNDS_M.len() + 2;
 const GREY_BINS: usize = 16;
 /// The search: the scale factor within ±[`SCALE_REACH`] in steps of
 /// [`SCALE_STEP`], the rotation within ±[`ROTATION_REACH_DEG`] in steps of
-/// [`ROTATION_STEP_DEG`]. A reach wide enough for the centreline fit's errors on
-/// walks without an end point (up to 1.5 % and a fraction of a degree).
+/// [`ROTATION_STEP_DEG`], the image's lateral offset within ±[`ACROSS_REACH_M`] in
+/// steps of [`ACROSS_STEP_M`]. A reach wide enough for the centreline fit's errors
+/// on walks without an end point (up to 1.5 % and a fraction of a degree) and for
+/// a lit wall's width.
 const SCALE_REACH: f64 = 0.03;
 const SCALE_STEP: f64 = 0.001;
 const ROTATION_REACH_DEG: f64 = 0.6;
