@@ -545,11 +545,18 @@ pub fn fit(
     warp.heading.iter_mut().for_each(|h| *h += turn);
     let placed = place(path_xy, frac, &warp, base(&warp));
     let offset_m = best[off];
-    let residual_m =
-        (idx.iter().map(|&i| (centre.signed(placed[i]).0 - offset_m).powi(2)).sum::<f64>() / idx.len() as f64).sqrt();
-    let fragment_m = [centre.nearest(placed[idx[0]]).1, centre.nearest(placed[idx[idx.len() - 1]]).1];
+    let (residual_m, fragment_m) = keeping_beside(centre, &placed, &idx, offset_m);
     let tie_miss_m = ties.iter().map(|t| t.miss(&placed, frac, &warp)).collect();
     HorizontalFit { warp, coarse, residual_m, fragment_m, tie_miss_m, sigma_m, offset_m }
+}
+
+/// The RMS distance of the path points `placed[idx]` from where they keep
+/// `offset_m` beside the centreline, and the chainage range of the fragment they
+/// span (first and last of `idx`).
+pub fn keeping_beside(centre: &Centreline, placed: &[[f64; 2]], idx: &[usize], offset_m: f64) -> (f64, [f64; 2]) {
+    let residual =
+        (idx.iter().map(|&i| (centre.signed(placed[i]).0 - offset_m).powi(2)).sum::<f64>() / idx.len() as f64).sqrt();
+    (residual, [centre.nearest(placed[idx[0]]).1, centre.nearest(placed[idx[idx.len() - 1]]).1])
 }
 
 /// The radial standard uncertainty of each of the positions `place(x)` gives, from

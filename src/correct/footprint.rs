@@ -165,6 +165,16 @@ impl Footprint {
         self.offset.is_empty()
     }
 
+    /// Where cell `k` lies when the units are placed at `placed`, turned by `turn`
+    /// (each unit's rotation's sine and cosine), moved `across_m` to the walk's left.
+    fn at(&self, k: usize, placed: &[[f64; 2]], turn: &[(f64, f64)], across_m: f64) -> [f64; 2] {
+        let (o, j) = (self.offset[k], self.unit[k] as usize);
+        let (sin, cos) = turn[j];
+        let n = self.left[j];
+        let v = [o[0] + across_m * n[0], o[1] + across_m * n[1]];
+        [placed[j][0] + cos * v[0] - sin * v[1], placed[j][1] + sin * v[0] + cos * v[1]]
+    }
+
     /// The joint histogram of the cells' classes and the DOM's grey-level bins
     /// (`bins`, one per pixel) where the cells lie when the units are placed at
     /// `placed` by `warp`, each cell moved `across_m` to the walk's left. Each cell
@@ -179,16 +189,12 @@ impl Footprint {
         dom: &Gray,
         bins: &[u8],
     ) -> [[f64; GREY_BINS]; CLASSES] {
-        let turn: Vec<(f64, f64)> = units.frac.iter().map(|&u| warp.rotation_at(u).sin_cos()).collect();
+        let turn = turns(units, warp);
         let g = dom.geotransform;
         let (w, h) = (dom.width, dom.height);
         let mut joint = [[0.0f64; GREY_BINS]; CLASSES];
-        for ((o, &j), &class) in self.offset.iter().zip(&self.unit).zip(&self.class) {
-            let j = j as usize;
-            let (sin, cos) = turn[j];
-            let n = self.left[j];
-            let v = [o[0] + across_m * n[0], o[1] + across_m * n[1]];
-            let p = [placed[j][0] + cos * v[0] - sin * v[1], placed[j][1] + sin * v[0] + cos * v[1]];
+        for (k, &class) in self.class.iter().enumerate() {
+            let p = self.at(k, placed, &turn, across_m);
             let fc = (p[0] - g[0]) / g[1] - 0.5;
             let fr = (p[1] - g[3]) / g[5] - 0.5;
             if fc < 0.0 || fr < 0.0 || fc >= (w - 1) as f64 || fr >= (h - 1) as f64 {
@@ -205,6 +211,11 @@ impl Footprint {
         }
         joint
     }
+}
+
+/// Each unit's rotation under `warp`, as its sine and cosine.
+fn turns(units: &DensePath, warp: &Warp) -> Vec<(f64, f64)> {
+    units.frac.iter().map(|&u| warp.rotation_at(u).sin_cos()).collect()
 }
 
 /// Mutual information (nats) of a joint histogram's rows and columns.
@@ -279,14 +290,11 @@ pub fn refine(
     // the grey levels' bins: equal counts of the DOM's pixels under the cells as the
     // centreline fit places them
     let placed = place(&xy, &units.frac, warp, start_of(warp));
-    let mut under: Vec<f64> = fp
-        .offset
-        .iter()
-        .zip(&fp.unit)
-        .filter_map(|(o, &j)| {
-            let (sin, cos) = warp.rotation_at(units.frac[j as usize]).sin_cos();
-            let q = placed[j as usize];
-            let (c, r) = dom.pixel_of(q[0] + cos * o[0] - sin * o[1], q[1] + sin * o[0] + cos * o[1])?;
+    let turn = turns(units, warp);
+    let mut under: Vec<f64> = (0..fp.len())
+        .filter_map(|k| {
+            let q = fp.at(k, &placed, &turn, 0.0);
+            let (c, r) = dom.pixel_of(q[0], q[1])?;
             Some(dom.data[r * dom.width + c] as f64)
         })
         .collect();

@@ -368,9 +368,8 @@ pub fn fit_correction(inp: &Inputs) -> Result<Correction, CorrectError> {
             if found.applied {
                 h.warp = footprint::perturbed(&h.warp, found.scale, found.rotation_deg.to_radians());
                 let placed = fit::place(&xy, &smooth.frac, &h.warp, base(&h.warp));
-                let d: Vec<f64> = placed.iter().map(|&q| centre.signed(q).0 - h.offset_m).collect();
-                h.residual_m = (d.iter().map(|d| d * d).sum::<f64>() / d.len() as f64).sqrt();
-                h.fragment_m = [centre.nearest(placed[0]).1, centre.nearest(placed[placed.len() - 1]).1];
+                let every: Vec<usize> = (0..placed.len()).collect();
+                (h.residual_m, h.fragment_m) = fit::keeping_beside(&centre, &placed, &every, h.offset_m);
             }
             Some(found)
         }
