@@ -4,6 +4,8 @@ an `ascdams synth` pair or a gullygen case:
   correction states there (correction.json keyframe_horizontal_uncertainty_m, 1 sigma);
 - which reported bodies carry `baseline_poor`: the true deposits (should be none),
   and the bodies that are no deposit (over and under 100 m3; should be all);
+- each true deposit's migration (where it lies in both epochs) against the
+  uncertainty stated for it (`migration_uncertainty_m`, about 1 sigma);
 - which lie where the registration check fails (`registration_unreliable`), the same
   way, and how many of the check's reaches fail, and how many of those because
   fits as good as each other lie apart (`ambiguous`).
@@ -58,3 +60,16 @@ if vol and agg[0] is not None:
     got = sum(r['deposition_m3'] for r in s['budget_along_chainage']
               if r['station_to_m'] > agg[0] - 5 and r['station_from_m'] < agg[1] + 5)
     print(f"aggradation reach {agg[0]:.0f}-{agg[1]:.0f} m: DoD deposition {got:.0f} m3, truth {vol:.0f} ({100 * (got - vol) / vol:+.1f} %)")
+# each true deposit's migration against the uncertainty the tool states for it, from
+# the found deposit nearest in chainage (within 15 m) that lies in both epochs
+for d in truth['deposits']:
+    if d.get('migration_m') is None or d.get('in_overlap') is False:
+        continue
+    both = [f for f in s['deposits'] if f.get('migration_m') is not None and abs(f['station_m'] - d['station_m']) <= 15]
+    if not both:
+        print(f"migration {d.get('name') or d.get('id')}: true {d['migration_m']:.2f} m, not found in both epochs")
+        continue
+    f = min(both, key=lambda f: abs(f['station_m'] - d['station_m']))
+    m, u, tm = f['migration_m'], f.get('migration_uncertainty_m'), d['migration_m']
+    k = abs(m - tm) / u if u else float('nan')
+    print(f"migration {d.get('name') or d.get('id')}: true {tm:.2f} m, found {m:.2f} +- {u:.2f} m ({k:.1f} sigma)")

@@ -529,6 +529,13 @@ fn deposits_against_truth(s: &Value, t: &ascdams::synth::ComparisonTruth, volume
                 1.5
             };
             assert!((m - tm).abs() < allowed, "{}: migration {m} vs {tm}", d.name);
+            // the migration's stated uncertainty covers its error, and is no larger
+            // than 3 m on these bodies of 100-900 m³ (seed 3's eroded talus at this
+            // size: 2.7 ± 2.1 m against none)
+            let u =
+                hit["migration_uncertainty_m"].as_f64().expect("a matched deposit states its migration's uncertainty");
+            eprintln!("  migration {m:.2} ± {u:.2} m against {tm:.2}");
+            assert!((m - tm).abs() <= 3.0 * u && u < 3.0, "{}: migration {m} ± {u} vs {tm}", d.name);
         }
     }
     let collapse = t.deposits.iter().find(|d| d.name == "collapse").expect("the truth has a collapse");
@@ -538,6 +545,9 @@ fn deposits_against_truth(s: &Value, t: &ascdams::synth::ComparisonTruth, volume
         .expect("the collapse reads as a migration");
     let change = hit["volume_change_m3"].as_f64().unwrap();
     assert!(change.abs() <= 0.1 * collapse.volume_from_m3, "collapse: volume change {change} m³");
+    // a move of metres by a body that kept its volume is beyond its uncertainty
+    let (m, u) = (hit["migration_m"].as_f64().unwrap(), hit["migration_uncertainty_m"].as_f64().unwrap());
+    assert!(m > 4.0 * u, "collapse: migration {m} ± {u} m");
 }
 
 #[test]
@@ -579,7 +589,10 @@ fn a_repeat_survey_of_an_unchanged_gully_shows_no_change() {
             .hypot(hit["baseline_uncertainty_to_m3"].as_f64().unwrap());
         assert!((vt - vf).abs() < (0.05 * vf).max(stated), "{}: {vf} -> {vt} (baseline ± {stated:.0})", d.name);
         let allowed = if footprint_changed(hit) { 2.5 } else { 0.5 };
-        assert!(hit["migration_m"].as_f64().unwrap() < allowed, "{}", d.name);
+        let (m, u) = (hit["migration_m"].as_f64().unwrap(), hit["migration_uncertainty_m"].as_f64().unwrap());
+        assert!(m < allowed, "{}", d.name);
+        // none moved: what the centroid shifted by is within its stated uncertainty
+        assert!(m <= 3.0 * u, "{}: migration {m} ± {u} m of a body that stayed", d.name);
     }
     // and nothing else: no body found in one survey and not the other, none that changed
     for r in s["deposits"].as_array().unwrap() {

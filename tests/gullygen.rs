@@ -118,6 +118,13 @@ fn check(case: &str, seed: u64, s: &Value, t: &Value) {
             num(f, "station_m")
         );
         assert!((num(f, "station_m") - st).abs() <= 15.0, "{case} {seed} {id}: nearest deposit is off");
+        // where it moved or stayed in both epochs, its migration within three times
+        // the uncertainty the tool states for it
+        if let (Some(tm), Some(m)) = (d["migration_m"].as_f64(), f["migration_m"].as_f64()) {
+            let u = num(f, "migration_uncertainty_m");
+            eprintln!("    migration {m:.2} ± {u:.2} m (true {tm:.2})");
+            assert!((m - tm).abs() <= 3.0 * u, "{case} {seed} {id}: migration {m:.2} ± {u:.2} vs {tm:.2}");
+        }
         assert_eq!(f["baseline_poor"], Value::Bool(false), "{case} {seed} {id}: a true deposit flagged");
         for side in ["volume_from_m3", "volume_to_m3"] {
             let (got, want) = (num(f, side), num(d, side));

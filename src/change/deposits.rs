@@ -112,6 +112,10 @@ pub struct Body {
     /// departs inwards gradually along the chainage, as a foot changing shape does
     /// and a deposit's end does not (`foot::envelope`).
     pub baseline_uncertainty_m3: f64,
+    /// Each cell's `[x, y, chainage, thickness, baseline uncertainty]` (m): what
+    /// the migration's uncertainty is worked out from ([`migration_uncertainty`]).
+    #[serde(skip)]
+    pub placed: Vec<[f64; 5]>,
     /// Cell indices of the DEM it was found in.
     #[serde(skip)]
     pub cells: Vec<usize>,
@@ -145,6 +149,12 @@ pub struct Deposit {
     /// deposit.
     #[serde(default)]
     pub baseline_poor: bool,
+    /// The migration's uncertainty (m, about one sigma): what the baseline's error
+    /// makes of it ([`migration_uncertainty`]), each body's outline known to a DEM
+    /// cell, and the registration's horizontal error at the deposit, in quadrature;
+    /// null where the deposit is absent in one epoch.
+    #[serde(default)]
+    pub migration_uncertainty_m: Option<f64>,
 }
 
 /// Normal to itself, the baseline is fitted to within this (m): the bed's peel
@@ -963,6 +973,7 @@ fn bodies(
             area_m2: members.len() as f64 * area,
             max_thickness_m: tmax,
             baseline_uncertainty_m3: 0.0,
+            placed: Vec::new(),
             cells: members,
         });
     }
@@ -984,8 +995,20 @@ fn bodies(
         let reach = ((s / SIGMA_REACH_M) as usize).min(sigma.len() - 1);
         vertical[k] = sigma[reach].hypot(BASELINE_TOLERANCE_M) / cos.max(0.2);
     }
+    let mut station = vec![f64::NAN; thick.len()];
+    for &(k, s, _, _) in &placed {
+        station[k] = s;
+    }
     for b in out.iter_mut() {
         b.baseline_uncertainty_m3 = b.cells.iter().map(|&k| (vertical[k] + foot_could_be[k]) * area).sum();
+        b.placed = b
+            .cells
+            .iter()
+            .map(|&k| {
+                let (x, y) = dem.centre(k % dem.width, k / dem.width);
+                [x, y, station[k], thick[k], vertical[k] + foot_could_be[k]]
+            })
+            .collect();
     }
     let mut grid = Grid { data: vec![dem.nodata; dem.data.len()], ..dem.clone() };
     for b in &out {
@@ -994,6 +1017,44 @@ fn bodies(
         }
     }
     (out, grid)
+}
+
+/// How far (m) a deposit's migration from `a` to `b` moves when the baseline is
+/// off by each cell's own uncertainty, the same error under both epochs' bodies (the
+/// later epoch's baseline is the reference's, carried over: [`bodies_of_pair`]):
+/// lowered or raised as a whole, or tilted along the chainage from minus that much
+/// at one end of the deposit to plus it at the other (either way); the largest
+/// of the four. A body that keeps its shape moves with a baseline that is off
+/// together with its other self; one that thinned on one side, or grew, does not.
+pub fn migration_uncertainty(a: &Body, b: &Body) -> f64 {
+    let stations = a.placed.iter().chain(&b.placed).map(|c| c[2]).filter(|s| s.is_finite());
+    let (lo, hi) = stations.fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), s| (l.min(s), h.max(s)));
+    let (mid, half) = (0.5 * (lo + hi), 0.5 * (hi - lo));
+    let tilt = |s: f64| if half > 0.0 && s.is_finite() { ((s - mid) / half).clamp(-1.0, 1.0) } else { 0.0 };
+    let centroid = |body: &Body, err: &dyn Fn(f64) -> f64| {
+        let (mut v, mut m) = (0.0, [0.0; 2]);
+        for c in &body.placed {
+            let t = (c[3] + err(c[2]) * c[4]).max(0.0);
+            v += t;
+            m = [m[0] + c[0] * t, m[1] + c[1] * t];
+        }
+        if v > 0.0 { Some([m[0] / v, m[1] / v]) } else { None }
+    };
+    let shift = |err: &dyn Fn(f64) -> f64| -> [f64; 2] {
+        match (centroid(a, err), centroid(b, err)) {
+            (Some(p), Some(q)) => [q[0] - p[0], q[1] - p[1]],
+            _ => [f64::NAN; 2],
+        }
+    };
+    let m0 = shift(&|_| 0.0);
+    let modes: [&dyn Fn(f64) -> f64; 4] = [&|_| 1.0, &|_| -1.0, &|s| tilt(s), &|s| -tilt(s)];
+    modes
+        .iter()
+        .map(|e| {
+            let m = shift(*e);
+            (m[0] - m0[0]).hypot(m[1] - m0[1])
+        })
+        .fold(0.0, |u, d| if d.is_nan() { f64::INFINITY } else { u.max(d) })
 }
 
 /// Matches bodies across epochs (both found on DEMs of one aligned grid, `from_grid`
@@ -1047,6 +1108,7 @@ pub fn match_bodies(from: &[Body], to: &[Body], from_grid: &Grid, to_grid: &Grid
             baseline_uncertainty_from_m3: a.baseline_uncertainty_m3,
             baseline_uncertainty_to_m3: b.baseline_uncertainty_m3,
             baseline_poor: false,
+            migration_uncertainty_m: Some(migration_uncertainty(a, b)),
         });
     }
     for (_, a) in from.iter().enumerate().filter(|(i, _)| !used_a[*i]) {
@@ -1064,6 +1126,7 @@ pub fn match_bodies(from: &[Body], to: &[Body], from_grid: &Grid, to_grid: &Grid
             baseline_uncertainty_from_m3: a.baseline_uncertainty_m3,
             baseline_uncertainty_to_m3: 0.0,
             baseline_poor: false,
+            migration_uncertainty_m: None,
         });
     }
     for (_, b) in to.iter().enumerate().filter(|(j, _)| !used_b[*j]) {
@@ -1081,6 +1144,7 @@ pub fn match_bodies(from: &[Body], to: &[Body], from_grid: &Grid, to_grid: &Grid
             baseline_uncertainty_from_m3: 0.0,
             baseline_uncertainty_to_m3: b.baseline_uncertainty_m3,
             baseline_poor: false,
+            migration_uncertainty_m: None,
         });
     }
     out.retain(|d| d.volume_from_m3.max(d.volume_to_m3) >= p.min_volume_m3);
@@ -1307,6 +1371,7 @@ mod tests {
             area_m2: 1.0,
             max_thickness_m: 1.0,
             baseline_uncertainty_m3: 0.0,
+            placed: Vec::new(),
             cells: vec![cell],
         };
         let p = DepositParams { min_thickness_m: 0.3, min_volume_m3: 20.0, match_m: 15.0 };
@@ -1360,5 +1425,43 @@ mod tests {
         assert_eq!(d.len(), 1, "{d:?}");
         eprintln!("sheet {:.0} ± {:.0} m³", d[0].volume_from_m3, d[0].baseline_uncertainty_from_m3);
         assert!(d[0].baseline_poor, "a sheet as thin as the tolerance is flagged: {d:?}");
+    }
+
+    /// A body 10 m long along x (the chainage), 4 m wide, of thickness `t(x)` in
+    /// cells of 0.5 m, its baseline uncertain by `delta` a cell, moved `dx` along.
+    fn slab(dx: f64, delta: f64, t: impl Fn(f64) -> f64) -> Body {
+        let mut placed = Vec::new();
+        for i in 0..20 {
+            for j in 0..8 {
+                let (x, y) = (0.25 + 0.5 * i as f64, 0.25 + 0.5 * j as f64);
+                placed.push([x + dx, y, x + dx, t(x), delta]);
+            }
+        }
+        let v: f64 = placed.iter().map(|c| c[3]).sum();
+        let cx = placed.iter().map(|c| c[0] * c[3]).sum::<f64>() / v;
+        Body {
+            station_m: cx,
+            volume_m3: v * 0.25,
+            centroid: [cx, 2.0, 0.0],
+            area_m2: placed.len() as f64 * 0.25,
+            max_thickness_m: 1.0,
+            baseline_uncertainty_m3: 0.0,
+            placed,
+            cells: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn a_body_that_keeps_its_shape_moves_with_its_baseline() {
+        // the same slab 3 m on: an error under both moves both centroids alike
+        let (a, b) = (slab(0.0, 0.1, |_| 0.5), slab(3.0, 0.1, |_| 0.5));
+        let same = migration_uncertainty(&a, &b);
+        assert!(same < 0.05, "{same}");
+        // thinned on its downstream half: the error weighs the halves differently
+        let thinned = slab(0.0, 0.1, |x| if x > 5.0 { 0.15 } else { 0.5 });
+        let u = migration_uncertainty(&a, &thinned);
+        assert!(u > 0.3 && u < 3.0, "{u}");
+        // and more so with more error
+        assert!(migration_uncertainty(&a, &slab(0.0, 0.2, |x| if x > 5.0 { 0.15 } else { 0.5 })) > 1.5 * u);
     }
 }

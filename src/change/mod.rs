@@ -336,6 +336,16 @@ pub fn compare(from: &EpochData, to: &EpochData, progress: &dyn Fn(&str)) -> Res
             .map_or(0.0, |r| if r.median_m.is_finite() { r.median_m } else { 0.0 });
         alignment.rms_residual_after_m.max(alignment.weak_sigma_at(s)).max(checked)
     };
+    // a migration's uncertainty: the baseline's under both bodies
+    // (`deposits::migration_uncertainty`), each body's outline known to a DEM cell
+    // (half a cell either way, uniformly, in each epoch), and the registration's
+    // horizontal error at the deposit
+    let outline_m = from_dem.z.cell_m / 6f64.sqrt();
+    for d in &mut deposits {
+        if let Some(u) = d.migration_uncertainty_m.as_mut() {
+            *u = u.hypot(outline_m).hypot(reg_at(d.station_m));
+        }
+    }
     let dod = dod::difference(&from_dem, &to_dem, &loc, range, &reg_at, &in_channel);
 
     progress("3-D change (M3C2) on core points");

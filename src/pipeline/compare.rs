@@ -306,6 +306,7 @@ fn deposit_table(c: &Change) -> DataFrame {
             col("to_y", &|r| r.centroid_to.map(|p| p[1])),
             col("to_z", &|r| r.centroid_to.map(|p| p[2])),
             col("migration_m", &|r| r.migration_m),
+            col("migration_uncertainty_m", &|r| r.migration_uncertainty_m),
             col("area_from_m2", &|r| Some(r.area_from_m2)),
             col("area_to_m2", &|r| Some(r.area_to_m2)),
             col("baseline_uncertainty_from_m3", &|r| Some(r.baseline_uncertainty_from_m3)),

@@ -445,6 +445,14 @@ fn volume(n: &Num, i: usize, epoch: &str, v: Option<(f64, f64)>) -> String {
     }
 }
 
+/// " ± u" (its key in the summary) where `u` is known; nothing where not.
+fn plus_minus(n: &Num, key: &str, u: Option<f64>, decimals: usize) -> String {
+    match u {
+        Some(u) if u.is_finite() => format!(" ± {}", n.v(key, u, decimals)),
+        _ => String::new(),
+    }
+}
+
 /// A warning beside a number from where registration is unreliable.
 const UNRELIABLE: &str = " <span class=\"warning\">(registration unreliable here)</span>";
 
@@ -558,6 +566,15 @@ fn hazard_sentences(s: &Summary, n: &Num) -> Vec<String> {
     for (i, d) in s.deposits.iter().enumerate() {
         let k = |f: &str| format!("deposits.{i}.{f}");
         match (d.centroid_from, d.centroid_to, d.migration_m) {
+            (Some(_), Some(_), Some(m)) if m >= 1.0 && d.migration_uncertainty_m.is_some_and(|u| m <= 2.0 * u) => {
+                out.push(format!(
+                    "The deposit at station {} m shifted its centroid by {} ± {} m, within twice that uncertainty (its baseline, outline and registration): it may not have moved{}. ",
+                    n.v(&k("station_m"), d.station_m, 0),
+                    n.v(&k("migration_m"), m, 1),
+                    n.show(&k("migration_uncertainty_m"), d.migration_uncertainty_m, 1, "n/a"),
+                    flag(d.station_m)
+                ));
+            }
             (Some(_), Some(_), Some(m)) if m >= 1.0 => {
                 let kind = if (d.volume_to_m3 - d.volume_from_m3).abs() < 0.25 * d.volume_from_m3 {
                     "moved down the channel as a body (a collapse or slide: relocated, not lost)"
@@ -567,9 +584,10 @@ fn hazard_sentences(s: &Summary, n: &Num) -> Vec<String> {
                     "moved and grew"
                 };
                 out.push(format!(
-                    "The deposit at station {} m {kind}: {} m, from {} to {} m³{}. ",
+                    "The deposit at station {} m {kind}: {}{} m, from {} to {} m³{}. ",
                     n.v(&k("station_m"), d.station_m, 0),
                     n.v(&k("migration_m"), m, 1),
+                    plus_minus(n, &k("migration_uncertainty_m"), d.migration_uncertainty_m, 1),
                     n.v(&k("volume_from_m3"), d.volume_from_m3, 0),
                     n.v(&k("volume_to_m3"), d.volume_to_m3, 0),
                     flag(d.station_m)
@@ -678,7 +696,11 @@ fn comparison(c: &ComparisonFacts) -> ComparisonView {
                 volume(&n, i, "from", d.centroid_from.map(|_| (d.volume_from_m3, d.baseline_uncertainty_from_m3))),
                 volume(&n, i, "to", d.centroid_to.map(|_| (d.volume_to_m3, d.baseline_uncertainty_to_m3))),
                 n.v(&format!("deposits.{i}.volume_change_m3"), d.volume_change_m3, 1),
-                n.show(&format!("deposits.{i}.migration_m"), d.migration_m, 1, "—"),
+                format!(
+                    "{}{}",
+                    n.show(&format!("deposits.{i}.migration_m"), d.migration_m, 1, "—"),
+                    plus_minus(&n, &format!("deposits.{i}.migration_uncertainty_m"), d.migration_uncertainty_m, 1)
+                ),
             ],
             unreliable: d.unreliable,
             baseline_poor: d.baseline_poor,
