@@ -29,7 +29,8 @@
 //!
 //! A bed that rises as a whole (aggradation) lifts the baseline with it: that is
 //! volume change (the DoD's) but not a body. Deposits are matched one to one, when
-//! their footprints touch or their centroids lie within `match_m`: the pair whose
+//! their footprints touch (and neither has more than [`TOUCH_FOLD_MAX`] times the
+//! other's volume) or their centroids lie within `match_m`: the pair whose
 //! centroids lie nearest first, each factor e between their volumes counting as
 //! [`VOLUME_FOLD_M`] more (material that moves keeps most of its volume: a
 //! collapse's 700 m³ 9 m on is it, not a 30 m³ fragment 8 m on); a deposit that
@@ -48,6 +49,10 @@ const MATCH_FLOOR: f64 = 0.5;
 /// In matching, a factor e between two bodies' volumes counts as this much more
 /// distance between their centroids (m).
 const VOLUME_FOLD_M: f64 = 3.0;
+/// Bodies whose footprints touch but whose centroids lie farther apart than
+/// `match_m` are matched only when neither has more than this many times the
+/// other's volume.
+const TOUCH_FOLD_MAX: f64 = 4.0;
 /// Wall cells more than this inside the wall line (m) are peeled off and the line refitted.
 const WALL_PEEL_M: f64 = 0.5;
 /// A wall line flatter than this spread (dn/dh; 1.2 is 40°) or with its toe nearer
@@ -796,21 +801,47 @@ pub fn baselines(
     cross.tilt = fit_tilt(&bin_from, &bed, &Cross { tilt: geometric.tilt.clone(), ..cross.clone() });
     let bed = fit_bed(&bin_from, &cross);
     let (toe, slope) = fit_walls(&both, &bed, &cross);
-    // the walls' feet, each epoch its own (offsets from the shared wall lines over the
-    // reference bed): where a bank retreated between the surveys, the reference's
-    // wall stands in front of the later one's and is no deposit
-    let walls_of = |bins: &[Vec<(f64, f64)>]| {
-        let [(l, lf), (r, rf)] = [(0, 1.0), (1, -1.0)].map(|(side, sign)| {
-            let (feet, followed) = foot::envelope(&foot::observed(bins, &bed, &cross, &toe[side], &slope[side], sign));
-            let wall = |f: &[foot::Profile]| -> Vec<_> {
-                (0..bins.len()).map(|i| foot::polyline(toe[side][i], slope[side][i], &f[i])).collect()
+    // the walls' feet (offsets from the shared wall lines over the reference bed),
+    // the reference's from its own offsets
+    let feet_of = |bins: &[Vec<(f64, f64)>], side: usize, sign: f64| {
+        let obs = foot::observed(bins, &bed, &cross, &toe[side], &slope[side], sign);
+        let (feet, followed) = foot::envelope(&obs);
+        (obs, feet, followed)
+    };
+    let walls_from = |f: [(Vec<foot::Profile>, Vec<foot::Profile>); 2]| {
+        let [(l, lf), (r, rf)] = [0, 1].map(|side| {
+            let wall = |p: &[foot::Profile]| -> Vec<_> {
+                (0..bins).map(|i| foot::polyline(toe[side][i], slope[side][i], &p[i])).collect()
             };
-            (wall(&feet), wall(&followed))
+            (wall(&f[side].0), wall(&f[side].1))
         });
         Walls { stiff: [l, r], followed: [lf, rf] }
     };
-    let walls = walls_of(&bin_from);
-    let to_walls = if same { walls.clone() } else { walls_of(&bin_to) };
+    let from_feet = [(0, 1.0), (1, -1.0)].map(|(side, sign)| feet_of(&bin_from, side, sign));
+    let walls = walls_from(from_feet.clone().map(|(_, f, g)| (f, g)));
+    // the later epoch's feet: its own where they changed; the reference's where its
+    // offsets show the same foot (`foot::unchanged`), so that a wall and a deposit
+    // against it that stayed as they were get one baseline in both epochs, not two
+    // envelopes each drawn through its own survey's gaps (gullygen `steep` 9's
+    // unchanged talus: 263 m³ in February, 361 m³ over November's own feet)
+    let to_walls = if same {
+        walls.clone()
+    } else {
+        let to_feet = [(0, 1.0), (1, -1.0)].map(|(side, sign)| feet_of(&bin_to, side, sign));
+        walls_from([0, 1].map(|side| {
+            let ((seen_from, feet_from, followed_from), (seen_to, feet_to, followed_to)) =
+                (&from_feet[side], &to_feet[side]);
+            (0..bins)
+                .map(|i| {
+                    if foot::unchanged(&seen_from[i], &seen_to[i]) {
+                        (feet_from[i], followed_from[i])
+                    } else {
+                        (feet_to[i], followed_to[i])
+                    }
+                })
+                .unzip()
+        }))
+    };
     let from_base = Baseline { wall_bed: bed.clone(), bed, cross, toe, slope, walls };
     let to_bed = if same { from_base.bed.clone() } else { fit_bed(&bin_to, &from_base.cross) };
     let to_base = Baseline { walls: to_walls, ..from_base.on_bed(to_bed) };
@@ -1075,8 +1106,12 @@ pub fn match_bodies(from: &[Body], to: &[Body], from_grid: &Grid, to_grid: &Grid
             let d = (a.centroid[0] - b.centroid[0]).hypot(a.centroid[1] - b.centroid[1]);
             let touch =
                 fa[i].iter().any(|c| (-1..=1).any(|dx| (-1..=1).any(|dy| fb[j].contains(&(c.0 + dx, c.1 + dy)))));
-            if touch || d <= p.match_m {
-                let fold = (a.volume_m3.max(1e-6) / b.volume_m3.max(1e-6)).ln().abs();
+            // touching footprints match at any distance, but not a body several
+            // times the other's volume: a remnant or a sliver beside a deposit that
+            // came (`paper` 3's 26 m³ of baseline noise 24 m up from a new 229 m³
+            // deposit would read as its migration)
+            let fold = (a.volume_m3.max(1e-6) / b.volume_m3.max(1e-6)).ln().abs();
+            if (touch && fold <= TOUCH_FOLD_MAX.ln()) || d <= p.match_m {
                 cand.push((d + VOLUME_FOLD_M * fold, d, i, j));
             }
         }
@@ -1389,13 +1424,22 @@ mod tests {
         let d = match_bodies(&from, &to, &g, &g, &p);
         let kept = d.iter().find(|d| d.volume_from_m3 > 0.0 && d.volume_to_m3 > 0.0).expect("a match");
         assert_eq!(kept.volume_to_m3, 300.0, "{d:?}");
-        // a new 240 m³ mound at 30 m matched to a 40 m³ fragment of baseline noise
-        // at 12 m: the deposit is where its material is, near the mound
+        // a new 240 m³ mound at 30 m whose footprint touches a 40 m³ fragment of
+        // baseline noise at 12 m: six times its volume, and 18 m off, it did not
+        // come from the fragment; the mound is new and the fragment is on its own
         let from = [body(12.0, 40.0, 12)];
         let to = [body(30.0, 240.0, 13)];
         let d = match_bodies(&from, &to, &g, &g, &p);
+        assert_eq!(d.len(), 2, "{d:?}");
+        assert!(d.iter().all(|d| d.migration_m.is_none()), "{d:?}");
+        assert!(d.iter().any(|d| d.volume_from_m3 == 0.0 && d.volume_to_m3 == 240.0), "{d:?}");
+        // of comparable volumes (a deposit that grew by half), touching, it is one
+        // deposit that moved
+        let to = [body(30.0, 60.0, 13)];
+        let d = match_bodies(&from, &to, &g, &g, &p);
         assert_eq!(d.len(), 1, "{d:?}");
-        assert!((d[0].station_m - (40.0 * 12.0 + 240.0 * 30.0) / 280.0).abs() < 1e-9, "{d:?}");
+        assert!((d[0].station_m - (40.0 * 12.0 + 60.0 * 30.0) / 100.0).abs() < 1e-9, "{d:?}");
+        assert!((d[0].migration_m.unwrap() - 18.0).abs() < 1e-9, "{d:?}");
     }
 
     #[test]

@@ -17,9 +17,11 @@
 //! chainage: a Whittaker smoother refitted without the offsets well inside it (as
 //! spectroscopy takes a baseline from under its peaks), stiff enough to bridge a
 //! deposit's length and loose enough to pass a change of foot over [`PERIOD_M`].
-//! Each epoch has its own feet: where a bank retreated between the surveys, the
-//! reference's wall stands in front of the later one's, and is no deposit
-//! (measured from the other epoch, a wall behind a deposit that moved is not used).
+//! Each epoch has its own feet where they changed: where a bank retreated between
+//! the surveys, the reference's wall stands in front of the later one's, and is no
+//! deposit (measured from the other epoch, a wall behind a deposit that moved is not
+//! used). Where a metre's offsets show the same foot in both ([`unchanged`]), the
+//! later epoch takes the reference's: one wall, one baseline, for what stayed.
 
 use crate::geom::median;
 
@@ -107,6 +109,15 @@ pub fn observed(
             out
         })
         .collect()
+}
+
+/// Whether two epochs' offsets of one metre (`observed`) show the same foot: seen
+/// in both at half the levels or more, and within [`TOL_M`] of each other at each
+/// level seen in both.
+pub fn unchanged(a: &Profile, b: &Profile) -> bool {
+    let both: Vec<f64> =
+        a.iter().zip(b).filter(|(x, y)| x.is_finite() && y.is_finite()).map(|(x, y)| (x - y).abs()).collect();
+    both.len() * 2 >= LEVELS && both.iter().all(|&d| d <= TOL_M)
 }
 
 /// The foot along the chainage from one epoch's offsets (`observed`): per level,
@@ -372,5 +383,22 @@ mod tests {
             assert!((got - h).abs() < 1e-9, "{h}: {got}");
         }
         assert!(height_at(&pts, 0.4, 3.0).is_none());
+    }
+
+    #[test]
+    fn a_foot_seen_alike_in_both_surveys_is_unchanged() {
+        let a: Profile = [0.1, 0.0, -0.3, -0.5, -0.6, -0.4, -0.2, 0.0, 0.1, 0.2, 0.2, 0.1];
+        let mut b = a.map(|v| v + 0.2);
+        assert!(unchanged(&a, &b));
+        // a deposit against the wall in one of them moves two levels in by a metre
+        b[2] -= 1.0;
+        b[3] -= 1.0;
+        assert!(!unchanged(&a, &b));
+        // seen at fewer than half the levels in one: not known to be the same
+        let mut c = [f64::NAN; LEVELS];
+        c[..5].copy_from_slice(&a[..5]);
+        assert!(!unchanged(&a, &c));
+        c[5] = a[5];
+        assert!(unchanged(&a, &c));
     }
 }
