@@ -157,7 +157,8 @@ pub struct Deposit {
     /// The migration's uncertainty (m, about one sigma): what the baseline's error
     /// makes of it ([`migration_uncertainty`]), each body's outline known to a DEM
     /// cell, and the registration's horizontal error at the deposit, in quadrature;
-    /// null where the deposit is absent in one epoch.
+    /// null where the deposit is absent in one epoch, and where the baseline's error
+    /// could take a whole body away (no migration can be told there).
     #[serde(default)]
     pub migration_uncertainty_m: Option<f64>,
 }
