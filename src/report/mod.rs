@@ -568,8 +568,10 @@ fn hazard_sentences(s: &Summary, n: &Num) -> Vec<String> {
         match (d.centroid_from, d.centroid_to, d.migration_m) {
             (Some(_), Some(_), Some(m)) if m >= 1.0 && d.migration_uncertainty_m.is_some_and(|u| m <= 2.0 * u) => {
                 out.push(format!(
-                    "The deposit at station {} m shifted its centroid by {} ± {} m, within twice that uncertainty (its baseline, outline and registration): it may not have moved{}. ",
+                    "The deposit at station {} m, from {} to {} m³, shifted its centroid by {} ± {} m, within twice that uncertainty (its baseline, outline and registration): it may not have moved{}. ",
                     n.v(&k("station_m"), d.station_m, 0),
+                    n.v(&k("volume_from_m3"), d.volume_from_m3, 0),
+                    n.v(&k("volume_to_m3"), d.volume_to_m3, 0),
                     n.v(&k("migration_m"), m, 1),
                     n.show(&k("migration_uncertainty_m"), d.migration_uncertainty_m, 1, "n/a"),
                     flag(d.station_m)
