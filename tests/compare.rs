@@ -467,14 +467,6 @@ fn budget_against_truth(case: &str, s: &Value, t: &ascdams::synth::ComparisonTru
     );
 }
 
-/// Whether a body's footprint differs by more than a fifth between the epochs: its
-/// centroid then moves with what the baseline gives it (gullygen and synth both show
-/// a stable deposit beside a wall whose foot one epoch's walk sampled differently).
-fn footprint_changed(r: &Value) -> bool {
-    let (a, b) = (r["area_from_m2"].as_f64().unwrap_or(0.0), r["area_to_m2"].as_f64().unwrap_or(0.0));
-    (a - b).abs() > 0.2 * a.max(b)
-}
-
 /// Every true deposit over 100 m³ is found near its centroid in the epochs it exists
 /// in, with each epoch's volume within `volume_frac`; the collapsed one (moved, its
 /// volume kept) reads as migration: its volume change within 10 % of its volume and
@@ -515,20 +507,11 @@ fn deposits_against_truth(s: &Value, t: &ascdams::synth::ComparisonTruth, volume
             assert!((mine - truth).abs() <= volume_frac * truth.max(1.0), "{}: {mine} vs {truth}", d.name);
         }
         if let (Some(m), Some(tm)) = (hit["migration_m"].as_f64(), d.migration_m) {
-            // a deposit that stayed may shift its centroid by what was eroded from it,
-            // or by what its baseline adds to its footprint in one epoch: at 1d03cb7,
-            // seed 3's partly eroded talus (486 -> 267 m³) covers 180 m² in February
-            // and 275 m² in November, the later baseline's thin fringe on one side,
-            // and its centroid moves 2.9 m (#16's open baseline item); a stationary
-            // deposit read as moving by half the collapse's 9 m still fails
-            let allowed = if tm > 1.0 {
-                1.0
-            } else if footprint_changed(hit) {
-                3.5
-            } else {
-                1.5
-            };
-            assert!((m - tm).abs() < allowed, "{}: migration {m} vs {tm}", d.name);
+            // the 1 m, moved or not. (Until bodies grew thin cells only near
+            // their thick ones, seed 3's partly eroded talus took in the later
+            // baseline's thin fringe on one side and its centroid moved 2.9 m; it
+            // moves 0.6 m now, and the stable deposits 0.1 m.)
+            assert!((m - tm).abs() < 1.0, "{}: migration {m} vs {tm}", d.name);
             // the migration's stated uncertainty covers its error, and is no larger
             // than 3 m on these bodies of 100-900 m³ (seed 3's eroded talus at this
             // size: 2.7 ± 2.1 m against none)
@@ -588,9 +571,8 @@ fn a_repeat_survey_of_an_unchanged_gully_shows_no_change() {
             .unwrap()
             .hypot(hit["baseline_uncertainty_to_m3"].as_f64().unwrap());
         assert!((vt - vf).abs() < (0.05 * vf).max(stated), "{}: {vf} -> {vt} (baseline ± {stated:.0})", d.name);
-        let allowed = if footprint_changed(hit) { 2.5 } else { 0.5 };
         let (m, u) = (hit["migration_m"].as_f64().unwrap(), hit["migration_uncertainty_m"].as_f64().unwrap());
-        assert!(m < allowed, "{}", d.name);
+        assert!(m < 0.5, "{}: migration {m} m of a body that stayed", d.name);
         // none moved: what the centroid shifted by is within its stated uncertainty
         assert!(m <= 3.0 * u, "{}: migration {m} ± {u} m of a body that stayed", d.name);
     }
@@ -602,8 +584,7 @@ fn a_repeat_survey_of_an_unchanged_gully_shows_no_change() {
             .as_f64()
             .unwrap()
             .hypot(r["baseline_uncertainty_to_m3"].as_f64().unwrap());
-        let moved = if footprint_changed(r) { 2.5 } else { 0.5 };
-        assert!((vt - vf).abs() < (0.05 * vf).max(stated) && r["migration_m"].as_f64().unwrap() < moved, "{r}");
+        assert!((vt - vf).abs() < (0.05 * vf).max(stated) && r["migration_m"].as_f64().unwrap() < 0.5, "{r}");
     }
 }
 
@@ -625,11 +606,9 @@ fn another_seed_against_truth() {
     budget_against_truth("seed 3", &s, t);
     // and the truth inside the net's stated uncertainty
     assert!((f("net_m3") - t.net_m3).abs() <= f("net_uncertainty_m3"), "net {} vs {}", f("net_m3"), t.net_m3);
-    // volumes within 35 %: NOT the 15 %, which this seed met with the
-    // registration before the reach-by-reach one (#16). Since then its 148 m³ stable
-    // deposit at station 82 m reads 181–193 m³ in both epochs: the deposit baseline
-    // (one wall line fitted on both epochs' cells) moves with centimetres of
-    // registration, which is #16's open baseline item. The partly eroded talus drapes
-    // the wall 10 m up in both epochs and reads 10 % and 14 % low.
-    deposits_against_truth(&s, t, 0.35);
+    // volumes within 20 %: NOT the 15 %. The partly eroded talus drapes the
+    // wall 10 m up in both epochs and reads 12 % and 16 % low (10 % and 14 % while
+    // bodies grew thin cells without limit, when the 148 m³ stable deposit at 82 m
+    // read 181–193 m³; it reads 148 and 147 m³ now).
+    deposits_against_truth(&s, t, 0.20);
 }

@@ -68,6 +68,12 @@ const WALL_UPPER_CELLS: usize = 8;
 /// Cells grown onto a body from its seeds down to this thickness normal to the
 /// baseline (m).
 const GROW_THICKNESS_M: f64 = 0.1;
+/// A cell thinner than the seeds' is grown onto a body only this far (m, through
+/// such cells) from its nearest seed cell: a deposit's thin margin lies round its
+/// thick part, while a strip of cells just over [`GROW_THICKNESS_M`] that runs on
+/// across the bed or along a wall's foot (the DEM's noise, a boulder's apron) would
+/// join bodies metres apart in one epoch and not in the other.
+const GROW_REACH_M: f64 = 2.0;
 /// Cells within this height of the lowest in a metre of chainage are bed candidates.
 const BED_BAND_M: f64 = 2.5;
 /// Half the chord (m of chainage) over which the channel's drift against the path and
@@ -921,6 +927,9 @@ fn later_bed(from: &Grid, to: &Grid, from_cells: &[(usize, f64, f64, f64)], bf: 
 
 /// Deposit bodies of one epoch's DEM (its `cells` placed along `path`) over `base`,
 /// and the thickness above the baseline, cell for cell (nodata where none).
+/// A cell's eight neighbours, as (row, column) steps.
+const NEIGHBOURS_8: [(i64, i64); 8] = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)];
+
 fn bodies(
     dem: &Grid,
     cells: &[(usize, f64, f64, f64)],
@@ -957,6 +966,36 @@ fn bodies(
         }
     }
     let (w, h) = (dem.width, dem.height);
+    // the cells within GROW_REACH_M of a seed, through cells thick enough to grow
+    // into (steps of one cell, diagonals included)
+    let reach = (GROW_REACH_M / dem.cell_m).round() as u32;
+    let mut steps = vec![u32::MAX; thick.len()];
+    let mut front: std::collections::VecDeque<usize> = (0..thick.len()).filter(|&k| seed[k]).collect();
+    for &k in &front {
+        steps[k] = 0;
+    }
+    while let Some(k) = front.pop_front() {
+        if steps[k] >= reach {
+            continue;
+        }
+        let (r, c) = ((k / w) as i64, (k % w) as i64);
+        for (dr, dc) in NEIGHBOURS_8 {
+            let (rr, cc) = (r + dr, c + dc);
+            if rr < 0 || cc < 0 || rr >= h as i64 || cc >= w as i64 {
+                continue;
+            }
+            let q = rr as usize * w + cc as usize;
+            if thick[q] > 0.0 && steps[q] == u32::MAX {
+                steps[q] = steps[k] + 1;
+                front.push_back(q);
+            }
+        }
+    }
+    for (t, &n) in thick.iter_mut().zip(&steps) {
+        if n == u32::MAX {
+            *t = 0.0;
+        }
+    }
     let mut label = vec![usize::MAX; thick.len()];
     let mut out = Vec::new();
     let area = dem.cell_m * dem.cell_m;
@@ -971,17 +1010,15 @@ fn bodies(
         while let Some(k) = stack.pop() {
             members.push(k);
             let (r, c) = ((k / w) as i64, (k % w) as i64);
-            for dr in -1..=1 {
-                for dc in -1..=1 {
-                    let (rr, cc) = (r + dr, c + dc);
-                    if rr < 0 || cc < 0 || rr >= h as i64 || cc >= w as i64 {
-                        continue;
-                    }
-                    let q = rr as usize * w + cc as usize;
-                    if thick[q] > 0.0 && label[q] == usize::MAX {
-                        label[q] = id;
-                        stack.push(q);
-                    }
+            for (dr, dc) in NEIGHBOURS_8 {
+                let (rr, cc) = (r + dr, c + dc);
+                if rr < 0 || cc < 0 || rr >= h as i64 || cc >= w as i64 {
+                    continue;
+                }
+                let q = rr as usize * w + cc as usize;
+                if thick[q] > 0.0 && label[q] == usize::MAX {
+                    label[q] = id;
+                    stack.push(q);
                 }
             }
         }
@@ -1508,5 +1545,43 @@ mod tests {
         assert!(u > 0.3 && u < 3.0, "{u}");
         // and more so with more error
         assert!(migration_uncertainty(&a, &slab(0.0, 0.2, |x| if x > 5.0 { 0.15 } else { 0.5 })) > 1.5 * u);
+    }
+
+    #[test]
+    fn a_thin_strip_does_not_join_a_body_metres_away() {
+        // a block 0.8 m high on the bed (x 40–48, y −3..0) in both epochs; in the
+        // later one a strip 0.2 m thick and a metre wide runs on from it 13 m down the
+        // bed to a boulder-sized lump 0.6 m high
+        let (bare, _) = gully(None, false);
+        let with = |strip: bool| {
+            let mut g = bare.clone();
+            for r in 0..g.height {
+                for c in 0..g.width {
+                    let (x, y) = g.centre(c, r);
+                    let block = (40.0..48.0).contains(&x) && (-3.0..0.0).contains(&y);
+                    let lump = (61.0..63.0).contains(&x) && (-2.0..0.0).contains(&y);
+                    let run = (48.0..61.0).contains(&x) && (-1.5..-0.5).contains(&y);
+                    let t = match (block, strip && lump, strip && run) {
+                        (true, _, _) => 0.8,
+                        (_, true, _) => 0.6,
+                        (_, _, true) => 0.2,
+                        _ => 0.0,
+                    };
+                    g.data[r * g.width + c] += t as f32;
+                }
+            }
+            g
+        };
+        let (a, b) = (with(false), with(true));
+        let [(in_a, _, _), (in_b, _, _)] = found(&a, &b);
+        assert_eq!((in_a.len(), in_b.len()), (1, 1), "{in_a:?} / {in_b:?}");
+        let (va, vb) = (in_a[0].volume_m3, in_b[0].volume_m3);
+        assert!((va - 19.2).abs() < 1.5, "{va:.2} m³");
+        // the strip joins the block for GROW_REACH_M at most, and the lump stays
+        // apart, too small to be a body: joined whole, they would add 5 m³ and move
+        // the centroid 3 m
+        assert!(vb - va < 0.8, "{va:.2} -> {vb:.2} m³");
+        let moved = (in_b[0].centroid[0] - in_a[0].centroid[0]).hypot(in_b[0].centroid[1] - in_a[0].centroid[1]);
+        assert!(moved < 0.3, "moved {moved:.2} m");
     }
 }
