@@ -5,7 +5,8 @@
 //! `trajectory_smoothed.csv`, the later epoch's `map_to_aligned.laz`). Prints, per metre
 //! S0..=S1 on SIDE (1 left, -1 right), the bed, the wall line and the wall with its
 //! foot (height@offset); `CELLS=1` adds each cell's offset, height above the bed,
-//! baseline and thickness; `BODY=S` instead lists the reference epoch's bodies within
+//! baseline and thickness (`LATER=1`: the later epoch's cells against the reference's
+//! baseline); `BODY=S` instead lists the reference epoch's bodies within
 //! 5 m of station S, metre by metre (volume, cells, offsets), `LATER=1` the later's.
 use ascdams::chainage::{Chainage, Locator};
 use ascdams::change::deposits::{DepositParams, baselines, bodies_of_pair, placed_cells};
@@ -67,7 +68,11 @@ fn main() {
             wall.join(" ")
         );
         if std::env::var("CELLS").is_ok() {
-            let mut v: Vec<(f64, f64, f64)> = cells
+            // LATER=1: the later epoch's cells, against the reference's baseline
+            let later_cells = std::env::var("LATER").is_ok().then(|| placed_cells(&to_dem.z, &loc));
+            let mut v: Vec<(f64, f64, f64)> = later_cells
+                .as_ref()
+                .unwrap_or(&cells)
                 .iter()
                 .filter(|c| c.1 >= i as f64 && c.1 < i as f64 + 1.0 && c.2 * sign > 0.0)
                 .map(|c| (c.2, c.3 - base.bed[i], base.at(c.1, c.2).0 - base.bed[i]))
