@@ -927,8 +927,15 @@ fn later_bed(from: &Grid, to: &Grid, from_cells: &[(usize, f64, f64, f64)], bf: 
 
 /// Deposit bodies of one epoch's DEM (its `cells` placed along `path`) over `base`,
 /// and the thickness above the baseline, cell for cell (nodata where none).
-/// A cell's eight neighbours, as (row, column) steps.
-const NEIGHBOURS_8: [(i64, i64); 8] = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)];
+/// The cells next to cell `k` of a `w` × `h` grid (row-major), diagonals included.
+fn neighbours(k: usize, w: usize, h: usize) -> impl Iterator<Item = usize> {
+    const STEPS: [(i64, i64); 8] = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)];
+    let (r, c) = ((k / w) as i64, (k % w) as i64);
+    STEPS.into_iter().filter_map(move |(dr, dc)| {
+        let (rr, cc) = (r + dr, c + dc);
+        (rr >= 0 && cc >= 0 && rr < h as i64 && cc < w as i64).then(|| rr as usize * w + cc as usize)
+    })
+}
 
 fn bodies(
     dem: &Grid,
@@ -978,13 +985,7 @@ fn bodies(
         if steps[k] >= reach {
             continue;
         }
-        let (r, c) = ((k / w) as i64, (k % w) as i64);
-        for (dr, dc) in NEIGHBOURS_8 {
-            let (rr, cc) = (r + dr, c + dc);
-            if rr < 0 || cc < 0 || rr >= h as i64 || cc >= w as i64 {
-                continue;
-            }
-            let q = rr as usize * w + cc as usize;
+        for q in neighbours(k, w, h) {
             if thick[q] > 0.0 && steps[q] == u32::MAX {
                 steps[q] = steps[k] + 1;
                 front.push_back(q);
@@ -1009,13 +1010,7 @@ fn bodies(
         let mut members = Vec::new();
         while let Some(k) = stack.pop() {
             members.push(k);
-            let (r, c) = ((k / w) as i64, (k % w) as i64);
-            for (dr, dc) in NEIGHBOURS_8 {
-                let (rr, cc) = (r + dr, c + dc);
-                if rr < 0 || cc < 0 || rr >= h as i64 || cc >= w as i64 {
-                    continue;
-                }
-                let q = rr as usize * w + cc as usize;
+            for q in neighbours(k, w, h) {
                 if thick[q] > 0.0 && label[q] == usize::MAX {
                     label[q] = id;
                     stack.push(q);
