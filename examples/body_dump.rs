@@ -39,19 +39,20 @@ fn main() {
         let dpar = DepositParams::from(&p);
         let [from, to] = bodies_of_pair(&dem.z, Some(&to_dem.z), &loc, ch.length(), &dpar);
         let later = std::env::var("LATER").is_ok();
-        let ((bodies, thick, _), grid) = if later { (to, &to_dem.z) } else { (from, &dem.z) };
+        let ((bodies, thick, _), grid, layered) =
+            if later { (to, &to_dem.z, &to_dem.layered) } else { (from, &dem.z, &dem.layered) };
         let area = grid.cell_m * grid.cell_m;
         for b in bodies.iter().filter(|b| (b.station_m - st).abs() < 5.0) {
             println!("body at {:.1} m: {:.0} m³ in {} cells", b.station_m, b.volume_m3, b.cells.len());
-            let mut per: std::collections::BTreeMap<i64, (f64, usize, f64, f64)> = Default::default();
+            let mut per: std::collections::BTreeMap<i64, (f64, usize, f64, f64, usize)> = Default::default();
             for &k in &b.cells {
                 let (x, y) = grid.centre(k % grid.width, k / grid.width);
                 let (s, n) = loc.locate(x, y);
-                let e = per.entry(s.floor() as i64).or_insert((0.0, 0, f64::MAX, f64::MIN));
-                *e = (e.0 + thick.data[k] as f64 * area, e.1 + 1, e.2.min(n), e.3.max(n));
+                let e = per.entry(s.floor() as i64).or_insert((0.0, 0, f64::MAX, f64::MIN, 0));
+                *e = (e.0 + thick.data[k] as f64 * area, e.1 + 1, e.2.min(n), e.3.max(n), e.4 + layered[k] as usize);
             }
-            for (s, (v, c, lo, hi)) in per {
-                println!("  {s} m: {v:.1} m³ in {c} cells, n {lo:.1}..{hi:.1}");
+            for (s, (v, c, lo, hi, l)) in per {
+                println!("  {s} m: {v:.1} m³ in {c} cells ({l} layered), n {lo:.1}..{hi:.1}");
             }
         }
         return;

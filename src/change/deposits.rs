@@ -123,6 +123,11 @@ pub struct Body {
     /// departs inwards gradually along the chainage, as a foot changing shape does
     /// and a deposit's end does not (`foot::envelope`).
     pub baseline_uncertainty_m3: f64,
+    /// More than [`POOR_BASELINE_SHARE`] of its volume lies in cells whose surface
+    /// falls more steeply than loose material stands ([`LOOSE_MAX_SLOPE`]): rock the
+    /// walls' lines have missed (a cliff, an overhang's lip), not a deposit.
+    #[serde(skip)]
+    pub on_rock: bool,
     /// Each cell's `[x, y, chainage, thickness, baseline uncertainty]` (m): what
     /// the migration's uncertainty is worked out from ([`migration_uncertainty`]).
     #[serde(skip)]
@@ -927,6 +932,25 @@ fn later_bed(from: &Grid, to: &Grid, from_cells: &[(usize, f64, f64, f64)], bf: 
 
 /// Deposit bodies of one epoch's DEM (its `cells` placed along `path`) over `base`,
 /// and the thickness above the baseline, cell for cell (nodata where none).
+/// Loose material stands at its angle of repose, 30–45°; a DEM cell whose surface
+/// falls more steeply than this to a neighbour (tan 60°, a margin for the DEM's
+/// roughness and a boulder's flank) is on rock.
+const LOOSE_MAX_SLOPE: f64 = 1.732;
+
+/// Whether cell `k`'s surface falls to one of its four neighbours more steeply than
+/// loose material stands ([`LOOSE_MAX_SLOPE`]): the top of a step, not its foot (a
+/// talus against a wall lies at the foot of the wall's step).
+fn steeper_than_loose(dem: &Grid, k: usize) -> bool {
+    let (w, h) = (dem.width, dem.height);
+    let (r, c) = (k / w, k % w);
+    let z = dem.data[k];
+    let next = [(r > 0).then(|| k - w), (r + 1 < h).then(|| k + w), (c > 0).then(|| k - 1), (c + 1 < w).then(|| k + 1)];
+    next.into_iter().flatten().any(|q| {
+        let v = dem.data[q];
+        v != dem.nodata && ((z - v) as f64) > LOOSE_MAX_SLOPE * dem.cell_m
+    })
+}
+
 /// The cells next to cell `k` of a `w` × `h` grid (row-major), diagonals included.
 fn neighbours(k: usize, w: usize, h: usize) -> impl Iterator<Item = usize> {
     const STEPS: [(i64, i64); 8] = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)];
@@ -1037,6 +1061,7 @@ fn bodies(
             area_m2: members.len() as f64 * area,
             max_thickness_m: tmax,
             baseline_uncertainty_m3: 0.0,
+            on_rock: false,
             placed: Vec::new(),
             cells: members,
         });
@@ -1065,6 +1090,8 @@ fn bodies(
     }
     for b in out.iter_mut() {
         b.baseline_uncertainty_m3 = b.cells.iter().map(|&k| (vertical[k] + foot_could_be[k]) * area).sum();
+        let on_rock: f64 = b.cells.iter().filter(|&&k| steeper_than_loose(dem, k)).map(|&k| thick[k] * area).sum();
+        b.on_rock = on_rock > POOR_BASELINE_SHARE * b.volume_m3;
         b.placed = b
             .cells
             .iter()
@@ -1175,7 +1202,7 @@ pub fn match_bodies(from: &[Body], to: &[Body], from_grid: &Grid, to_grid: &Grid
             unreliable: false,
             baseline_uncertainty_from_m3: a.baseline_uncertainty_m3,
             baseline_uncertainty_to_m3: b.baseline_uncertainty_m3,
-            baseline_poor: false,
+            baseline_poor: a.on_rock || b.on_rock,
             migration_uncertainty_m: Some(migration_uncertainty(a, b)),
         });
     }
@@ -1193,7 +1220,7 @@ pub fn match_bodies(from: &[Body], to: &[Body], from_grid: &Grid, to_grid: &Grid
             unreliable: false,
             baseline_uncertainty_from_m3: a.baseline_uncertainty_m3,
             baseline_uncertainty_to_m3: 0.0,
-            baseline_poor: false,
+            baseline_poor: a.on_rock,
             migration_uncertainty_m: None,
         });
     }
@@ -1211,14 +1238,14 @@ pub fn match_bodies(from: &[Body], to: &[Body], from_grid: &Grid, to_grid: &Grid
             unreliable: false,
             baseline_uncertainty_from_m3: 0.0,
             baseline_uncertainty_to_m3: b.baseline_uncertainty_m3,
-            baseline_poor: false,
+            baseline_poor: b.on_rock,
             migration_uncertainty_m: None,
         });
     }
     out.retain(|d| d.volume_from_m3.max(d.volume_to_m3) >= p.min_volume_m3);
     for d in out.iter_mut() {
         let poor = |v: f64, u: f64| v > 0.0 && u > POOR_BASELINE_SHARE * v;
-        d.baseline_poor = poor(d.volume_from_m3, d.baseline_uncertainty_from_m3)
+        d.baseline_poor |= poor(d.volume_from_m3, d.baseline_uncertainty_from_m3)
             || poor(d.volume_to_m3, d.baseline_uncertainty_to_m3);
     }
     out.sort_by(|a, b| a.station_m.total_cmp(&b.station_m));
@@ -1439,6 +1466,7 @@ mod tests {
             area_m2: 1.0,
             max_thickness_m: 1.0,
             baseline_uncertainty_m3: 0.0,
+            on_rock: false,
             placed: Vec::new(),
             cells: vec![cell],
         };
@@ -1523,6 +1551,7 @@ mod tests {
             area_m2: placed.len() as f64 * 0.25,
             max_thickness_m: 1.0,
             baseline_uncertainty_m3: 0.0,
+            on_rock: false,
             placed,
             cells: Vec::new(),
         }
@@ -1540,6 +1569,34 @@ mod tests {
         assert!(u > 0.3 && u < 3.0, "{u}");
         // and more so with more error
         assert!(migration_uncertainty(&a, &slab(0.0, 0.2, |x| if x > 5.0 { 0.15 } else { 0.5 })) > 1.5 * u);
+    }
+
+    #[test]
+    fn rock_the_wall_line_missed_is_flagged_a_talus_is_not() {
+        // a lip 6 m high and 1.5 m wide standing out of the left wall's foot (x 40–60):
+        // its cells fall 5–6 m to the bed and the wall beside them, steeper than loose
+        // material stands; and a talus shelf whose face falls at 5:7 (35°)
+        let (bare, _) = gully(None, false);
+        let mut lip = bare.clone();
+        for r in 0..lip.height {
+            for c in 0..lip.width {
+                let (x, y) = lip.centre(c, r);
+                if (40.0..60.0).contains(&x) && (4.5..6.0).contains(&y) {
+                    lip.data[r * lip.width + c] = (0.1 * x + 6.0) as f32;
+                }
+            }
+        }
+        let (talus, _) = gully(Some(4.0), false);
+        for (g, rock) in [(&lip, true), (&talus, false)] {
+            let [(bodies, _, _), _] = found(g, &bare);
+            assert_eq!(bodies.len(), 1, "{bodies:?}");
+            assert_eq!(bodies[0].on_rock, rock, "{:.0} m³", bodies[0].volume_m3);
+        }
+        // and the deposit of the lip, in February only, says its baseline is poor
+        let [(a, ga, _), (b, gb, _)] = found(&lip, &bare);
+        let p = DepositParams { min_thickness_m: 0.3, min_volume_m3: 20.0, match_m: 15.0 };
+        let d = match_bodies(&a, &b, &ga, &gb, &p);
+        assert!(d.len() == 1 && d[0].baseline_poor, "{d:?}");
     }
 
     #[test]
