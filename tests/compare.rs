@@ -514,7 +514,7 @@ fn deposits_against_truth(s: &Value, t: &ascdams::synth::ComparisonTruth, volume
             assert!((m - tm).abs() < 1.0, "{}: migration {m} vs {tm}", d.name);
             // the migration's stated uncertainty covers its error, and is no larger
             // than 3 m on these bodies of 100-900 m³ (seed 3's eroded talus at this
-            // size: 2.7 ± 2.1 m against none)
+            // size: 0.58 ± 0.73 m against none; 2.7 ± 2.1 m before the growth's reach)
             let u =
                 hit["migration_uncertainty_m"].as_f64().expect("a matched deposit states its migration's uncertainty");
             eprintln!("  migration {m:.2} ± {u:.2} m against {tm:.2}");

@@ -930,8 +930,6 @@ fn later_bed(from: &Grid, to: &Grid, from_cells: &[(usize, f64, f64, f64)], bf: 
     (0..bins).map(|i| if change[i].is_finite() { bf.bed[i] + change[i] } else { own.bed[i] }).collect()
 }
 
-/// Deposit bodies of one epoch's DEM (its `cells` placed along `path`) over `base`,
-/// and the thickness above the baseline, cell for cell (nodata where none).
 /// Loose material stands at its angle of repose, 30–45°; a DEM cell whose surface
 /// falls more steeply than this to a neighbour (tan 60°, a margin for the DEM's
 /// roughness and a boulder's flank) is on rock.
@@ -961,6 +959,8 @@ fn neighbours(k: usize, w: usize, h: usize) -> impl Iterator<Item = usize> {
     })
 }
 
+/// Deposit bodies of one epoch's DEM (its `cells` placed along `path`) over `base`,
+/// and the thickness above the baseline, cell for cell (nodata where none).
 fn bodies(
     dem: &Grid,
     cells: &[(usize, f64, f64, f64)],
