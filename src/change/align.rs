@@ -149,6 +149,9 @@ pub struct Reach {
     /// own fit's, where that departed from its neighbours' heights'.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub levelled_slope: Option<f64>,
+    /// Which way the cells its fit left out as changed lie ([`Rise`]).
+    #[serde(skip)]
+    pub rise: Rise,
 }
 
 impl Reach {
@@ -719,13 +722,14 @@ const CHANGE_FLOOR_M: f64 = 0.03;
 /// [`CHANGE_FLOOR_M`]. A deposit's thin margin, a talus' toe or an aggraded
 /// stretch's ramp lies inside the robust band point by point, all on one side, and
 /// pulls the fit with it; cell by cell it shows as change.
+/// With them, which way the change lies (`rise`, [`Rise`]).
 fn changed_cells(
     surface: &Surface,
     pts: &[Vector3<f64>],
     o: Vector3<f64>,
     (rot, t): (&Rotation3<f64>, &Vector3<f64>),
     band: f64,
-) -> Changed {
+) -> (Changed, Rise) {
     let mut pairs: Vec<([i64; 3], f64, Vector3<f64>)> = along(&curve(pts), |i| {
         let q = rot * (pts[i] - o) + o + t;
         surface.pair(&q, (2.5 * band).max(0.5)).map(|(r, nv, _)| (cell_of(&q), r, nv))
@@ -735,22 +739,51 @@ fn changed_cells(
     .collect();
     // stable: by cell, then in the points' order
     pairs.sort_by_key(|p| p.0);
-    let cells: Vec<([i64; 3], f64)> = pairs
+    // per cell: its cube, its median residual, and that offset's vertical part
+    // (the residual lies along the cell's first normal) times its pairs
+    let cells: Vec<([i64; 3], f64, f64)> = pairs
         .chunk_by(|a, b| a.0 == b.0)
         .filter(|c| c.len() >= CHANGE_CELL_PAIRS)
         .map(|c| {
             let n0 = c[0].2;
-            (c[0].0, median(c.iter().map(|p| if p.2.dot(&n0) < 0.0 { -p.1 } else { p.1 }).collect()))
+            let m = median(c.iter().map(|p| if p.2.dot(&n0) < 0.0 { -p.1 } else { p.1 }).collect());
+            (c[0].0, m, m * n0.z * c.len() as f64)
         })
         .collect();
     if cells.len() < 10 {
-        return Changed::new();
+        return (Changed::new(), Rise::default());
     }
     // the cells' own spread: neighbouring points share their keyframe's pose error,
     // so a cell's median scatters more than its points' noise over √n would say
     let spread = 1.4826 * median(cells.iter().map(|c| c.1.abs()).collect());
     let limit = (3.0 * spread).max(CHANGE_FLOOR_M);
-    cells.into_iter().filter(|c| c.1.abs() > limit).map(|c| c.0).collect()
+    let changed: Vec<&([i64; 3], f64, f64)> = cells.iter().filter(|c| c.1.abs() > limit).collect();
+    let up: f64 = changed.iter().map(|c| c.2.max(0.0)).sum();
+    let down: f64 = changed.iter().map(|c| (-c.2).max(0.0)).sum();
+    let rise = Rise(if up + down > 0.0 { (up - down) / (up + down) } else { 0.0 });
+    (changed.into_iter().map(|c| c.0).collect(), rise)
+}
+
+/// Which way a reach's changed cells lie from the reference, vertically: from −1
+/// (all below: erosion) through 0 (none, or as much each way) to +1 (all above:
+/// deposition), their offsets' vertical parts weighted by their pairs. Change left
+/// in a fit pulls it towards itself: deposition lowers a reach's vertical shift,
+/// erosion raises it.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Rise(pub f64);
+
+/// A reach's changed cells lie this much more on one side than the other
+/// ([`Rise`]) for its departure from its neighbours' heights the other way to be
+/// told from a pull (`level_reaches`).
+const RISE_ONE_SIDED: f64 = 0.5;
+
+impl Rise {
+    /// Whether a vertical departure `dev` of a reach (m, its shift above its
+    /// neighbours') goes against the pull of its change: deposition could not have
+    /// raised it, nor erosion lowered it.
+    fn against(self, dev: f64) -> bool {
+        (self.0 >= RISE_ONE_SIDED && dev > 0.0) || (self.0 <= -RISE_ONE_SIDED && dev < 0.0)
+    }
 }
 
 /// A point's squared point-to-plane residual capped at `cap` (paired within `2·cap`,
@@ -864,6 +897,8 @@ struct FitStats {
     rms: f64,
     weak_sigma: f64,
     weak_direction: [f64; 3],
+    /// Which way the cells left out as changed lie.
+    rise: Rise,
 }
 
 /// Registers `moving` (the later epoch) onto `reference`, reach by reach along the
@@ -1024,12 +1059,14 @@ fn align_on(
         let (rot, t, st) =
             if u != 0.0 { fine_fit(surface, pts, o, rot, t + dir * u, (&none, BAND_START_M))? } else { (rot, t, st) };
         // again without the cells that changed as a whole
-        let changed = changed_cells(surface, pts, o, (&rot, &t), st.band);
+        let (changed, rise) = changed_cells(surface, pts, o, (&rot, &t), st.band);
         if changed.is_empty() {
             return Some((rot, t, st));
         }
         // from where it is, its band at twice the one it ended with
-        fine_fit(surface, pts, o, rot, t, (&changed, (2.0 * st.band).min(BAND_START_M))).or(Some((rot, t, st)))
+        let (rot, t, st) =
+            fine_fit(surface, pts, o, rot, t, (&changed, (2.0 * st.band).min(BAND_START_M))).unwrap_or((rot, t, st));
+        Some((rot, t, FitStats { rise, ..st }))
     };
     type Fit = (Rotation3<f64>, Vector3<f64>, FitStats);
     // a reach's fit with its points and their normals
@@ -1107,6 +1144,7 @@ fn align_on(
                 along: along_channel(station, rc.centre).into(),
                 levelled_m: 0.0,
                 levelled_slope: None,
+                rise: st.rise,
             };
             Some((reach, st.iterations, st.pairs))
         })
@@ -1187,7 +1225,13 @@ fn departures(dev: &[f64], floor: f64) -> Vec<f64> {
 /// reach's vertical shift at its centre is judged against a robust local line
 /// through its neighbours' ([`neighbours_line`], three reweightings); a reach that
 /// departs ([`departures`]) takes the line's height (what was taken out is kept in
-/// `levelled_m`). Then each reach's own vertical gradient along the channel is
+/// `levelled_m`), unless it departs the way the change left out of its fit could
+/// not have pulled it ([`Rise::against`]): two maps' own deformations differ by a
+/// few centimetres from reach to reach, and a reach that is right departs when its
+/// neighbours were pulled (`synth` seed 1: the reach past the aggradation's end, 5
+/// cm above the two pulled before it and where the repeat survey puts it, had been
+/// levelled down 5.5 cm with the sheet's deposition in it). Then each reach's own
+/// vertical gradient along the channel is
 /// judged the same way against the gradient of the line through its neighbours'
 /// heights; a reach that departs takes that gradient (`levelled_slope`).
 fn level_reaches(reaches: &mut [Reach]) {
@@ -1209,7 +1253,7 @@ fn level_reaches(reaches: &mut [Reach]) {
         }
     }
     for (k, r) in reaches.iter_mut().enumerate() {
-        if w[k] == 0.0 {
+        if w[k] == 0.0 && !r.rise.against(dev[k]) {
             r.translation[2] -= dev[k];
             r.levelled_m = dev[k];
         }
@@ -1562,7 +1606,7 @@ mod tests {
         let surface = Surface::new(&straight(1, false)).unwrap();
         let moving: Vec<Vector3<f64>> = straight(2, true).into_iter().map(|p| surface.rel(p)).collect();
         let o = surface.rel([30.0, 0.0, 0.0]);
-        let changed = changed_cells(&surface, &moving, o, (&Rotation3::identity(), &Vector3::zeros()), 0.15);
+        let (changed, rise) = changed_cells(&surface, &moving, o, (&Rotation3::identity(), &Vector3::zeros()), 0.15);
         // the patch's cells (in the relative frame), those whose points all lie on it
         let on_patch = |c: &[i64; 3]| {
             moving.iter().filter(|q| cell_of(q) == *c).all(|q| {
@@ -1582,9 +1626,11 @@ mod tests {
         assert!(found * 10 >= patch.len() * 9, "{found} of {}", patch.len());
         // beyond it, a few of its edge cells at most
         assert!(elsewhere <= 10, "{elsewhere} of {}", cells.len());
+        // the patch lies above the reference's wall: deposition
+        assert!(rise.0 > 0.9, "rise {rise:?}");
         // the same survey without the patch: nothing changed
         let plain: Vec<Vector3<f64>> = straight(2, false).into_iter().map(|p| surface.rel(p)).collect();
-        let none = changed_cells(&surface, &plain, o, (&Rotation3::identity(), &Vector3::zeros()), 0.15);
+        let (none, _) = changed_cells(&surface, &plain, o, (&Rotation3::identity(), &Vector3::zeros()), 0.15);
         eprintln!("without the patch: {}", none.len());
         assert!(none.len() <= 3, "{}", none.len());
     }
@@ -1667,6 +1713,7 @@ mod tests {
                     along: [1.0, 0.0, 0.0],
                     levelled_m: 0.0,
                     levelled_slope: None,
+                    rise: Rise::default(),
                 }
             })
             .collect();
@@ -1697,5 +1744,30 @@ mod tests {
         assert!((q[2] - p[2] - want).abs() < 0.002, "{} against {}", q[2] - p[2], want);
         // and a reach left alone moves a point as its own fit does
         assert_eq!(reaches[3].apply_levelled(p), reaches[3].apply(p));
+    }
+
+    /// A reach that departs upwards from its neighbours' course while the change
+    /// left out of its fit lies above the reference (deposition, which pulls a fit
+    /// down) was not pulled there: it keeps its height. The same departure with no
+    /// change, or with erosion, is levelled as before.
+    #[test]
+    fn a_reach_above_its_neighbours_is_not_levelled_for_deposition_in_it() {
+        let (base, drift) = drifting_reaches();
+        // reach 9 as its own fit put it, `off` above the drift, with its change's rise
+        let levelled = |off: f64, rise: f64| {
+            let mut reaches = base.clone();
+            reaches[9].translation[2] = drift(reaches[9].station_m) + off;
+            reaches[9].rise = Rise(rise);
+            level_reaches(&mut reaches);
+            reaches[9].levelled_m
+        };
+        assert_eq!(levelled(0.08, 0.9), 0.0, "deposition in it");
+        for (off, rise, what) in [(0.08, 0.0, "no change"), (0.08, -0.9, "erosion"), (0.08, 0.3, "as much each way")] {
+            let l = levelled(off, rise);
+            assert!((l - off).abs() < 0.015, "{what}: levelled by {l}");
+        }
+        // below its neighbours: deposition pulls that way, erosion does not
+        assert!((levelled(-0.08, 0.9) + 0.08).abs() < 0.015, "pulled down by deposition");
+        assert_eq!(levelled(-0.08, -0.9), 0.0, "erosion in it");
     }
 }
