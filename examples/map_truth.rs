@@ -34,8 +34,9 @@ fn main() {
         // [Σez, n] for bed, wall 0.3-3, wall > 3; bed by along-offset bins of 5 m
         let mut place = [[0.0f64; 2]; 3];
         let mut along: std::collections::BTreeMap<i64, [f64; 2]> = Default::default();
-        // by 25 m of chainage: [Σez bed, n, Σez wall>3, n, Σ inward error wall>3, n]
-        let mut reach: std::collections::BTreeMap<i64, [f64; 6]> = Default::default();
+        // by 25 m of chainage: [Σez bed, n, Σez wall>3, n, Σ inward error wall>3, n,
+        // Σez 0.3-3 m (a deposit's or the aggradation's top in the later epoch), n]
+        let mut reach: std::collections::BTreeMap<i64, [f64; 8]> = Default::default();
         for (j, (p, t)) in map.xyz.iter().zip(&s.true_points).enumerate() {
             let (st, _) = g.locate(t[0], t[1]);
             let h = t[2] - g.bed_z(st);
@@ -56,6 +57,9 @@ fn main() {
                     r[3] += 1.0;
                     r[4] += n.abs() - np.abs();
                     r[5] += 1.0;
+                } else {
+                    r[6] += ez;
+                    r[7] += 1.0;
                 }
             }
             place[k][0] += ez;
@@ -74,9 +78,11 @@ fn main() {
         }
         for (k, r) in &reach {
             println!(
-                "  reach {:5} m: bed {:+.4}, wall>3 {:+.4}, wall inward {:+.4}",
+                "  reach {:5} m: bed {:+.4}, 0.3-3 m {:+.4} ({:6}), wall>3 {:+.4}, wall inward {:+.4}",
                 k * 25,
                 r[0] / r[1].max(1.0),
+                r[6] / r[7].max(1.0),
+                r[7],
                 r[2] / r[3].max(1.0),
                 r[4] / r[5].max(1.0)
             );
