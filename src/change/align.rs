@@ -149,6 +149,12 @@ pub struct Reach {
     /// own fit's, where that departed from its neighbours' heights'.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub levelled_slope: Option<f64>,
+    /// The vertical shift (m) by which the reach departed from its neighbours'
+    /// course as `levelled_m` would, but kept, for the change left out of its fit
+    /// could not have pulled it that way ([`Rise::against`]): its own fit and its
+    /// neighbours' disagree by this much, and its height is known no better.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub departure_kept_m: Option<f64>,
     /// Which way the cells its fit left out as changed lie ([`Rise`]).
     #[serde(skip)]
     pub rise: Rise,
@@ -1144,6 +1150,7 @@ fn align_on(
                 along: along_channel(station, rc.centre).into(),
                 levelled_m: 0.0,
                 levelled_slope: None,
+                departure_kept_m: None,
                 rise: st.rise,
             };
             Some((reach, st.iterations, st.pairs))
@@ -1253,7 +1260,9 @@ fn level_reaches(reaches: &mut [Reach]) {
         }
     }
     for (k, r) in reaches.iter_mut().enumerate() {
-        if w[k] == 0.0 && !r.rise.against(dev[k]) {
+        if w[k] == 0.0 && r.rise.against(dev[k]) {
+            r.departure_kept_m = Some(dev[k]);
+        } else if w[k] == 0.0 {
             r.translation[2] -= dev[k];
             r.levelled_m = dev[k];
         }
@@ -1713,6 +1722,7 @@ mod tests {
                     along: [1.0, 0.0, 0.0],
                     levelled_m: 0.0,
                     levelled_slope: None,
+                    departure_kept_m: None,
                     rise: Rise::default(),
                 }
             })
@@ -1759,6 +1769,12 @@ mod tests {
             reaches[9].translation[2] = drift(reaches[9].station_m) + off;
             reaches[9].rise = Rise(rise);
             level_reaches(&mut reaches);
+            // a departure kept is said, and only then
+            assert_eq!(reaches[9].departure_kept_m.is_some(), reaches[9].levelled_m == 0.0);
+            if let Some(d) = reaches[9].departure_kept_m {
+                assert!((d - off).abs() < 0.015, "kept {d} against {off}");
+            }
+            assert!(reaches.iter().enumerate().all(|(k, r)| k == 9 || r.departure_kept_m.is_none()));
             reaches[9].levelled_m
         };
         assert_eq!(levelled(0.08, 0.9), 0.0, "deposition in it");

@@ -270,6 +270,8 @@ struct ComparisonView {
     alignment: Vec<String>,
     /// The reaches whose height or gradient was levelled to their neighbours'.
     levelled: Option<String>,
+    /// The reaches that departed from their neighbours' heights and kept their own.
+    kept: Option<String>,
     tolerance: String,
     /// How far the coarse search looks (m): a reach moved farther fails.
     search_m: f64,
@@ -673,6 +675,17 @@ fn comparison(c: &ComparisonFacts) -> ComparisonView {
         })
         .collect();
     let levelled = (!levelled.is_empty()).then(|| levelled.join("; "));
+    let kept: Vec<String> = a
+        .reaches
+        .iter()
+        .enumerate()
+        .filter_map(|(i, r)| {
+            let d = r.departure_kept_m?;
+            let k = |f: &str| format!("alignment.reaches.{i}.{f}");
+            Some(format!("at {} m, {} m", n.v(&k("station_m"), r.station_m, 0), n.v(&k("departure_kept_m"), d, 3)))
+        })
+        .collect();
+    let kept = (!kept.is_empty()).then(|| kept.join("; "));
     let budget = s.volumes_from_sections.as_ref().map(|v| {
         vec![
             n.v("erosion_m3", s.erosion_m3, 1),
@@ -755,6 +768,7 @@ fn comparison(c: &ComparisonFacts) -> ComparisonView {
         chainage_note,
         reaches: a.reaches.len(),
         levelled,
+        kept,
         alignment: vec![
             n.v("alignment.yaw_deg", a.yaw_deg, 3),
             n.v("alignment.translation.0", a.translation[0], 2),
