@@ -764,9 +764,8 @@ fn changed_cells(
     let spread = 1.4826 * median(cells.iter().map(|c| c.1.abs()).collect());
     let limit = (3.0 * spread).max(CHANGE_FLOOR_M);
     let changed: Vec<&([i64; 3], f64, f64)> = cells.iter().filter(|c| c.1.abs() > limit).collect();
-    let up: f64 = changed.iter().map(|c| c.2.max(0.0)).sum();
-    let down: f64 = changed.iter().map(|c| (-c.2).max(0.0)).sum();
-    let rise = Rise(if up + down > 0.0 { (up - down) / (up + down) } else { 0.0 });
+    let (sum, abs) = changed.iter().fold((0.0, 0.0), |(s, a), c| (s + c.2, a + c.2.abs()));
+    let rise = Rise(if abs > 0.0 { sum / abs } else { 0.0 });
     (changed.into_iter().map(|c| c.0).collect(), rise)
 }
 
@@ -1259,10 +1258,10 @@ fn level_reaches(reaches: &mut [Reach]) {
             return;
         }
     }
-    for (k, r) in reaches.iter_mut().enumerate() {
-        if w[k] == 0.0 && r.rise.against(dev[k]) {
+    for (k, r) in reaches.iter_mut().enumerate().filter(|(k, _)| w[*k] == 0.0) {
+        if r.rise.against(dev[k]) {
             r.departure_kept_m = Some(dev[k]);
-        } else if w[k] == 0.0 {
+        } else {
             r.translation[2] -= dev[k];
             r.levelled_m = dev[k];
         }
