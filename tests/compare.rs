@@ -317,6 +317,26 @@ fn default_pair_deposits_against_truth() {
 }
 
 #[test]
+fn default_pair_states_its_registration_uncertainty_along_the_channel() {
+    let p = default_pair();
+    let _read = p.lock.read().unwrap_or_else(|e| e.into_inner());
+    // scored against every map point's truth, the default pair's 50-m reaches lie
+    // 5-6 cm off along the channel (rms, worst 0.11 m; docs/accuracy.md), where the
+    // fit's loosest direction reads 3-5 mm: the uncertainty taken from the reaches'
+    // departures from their neighbours is of the truth's size, not the fit's
+    let reaches = p.s["registration"]["reaches"].as_array().unwrap();
+    let along: Vec<f64> = reaches.iter().map(|r| r["along_sigma_m"].as_f64().unwrap()).collect();
+    let weak: Vec<f64> = reaches.iter().map(|r| r["weak_sigma_m"].as_f64().unwrap()).collect();
+    let median = |v: &[f64]| {
+        let mut v = v.to_vec();
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    assert!(median(&along) > 0.025 && median(&along) < 0.12, "along the channel: {along:?}");
+    assert!(along.iter().zip(&weak).all(|(a, w)| a > &(3.0 * w)), "{along:?} against {weak:?}");
+}
+
+#[test]
 fn default_pair_m3c2_finds_the_undercut_bank_retreat() {
     let p = default_pair();
     let _read = p.lock.read().unwrap_or_else(|e| e.into_inner());

@@ -141,6 +141,11 @@ pub struct Reach {
     /// alignment written before it was kept).
     #[serde(default)]
     pub along: [f64; 3],
+    /// One-sigma uncertainty of the reach's shift along the channel, from how far
+    /// the reaches' shifts along it depart from their neighbours' ([`along_sigmas`];
+    /// m; zero in an alignment written before it was kept).
+    #[serde(default)]
+    pub along_sigma_m: f64,
     /// The vertical shift taken out of the reach's own fit, where it departed from
     /// its neighbours' (m; zero where it did not).
     #[serde(default)]
@@ -281,6 +286,23 @@ impl Alignment {
     /// stations `a` to `b` (m).
     pub fn weak_sigma_over(&self, a: f64, b: f64) -> f64 {
         self.covering(a, b).iter().map(|r| r.weak_sigma_m).fold(0.0, f64::max)
+    }
+
+    /// The larger along-channel uncertainty (`along_sigma_m`) of the two reaches
+    /// round `s` (m).
+    pub fn along_sigma_at(&self, s: f64) -> f64 {
+        let r = &self.reaches;
+        if r.is_empty() {
+            return 0.0;
+        }
+        let i = r.partition_point(|x| x.station_m <= s);
+        r[i.saturating_sub(1)].along_sigma_m.max(r[i.min(r.len() - 1)].along_sigma_m)
+    }
+
+    /// The largest along-channel uncertainty of the reaches that cover stations `a`
+    /// to `b` (m).
+    pub fn along_sigma_over(&self, a: f64, b: f64) -> f64 {
+        self.covering(a, b).iter().map(|r| r.along_sigma_m).fold(0.0, f64::max)
     }
 }
 
@@ -1147,6 +1169,7 @@ fn align_on(
                 weak_sigma_m: st.weak_sigma,
                 weak_direction: st.weak_direction,
                 along: along_channel(station, rc.centre).into(),
+                along_sigma_m: 0.0,
                 levelled_m: 0.0,
                 levelled_slope: None,
                 departure_kept_m: None,
@@ -1167,6 +1190,7 @@ fn align_on(
         return al;
     }
     level_reaches(&mut al.reaches);
+    along_sigmas(&mut al.reaches);
     summarise(&mut al);
     // the residual after: each point by the blended deformation, inliers of a
     // robust band over all of them
@@ -1279,6 +1303,71 @@ fn level_reaches(reaches: &mut [Reach]) {
     }
 }
 
+/// Reaches whose centres lie farther apart than this many [`REACH_STEP_M`] are
+/// not neighbours: a gap where no reach was fitted lies between them.
+const NEIGHBOUR_STEPS: f64 = 1.5;
+/// The reaches either side of a reach whose departures its along-channel
+/// uncertainty is taken over.
+const ALONG_WINDOW: usize = 2;
+
+/// Each reach's one-sigma uncertainty along the channel (`along_sigma_m`), from
+/// the reaches themselves rather than from the fit's normal equations.
+///
+/// The fit's covariance counts its tens of thousands of pairs as independent and
+/// reads 2–8 mm in the loosest direction, where the reaches lie centimetres to
+/// decimetres off along the channel (docs/accuracy.md, against every point's
+/// truth): the error is shared by the whole reach (walls that look alike a metre
+/// on, a step's face fitted to the next), not noise its points would average out.
+/// The drift between two walks is smooth over a reach's 20 m, so a reach's shift
+/// along the channel less the line through its neighbours' (their shifts at their
+/// centres, interpolated to its own) is that error's: for equal errors σ at each,
+/// its variance is σ²(1 + w₁² + w₂²) for the line's weights (1.5 σ² midway; 6 σ²
+/// at an end, where the line is the next two reaches' extrapolated). Each reach
+/// takes the larger of the rms of those departures, so scaled, over itself and
+/// [`ALONG_WINDOW`] reaches either side, and their robust spread (1.4826 × median)
+/// over all reaches: a stretch whose reaches disagree is uncertain, and no reach is
+/// surer than the reaches' typical error. Neighbouring reaches share points (their
+/// windows overlap), which makes their errors alike and the departures smaller;
+/// against every point's truth it still errs on the cautious side (docs/accuracy.md,
+/// "The registration's uncertainty along the channel").
+fn along_sigmas(reaches: &mut [Reach]) {
+    let n = reaches.len();
+    let shift = |r: &Reach| r.translation[0] * r.along[0] + r.translation[1] * r.along[1];
+    let near = |a: &Reach, b: &Reach| (a.station_m - b.station_m).abs() <= NEIGHBOUR_STEPS * REACH_STEP_M;
+    // each reach's departure from the line through two neighbours (either side of
+    // it, or the next two on one side at an end or a gap), in units of σ (None
+    // without two)
+    let dep: Vec<Option<f64>> = (0..n)
+        .map(|k| {
+            let r = &reaches[k];
+            let at = |j: Option<usize>| j.and_then(|j| reaches.get(j));
+            let (b1, a1) = (at(k.checked_sub(1)).filter(|b| near(b, r)), at(Some(k + 1)).filter(|a| near(a, r)));
+            let b2 = b1.and_then(|b| at(k.checked_sub(2)).filter(|c| near(c, b)));
+            let a2 = a1.and_then(|a| at(Some(k + 2)).filter(|c| near(c, a)));
+            let (p, q) = match (b1, a1, b2, a2) {
+                (Some(b), Some(a), _, _) => (b, a),
+                (None, Some(a), _, Some(c)) => (a, c),
+                (Some(b), None, Some(c), _) => (c, b),
+                _ => return None,
+            };
+            let w = (r.station_m - p.station_m) / (q.station_m - p.station_m);
+            let line = shift(p) + w * (shift(q) - shift(p));
+            Some((shift(r) - line) / (1.0 + w * w + (1.0 - w) * (1.0 - w)).sqrt())
+        })
+        .collect();
+    let all: Vec<f64> = dep.iter().flatten().map(|d| d.abs()).collect();
+    let typical = if all.is_empty() { 0.0 } else { 1.4826 * median(all) };
+    for k in 0..n {
+        let window: Vec<f64> = dep[k.saturating_sub(ALONG_WINDOW)..(k + ALONG_WINDOW + 1).min(n)]
+            .iter()
+            .flatten()
+            .map(|d| d * d)
+            .collect();
+        let local = if window.is_empty() { 0.0 } else { (window.iter().sum::<f64>() / window.len() as f64).sqrt() };
+        reaches[k].along_sigma_m = local.max(typical);
+    }
+}
+
 /// The top-level rigid fields: the rigid transform nearest to the reaches' motion
 /// of their own centres (Kabsch).
 fn summarise(al: &mut Alignment) {
@@ -1330,6 +1419,10 @@ pub struct ReachCheck {
     /// One-sigma translation uncertainty of the fit in its least determined
     /// direction (m).
     pub weak_sigma_m: f64,
+    /// One-sigma uncertainty of the registration along the channel
+    /// ([`Reach::along_sigma_m`] of the reaches covering it; m).
+    #[serde(default)]
+    pub along_sigma_m: f64,
     /// The reach's surfaces fit about equally well at positions more than
     /// `2 ·` [`AMBIGUOUS_TOLERANCES`] tolerances apart (`weak_sigma_m`, half their
     /// spread, beyond that many): the registration cannot tell which is right,
@@ -1459,6 +1552,7 @@ pub fn check(
                 p90_m,
                 points: v.len(),
                 weak_sigma_m: weak,
+                along_sigma_m: alignment.along_sigma_over(a, b),
                 ambiguous,
                 beyond_search,
                 ok: v.len() >= MIN_CHECK_POINTS && median_m <= tolerance_m && !ambiguous && !beyond_search,
@@ -1719,6 +1813,7 @@ mod tests {
                     weak_sigma_m: 0.0,
                     weak_direction: [1.0, 0.0, 0.0],
                     along: [1.0, 0.0, 0.0],
+                    along_sigma_m: 0.0,
                     levelled_m: 0.0,
                     levelled_slope: None,
                     departure_kept_m: None,
@@ -1727,6 +1822,57 @@ mod tests {
             })
             .collect();
         (reaches, drift)
+    }
+
+    #[test]
+    fn the_uncertainty_along_the_channel_is_the_reaches_own_scatter() {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let (quiet, loud) = (Normal::new(0.0, 0.05).unwrap(), Normal::new(0.0, 0.25).unwrap());
+        // a smooth drift along the channel (x), each reach off it by its own error;
+        // reaches 40-44 five times as far, and reach 70 alone beyond a gap
+        let drift = |x: f64| 0.3 + 0.001 * x + 0.05 * (x / 200.0).sin();
+        let make = |noisy: bool, rng: &mut rand_chacha::ChaCha8Rng| -> Vec<Reach> {
+            let (mut reaches, _) = drifting_reaches();
+            let proto = reaches.remove(0);
+            (0..72)
+                .filter(|i| *i != 69)
+                .map(|i| {
+                    let x = 20.0 * i as f64;
+                    let e = match (noisy, i) {
+                        (false, _) => 0.0,
+                        (true, 40..=44) => loud.sample(rng),
+                        (true, _) => quiet.sample(rng),
+                    };
+                    Reach {
+                        station_m: x,
+                        centre: [x, 0.0, 0.0],
+                        translation: [drift(x) + e, 0.0, 0.0],
+                        ..proto.clone()
+                    }
+                })
+                .collect()
+        };
+        // the drift alone is no error
+        let mut smooth = make(false, &mut rng);
+        along_sigmas(&mut smooth);
+        assert!(
+            smooth.iter().all(|r| r.along_sigma_m < 0.005),
+            "{:?}",
+            smooth.iter().map(|r| r.along_sigma_m).collect::<Vec<_>>()
+        );
+        let mut reaches = make(true, &mut rng);
+        along_sigmas(&mut reaches);
+        let sigma = |r: &Reach| r.along_sigma_m;
+        let at = |k: usize| reaches.iter().find(|r| (r.station_m - 20.0 * k as f64).abs() < 1e-9).map(sigma).unwrap();
+        let calm: Vec<f64> = (0..30).map(at).collect();
+        let typical = median(calm.clone());
+        assert!(typical > 0.035 && typical < 0.08, "calm reaches: {typical} for 0.05");
+        assert!((40..=44).all(|k| at(k) > 2.5 * typical), "loud: {:?}", (40..=44).map(at).collect::<Vec<_>>());
+        // alone, a reach has nothing to be judged against and takes the typical error
+        let alone = at(71).min(at(70));
+        assert!(alone >= 0.7 * typical, "{alone}");
     }
 
     #[test]

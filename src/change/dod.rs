@@ -2,7 +2,9 @@
 //! per-cell level of detection `t·√(σ1² + σ2²)` as GCD thresholds it (Wheaton et al.
 //! 2010), each σ² being the cell's vertical spread about its floor fit plus the
 //! horizontal registration error times the slope's tangent, squared (on a steep
-//! cell a small horizontal error is a large vertical one). Cells that held
+//! cell a small horizontal error is a large vertical one; the registration's larger
+//! error along the channel, where it is larger, by the slope along the channel:
+//! [`Horizontal`]). Cells that held
 //! several layers or a vertical face in either epoch (an overhang) are left out: a
 //! floor DEM cannot tell change there, the 3-D change can. So are gap-filled cells;
 //! a cell of too few points for its own σ takes its epoch's median σ.
@@ -83,9 +85,9 @@ pub struct Dod {
     pub along: Vec<ReachBudget>,
 }
 
-/// The squared tangent of a cell's slope, from central differences of its neighbours
+/// A cell's gradient (dz/dx, dz/dy), from central differences of its neighbours
 /// (one-sided where a neighbour is nodata; 0 when both are).
-fn slope_tan2(g: &Grid, i: usize) -> f64 {
+fn slope_gradient(g: &Grid, i: usize) -> [f64; 2] {
     let (r, c) = ((i / g.width) as i64, (i % g.width) as i64);
     let at = |r: i64, c: i64| -> Option<f64> {
         if r < 0 || c < 0 || r >= g.height as i64 || c >= g.width as i64 {
@@ -102,7 +104,31 @@ fn slope_tan2(g: &Grid, i: usize) -> f64 {
         (None, None) => 0.0,
     };
     let (gx, gy) = (d(at(r, c - 1), at(r, c + 1)), d(at(r + 1, c), at(r - 1, c)));
-    gx * gx + gy * gy
+    [gx, gy]
+}
+
+/// The horizontal registration error at a station, as the level of detection takes
+/// it: a horizontal error moves a slope's surface vertically by the slope's tangent
+/// in the error's direction.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Horizontal {
+    /// In any direction (1σ, m).
+    pub any_m: f64,
+    /// Along the channel (1σ, m): where larger than `any_m`, a slope along the
+    /// channel takes it, and a slope across the channel (a bank, a wall's foot)
+    /// does not.
+    pub along_m: f64,
+    /// The channel's horizontal direction there (unit).
+    pub along: [f64; 2],
+}
+
+impl Horizontal {
+    /// The vertical variance (m²) it gives a surface of gradient `g`.
+    pub fn vertical_var(&self, g: [f64; 2]) -> f64 {
+        let tan2 = g[0] * g[0] + g[1] * g[1];
+        let ga = g[0] * self.along[0] + g[1] * self.along[1];
+        self.any_m.powi(2) * tan2 + (self.along_m.powi(2) - self.any_m.powi(2)).max(0.0) * ga * ga
+    }
 }
 
 /// The sign of the change each of `cells` (index, dz, level of detection, …) counts
@@ -171,7 +197,7 @@ pub fn difference(
     to: &Dem,
     path: &Locator,
     range: [f64; 2],
-    registration_h_m: &dyn Fn(f64) -> f64,
+    registration_h: &dyn Fn(f64) -> Horizontal,
     in_channel: &dyn Fn(f64, f64) -> bool,
 ) -> Dod {
     let (a, b) = (&from.z, &to.z);
@@ -219,10 +245,9 @@ pub fn difference(
             }
             let sig = |v: f32, m: f64| if v.is_finite() { v as f64 } else { m };
             // a horizontal registration error moves a slope's surface vertically by its tangent
-            let tan2 = slope_tan2(a, ia);
             let s2 = sig(from.sigma_m[ia], ms_a).powi(2)
                 + sig(to.sigma_m[ib], ms_b).powi(2)
-                + 2.0 * registration_h_m(s).powi(2) * tan2;
+                + 2.0 * registration_h(s).vertical_var(slope_gradient(a, ia));
             let t = T_95 * s2.sqrt();
             let dz = zb as f64 - za as f64;
             let k = r * width + c;
@@ -322,4 +347,21 @@ pub fn difference(
         expected_false_m3: false_volume,
     };
     Dod { grid, lod_m: lod, budget, along }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_error_along_the_channel_reaches_slopes_along_it_only() {
+        let h = Horizontal { any_m: 0.03, along_m: 0.12, along: [0.6, 0.8] };
+        // a bank sloping at 1 in 1 across the channel, a bed falling 0.1 in 1 along it
+        let (across, down) = ([0.8, -0.6], [0.06, 0.08]);
+        assert!((h.vertical_var(across) - 0.03f64.powi(2)).abs() < 1e-12);
+        assert!((h.vertical_var(down) - 0.12f64.powi(2) * 0.01).abs() < 1e-12);
+        // smaller than the error in any direction, it adds nothing
+        let tight = Horizontal { along_m: 0.01, ..h };
+        assert_eq!(tight.vertical_var([0.3, -0.4]), 0.03f64.powi(2) * 0.25);
+    }
 }

@@ -35,6 +35,9 @@ use serde::Serialize;
 
 /// Length of the reaches of the registration check (m).
 pub const CHECK_REACH_M: f64 = 50.0;
+/// Half the chord the channel's direction is taken over (m), for the registration's
+/// error along it.
+const ALONG_CHORD_M: f64 = 5.0;
 /// A later keyframe farther than this from the reference path (m) is off the
 /// reference's gully: it does not count towards the common chainage.
 const COMMON_OFFSET_M: f64 = 50.0;
@@ -327,14 +330,19 @@ pub fn compare(from: &EpochData, to: &EpochData, progress: &dyn Fn(&str)) -> Res
     let max_h = p.dod_max_height_m;
     let in_channel = |s: f64, z: f64| z - base.bed_at(s) <= max_h;
     // the horizontal registration error at a station: the fit's residual, or the
-    // reach's loose direction, or what the check measured there, whichever is larger
+    // reach's loose direction, or what the check measured there, whichever is
+    // larger; and along the channel, the reaches' uncertainty there, where larger
     let reg_at = |s: f64| {
         let checked = registration
             .reaches
             .iter()
             .find(|r| s >= r.station_from_m && s <= r.station_to_m)
             .map_or(0.0, |r| if r.median_m.is_finite() { r.median_m } else { 0.0 });
-        alignment.rms_residual_after_m.max(alignment.weak_sigma_at(s)).max(checked)
+        dod::Horizontal {
+            any_m: alignment.rms_residual_after_m.max(alignment.weak_sigma_at(s)).max(checked),
+            along_m: alignment.along_sigma_at(s),
+            along: path.direction(s, ALONG_CHORD_M),
+        }
     };
     // a migration's uncertainty: the baseline's under both bodies
     // (`deposits::migration_uncertainty`), each body's outline known to a DEM cell
@@ -343,7 +351,8 @@ pub fn compare(from: &EpochData, to: &EpochData, progress: &dyn Fn(&str)) -> Res
     let outline_m = from_dem.z.cell_m / 6f64.sqrt();
     for d in &mut deposits {
         if let Some(u) = d.migration_uncertainty_m.as_mut() {
-            *u = u.hypot(outline_m).hypot(reg_at(d.station_m));
+            let h = reg_at(d.station_m);
+            *u = u.hypot(outline_m).hypot(h.any_m.max(h.along_m));
         }
     }
     let dod = dod::difference(&from_dem, &to_dem, &loc, range, &reg_at, &in_channel);

@@ -650,6 +650,7 @@ fn comparison(c: &ComparisonFacts) -> ComparisonView {
                     n.show(&k("p90_m"), Some(r.p90_m), 3, "no data"),
                     n.v(&k("points"), r.points as f64, 0),
                     n.v(&k("weak_sigma_m"), r.weak_sigma_m, 3),
+                    n.v(&k("along_sigma_m"), r.along_sigma_m, 3),
                 ],
                 ok: r.ok,
                 ambiguous: r.ambiguous,
