@@ -267,42 +267,45 @@ impl Alignment {
 
     /// The largest horizontal shift of the reaches that cover stations `a` to `b` (m).
     pub fn shift_over(&self, a: f64, b: f64) -> f64 {
-        self.covering(a, b).iter().map(|r| r.translation[0].hypot(r.translation[1])).fold(0.0, f64::max)
+        self.max_over(a, b, |r| r.translation[0].hypot(r.translation[1]))
     }
 
-    /// The largest one-sigma translation uncertainty of the reaches round `s` (m).
-    pub fn weak_sigma_at(&self, s: f64) -> f64 {
+    /// The larger of `f` of the two reaches round `s` (0 without reaches).
+    fn max_round(&self, s: f64, f: impl Fn(&Reach) -> f64) -> f64 {
         let r = &self.reaches;
         if r.is_empty() {
             return 0.0;
         }
         let i = r.partition_point(|x| x.station_m <= s);
-        let lo = i.saturating_sub(1);
-        let hi = i.min(r.len() - 1);
-        r[lo].weak_sigma_m.max(r[hi].weak_sigma_m)
+        f(&r[i.saturating_sub(1)]).max(f(&r[i.min(r.len() - 1)]))
+    }
+
+    /// The largest of `f` of the reaches that cover stations `a` to `b` (0 without).
+    fn max_over(&self, a: f64, b: f64, f: impl Fn(&Reach) -> f64) -> f64 {
+        self.covering(a, b).iter().map(f).fold(0.0, f64::max)
+    }
+
+    /// The largest one-sigma translation uncertainty of the reaches round `s` (m).
+    pub fn weak_sigma_at(&self, s: f64) -> f64 {
+        self.max_round(s, |r| r.weak_sigma_m)
     }
 
     /// The largest one-sigma translation uncertainty of the reaches that cover
     /// stations `a` to `b` (m).
     pub fn weak_sigma_over(&self, a: f64, b: f64) -> f64 {
-        self.covering(a, b).iter().map(|r| r.weak_sigma_m).fold(0.0, f64::max)
+        self.max_over(a, b, |r| r.weak_sigma_m)
     }
 
     /// The larger along-channel uncertainty (`along_sigma_m`) of the two reaches
     /// round `s` (m).
     pub fn along_sigma_at(&self, s: f64) -> f64 {
-        let r = &self.reaches;
-        if r.is_empty() {
-            return 0.0;
-        }
-        let i = r.partition_point(|x| x.station_m <= s);
-        r[i.saturating_sub(1)].along_sigma_m.max(r[i.min(r.len() - 1)].along_sigma_m)
+        self.max_round(s, |r| r.along_sigma_m)
     }
 
     /// The largest along-channel uncertainty of the reaches that cover stations `a`
     /// to `b` (m).
     pub fn along_sigma_over(&self, a: f64, b: f64) -> f64 {
-        self.covering(a, b).iter().map(|r| r.along_sigma_m).fold(0.0, f64::max)
+        self.max_over(a, b, |r| r.along_sigma_m)
     }
 }
 
