@@ -12,14 +12,16 @@
 //! Volumes: erosion and deposition over the cells beyond their level of detection
 //! in a coherent patch of change (at least a quarter of the compared cells of their
 //! 5 × 5 window beyond theirs with the same sign, the spatial coherence of Wheaton
-//! et al. 2010),
+//! et al. 2010), and the ring of cells around such a patch whose change of its sign
+//! passes one σ of their own (a deposit's thin edge: [`widen`]),
 //! each with a 95 % uncertainty: `1.96 √Σ_blocks (a·Σ_block √(σ1² + σ2²))²`, the
 //! cells' σ summed linearly within 5-m blocks (neighbouring cells share registration
 //! and pose errors) and in quadrature between blocks, plus the residual offset left
 //! after alignment (the RMS of 50-m-reach means of the difference on unchanged
 //! cells) times the counted area, plus the false volume noise alone passes through
 //! the threshold (`a·σe·φ(L/σe)` a compared cell, σe the difference's robust noise,
-//! for each of erosion and deposition). The net's is the two combined in quadrature.
+//! for each of erosion and deposition, and between the two thresholds over the
+//! rings). The net's is the two combined in quadrature.
 
 use crate::chainage::Locator;
 use crate::dem::Dem;
@@ -181,6 +183,71 @@ fn coherent(cells: &[(usize, f64, f64, f64, f64)], width: usize, height: usize) 
         .collect()
 }
 
+/// Widens each coherent patch of change (`sign`, from [`coherent`]) by the ring of
+/// cells around it, 8-connected, whose change has the patch's sign and passes
+/// [`GROW_Z`] σ of their own (σ = level of detection / [`T_95`]): hysteresis, as an
+/// edge detector keeps a weak edge beside a strong one. A deposit thins to nothing
+/// at its edges, and the strict threshold alone drops every edge cell thinner than
+/// the level of detection (on `synth` seed 1, 49 of the 1046 m³ of deposition lay
+/// in compared cells within their level of detection). One ring only: noise passes
+/// the lower threshold in one cell in six of each sign, and where it is correlated
+/// from cell to cell (a reach's residual misregistration), a growth without bound
+/// followed it away from the patch (gullygen `paper` 1: erosion 2.7 % → 10.9 % over
+/// the truth).
+///
+/// Returns the widened signs, and for each sign (erosion, deposition) the false
+/// volume noise is expected to add through the lower threshold over the ring's
+/// cells examined (`a·σ·(φ(z_l) − φ(z))` a cell).
+fn widen(
+    cells: &[(usize, f64, f64, f64, f64)],
+    sign: &[i8],
+    width: usize,
+    height: usize,
+    area: f64,
+) -> (Vec<i8>, [f64; 2]) {
+    let mut at = vec![usize::MAX; width * height];
+    for (i, c) in cells.iter().enumerate() {
+        at[c.0] = i;
+    }
+    let phi = |x: f64| (-0.5 * x * x).exp() / (2.0 * std::f64::consts::PI).sqrt();
+    let mut false_m3 = [0.0; 2];
+    let mut out = sign.to_vec();
+    for (i, &(k, dz, t, _, _)) in cells.iter().enumerate() {
+        if sign[i] != 0 {
+            continue;
+        }
+        let (r, c) = ((k / width) as i64, (k % width) as i64);
+        // the signs of the strict patches beside it (bit 0 erosion, bit 1 deposition)
+        let mut beside = 0u8;
+        for (dr, dc) in [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)] {
+            let (rr, cc) = (r + dr, c + dc);
+            if rr < 0 || cc < 0 || rr as usize >= height || cc as usize >= width {
+                continue;
+            }
+            match at[rr as usize * width + cc as usize] {
+                usize::MAX => {}
+                j if sign[j] < 0 => beside |= 1,
+                j if sign[j] > 0 => beside |= 2,
+                _ => {}
+            }
+        }
+        let sigma = t / T_95;
+        for (side, sg) in [(0usize, -1i8), (1, 1)] {
+            if beside & (1 << side) != 0 {
+                false_m3[side] += area * sigma * (phi(GROW_Z) - phi(T_95));
+                if dz * sg as f64 > sigma * GROW_Z {
+                    out[i] = sg;
+                }
+            }
+        }
+    }
+    (out, false_m3)
+}
+
+/// The lower threshold the ring around a patch passes, in σ of a cell's level of
+/// detection (68 % two-sided where the strict one is 95 %).
+const GROW_Z: f64 = 1.0;
+
 /// The coherence window's side (cells); a cell's change counts where a quarter of
 /// the other compared cells in it, and at least [`MIN_COHERENT`], share its sign.
 const COHERENCE_WINDOW: usize = 5;
@@ -297,7 +364,7 @@ pub fn difference(
             ReachBudget { station_from_m: s0, station_to_m: s0 + ALONG_M, erosion_m3: 0.0, deposition_m3: 0.0 }
         })
         .collect();
-    let coherent = coherent(&cells, width, height);
+    let (coherent, grown_false) = widen(&cells, &coherent(&cells, width, height), width, height, area);
     for (&(k, dz, _, s2, s), &sg) in cells.iter().zip(&coherent) {
         let reach = &mut along[((s / ALONG_M).floor() as i64 - first).clamp(0, reaches as i64 - 1) as usize];
         let side = match sg {
@@ -326,8 +393,10 @@ pub fn difference(
     let phi = |x: f64| (-0.5 * x * x).exp() / (2.0 * std::f64::consts::PI).sqrt();
     let false_volume: f64 =
         if sigma_e > 0.0 { cells.iter().map(|c| area * sigma_e * phi(c.2 / sigma_e)).sum() } else { 0.0 };
-    let (ue, ud) =
-        (T_95 * qe + offset * area * ne as f64 + false_volume, T_95 * qd + offset * area * nd as f64 + false_volume);
+    let (ue, ud) = (
+        T_95 * qe + offset * area * ne as f64 + false_volume + grown_false[0],
+        T_95 * qd + offset * area * nd as f64 + false_volume + grown_false[1],
+    );
     let un = (ue * ue + ud * ud).sqrt();
     let budget = Budget {
         erosion_m3: ero,
@@ -352,6 +421,34 @@ pub fn difference(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_patch_keeps_the_thin_ring_around_it_and_no_more() {
+        // a 9 × 9 grid of compared cells, level of detection 0.25 m (σ 0.128 m)
+        let (w, h, t) = (9usize, 9usize, 0.25);
+        let mut dz = vec![0.0; w * h];
+        for r in 3..6 {
+            for c in 3..6 {
+                dz[r * w + c] = 0.6; // the patch
+            }
+        }
+        dz[2 * w + 4] = 0.15; // ring: thin, beyond 1σ: kept
+        dz[4 * w + 2] = 0.10; // ring: within 1σ: left
+        dz[6 * w + 6] = -0.2; // ring, the other sign: left
+        dz[4 * w + 1] = 0.2; // beyond the ring: left
+        dz[8 * w + 8] = 0.2; // alone: left
+        let cells: Vec<_> = dz.iter().enumerate().map(|(k, &d)| (k, d, t, (t / T_95).powi(2), 0.0)).collect();
+        let strict = coherent(&cells, w, h);
+        assert_eq!(strict.iter().filter(|&&v| v == 1).count(), 9);
+        let (wide, false_m3) = widen(&cells, &strict, w, h, 0.25);
+        let kept: Vec<usize> = (0..w * h).filter(|&k| wide[k] != 0).filter(|&k| strict[k] == 0).collect();
+        assert_eq!(kept, vec![2 * w + 4]);
+        assert_eq!(wide[2 * w + 4], 1);
+        // the ring's 16 cells examined for deposition, none for erosion
+        let per_cell = 0.25 * (t / T_95) * (0.2420 - 0.0584);
+        assert!((false_m3[1] - 16.0 * per_cell).abs() < 1e-3 * per_cell * 16.0, "{false_m3:?}");
+        assert_eq!(false_m3[0], 0.0);
+    }
 
     #[test]
     fn an_error_along_the_channel_reaches_slopes_along_it_only() {
