@@ -1148,6 +1148,97 @@ pub fn migration_uncertainty(a: &Body, b: &Body) -> f64 {
         .fold(0.0, |u, d| if d.is_nan() { f64::INFINITY } else { u.max(d) })
 }
 
+/// A body of the other epoch is inside one of this epoch's where at least this share
+/// of its cells lies in it ([`split_merged`]).
+const MERGE_SHARE: f64 = 0.5;
+
+/// `bodies` (found on `grid`) with each body that holds two or more bodies of the
+/// other epoch (`others`, on `other_grid`; [`MERGE_SHARE`]) split between them: each
+/// of its cells goes to the one it lies nearest to through the body (a breadth-first
+/// growth from the cells it shares with each). A deposit whose spreading foot
+/// reached a strip or a boulder beside it, which both epochs hold apart from it in
+/// the other, would otherwise carry that strip into its own centroid and read as
+/// a migration towards it: gullygen `steep` 9's collapse, 2.3 m moved, read 6.8 m
+/// with an 88-m³ strip 30 m upstream taken in.
+pub fn split_merged(bodies: Vec<Body>, others: &[Body], grid: &Grid, other_grid: &Grid, path: &Locator) -> Vec<Body> {
+    let world = |g: &Grid, k: usize| {
+        let (r, c) = (k / g.width, k % g.width);
+        (((g.x0 / g.cell_m).round() as i64 + c as i64), ((g.y0 / g.cell_m).round() as i64 - r as i64))
+    };
+    let other_cells: Vec<std::collections::BTreeSet<(i64, i64)>> =
+        others.iter().map(|o| o.cells.iter().map(|&k| world(other_grid, k)).collect()).collect();
+    let area = grid.cell_m * grid.cell_m;
+    let mut out = Vec::with_capacity(bodies.len());
+    for b in bodies {
+        let at: Vec<(i64, i64)> = b.cells.iter().map(|&k| world(grid, k)).collect();
+        let inside: Vec<usize> = (0..others.len())
+            .filter(|&i| {
+                let shared = at.iter().filter(|c| other_cells[i].contains(c)).count();
+                shared as f64 >= MERGE_SHARE * other_cells[i].len() as f64 && shared > 0
+            })
+            .collect();
+        if inside.len() < 2 {
+            out.push(b);
+            continue;
+        }
+        // each cell's part: the body it is nearest to through this one
+        let index: std::collections::HashMap<(i64, i64), usize> = at.iter().enumerate().map(|(j, &c)| (c, j)).collect();
+        let mut part = vec![usize::MAX; at.len()];
+        let mut front = std::collections::VecDeque::new();
+        for (n, &i) in inside.iter().enumerate() {
+            for (j, c) in at.iter().enumerate() {
+                if part[j] == usize::MAX && other_cells[i].contains(c) {
+                    part[j] = n;
+                    front.push_back(j);
+                }
+            }
+        }
+        while let Some(j) = front.pop_front() {
+            let (x, y) = at[j];
+            for (dx, dy) in [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)] {
+                if let Some(&q) = index.get(&(x + dx, y + dy)) {
+                    if part[q] == usize::MAX {
+                        part[q] = part[j];
+                        front.push_back(q);
+                    }
+                }
+            }
+        }
+        for n in 0..inside.len() {
+            let members: Vec<usize> = (0..at.len()).filter(|&j| part[j] == n).collect();
+            if members.is_empty() {
+                continue;
+            }
+            let (mut v, mut m, mut tmax, mut unc, mut rock) = (0.0, [0.0; 3], 0.0f64, 0.0, 0.0);
+            for &j in &members {
+                let (k, c) = (b.cells[j], b.placed[j]);
+                let t = c[3];
+                let z = grid.data[k] as f64 - t / 2.0;
+                v += t * area;
+                m = [m[0] + c[0] * t * area, m[1] + c[1] * t * area, m[2] + z * t * area];
+                tmax = tmax.max(t);
+                unc += c[4] * area;
+                if steeper_than_loose(grid, k) {
+                    rock += t * area;
+                }
+            }
+            let centroid = [m[0] / v, m[1] / v, m[2] / v];
+            out.push(Body {
+                station_m: path.locate(centroid[0], centroid[1]).0,
+                volume_m3: v,
+                centroid,
+                area_m2: members.len() as f64 * area,
+                max_thickness_m: tmax,
+                baseline_uncertainty_m3: unc,
+                on_rock: rock > POOR_BASELINE_SHARE * v,
+                placed: members.iter().map(|&j| b.placed[j]).collect(),
+                cells: members.iter().map(|&j| b.cells[j]).collect(),
+            });
+        }
+    }
+    out
+}
+
 /// Matches bodies across epochs (both found on DEMs of one aligned grid, `from_grid`
 /// and `to_grid` giving each its cells' world positions) into deposits.
 pub fn match_bodies(from: &[Body], to: &[Body], from_grid: &Grid, to_grid: &Grid, p: &DepositParams) -> Vec<Deposit> {
@@ -1501,6 +1592,62 @@ mod tests {
         assert_eq!(d.len(), 1, "{d:?}");
         assert!((d[0].station_m - (40.0 * 12.0 + 60.0 * 30.0) / 100.0).abs() < 1e-9, "{d:?}");
         assert!((d[0].migration_m.unwrap() - 18.0).abs() < 1e-9, "{d:?}");
+    }
+
+    #[test]
+    fn a_body_that_took_in_a_strip_beside_it_is_split_between_the_two() {
+        // a flat grid 60 m along x; bodies as the cells (column range, thickness)
+        let mut g = Grid::new(120, 10, 0.0, 5.0, 0.5, -9999.0);
+        g.data.iter_mut().for_each(|z| *z = 0.0);
+        let path: Vec<[f64; 3]> = (0..=60).map(|i| [i as f64, 2.5, 0.0]).collect();
+        let ch = Chainage::new(&path);
+        let loc = Locator::new(&ch);
+        let body = |parts: &[(std::ops::Range<usize>, f64)]| {
+            let (mut cells, mut placed) = (Vec::new(), Vec::new());
+            for (cols, t) in parts {
+                for r in 2..8 {
+                    for c in cols.clone() {
+                        let (x, y) = g.centre(c, r);
+                        cells.push(r * g.width + c);
+                        placed.push([x, y, x, *t, 0.05]);
+                    }
+                }
+            }
+            let v: f64 = placed.iter().map(|c| c[3] * 0.25).sum();
+            let cx = placed.iter().map(|c| c[0] * c[3] * 0.25).sum::<f64>() / v;
+            let cy = placed.iter().map(|c| c[1] * c[3] * 0.25).sum::<f64>() / v;
+            Body {
+                station_m: cx,
+                volume_m3: v,
+                centroid: [cx, cy, 0.0],
+                area_m2: cells.len() as f64 * 0.25,
+                max_thickness_m: 1.0,
+                baseline_uncertainty_m3: 0.0,
+                on_rock: false,
+                placed,
+                cells,
+            }
+        };
+        // February: a 30 m³ deposit at x 5-15 and a 15 m³ strip at x 35-45, apart;
+        // November: the deposit 2 m on, its foot (0.1 m) reaching the strip
+        let from = vec![body(&[(10..30, 1.0)]), body(&[(70..90, 0.5)])];
+        let to = vec![body(&[(14..34, 1.0), (34..70, 0.1), (70..90, 0.5)])];
+        let p = DepositParams { min_thickness_m: 0.3, min_volume_m3: 10.0, match_m: 15.0 };
+        let whole = match_bodies(&from, &to, &g, &g, &p);
+        let moved = whole.iter().find(|d| d.volume_from_m3 > 20.0).unwrap();
+        assert!(moved.migration_m.unwrap_or(0.0) > 10.0, "{whole:?}");
+        let split = split_merged(to.clone(), &from, &g, &g, &loc);
+        assert_eq!(split.len(), 2);
+        let total: f64 = split.iter().map(|b| b.volume_m3).sum();
+        assert!((total - to[0].volume_m3).abs() < 1e-9);
+        let d = match_bodies(&from, &split, &g, &g, &p);
+        let moved = d.iter().find(|d| d.volume_from_m3 > 20.0).unwrap();
+        let m = moved.migration_m.expect("matched");
+        assert!(m > 1.5 && m < 3.0, "{d:?}");
+        let strip = d.iter().find(|d| (d.volume_from_m3 - 15.0).abs() < 1e-9).unwrap();
+        assert!(strip.volume_to_m3 > 15.0 && strip.migration_m.unwrap() < 2.0, "{d:?}");
+        // neither of February's bodies holds two of November's: they stay whole
+        assert_eq!(split_merged(from.clone(), &split, &g, &g, &loc), from);
     }
 
     #[test]

@@ -320,6 +320,10 @@ pub fn compare(from: &EpochData, to: &EpochData, progress: &dyn Fn(&str)) -> Res
         deposits::bodies_of_pair(&from_dem.z, to_grid, &loc, path.length(), &dpar);
     bodies_from.retain(in_range);
     bodies_to.retain(in_range);
+    // a body of one epoch that holds two of the other's is split between them
+    let (whole_from, whole_to) = (bodies_from.clone(), bodies_to.clone());
+    let bodies_to = deposits::split_merged(bodies_to, &whole_from, &to_dem.z, &from_dem.z, &loc);
+    let bodies_from = deposits::split_merged(bodies_from, &whole_to, &from_dem.z, &to_dem.z, &loc);
     let mut deposits = deposits::match_bodies(&bodies_from, &bodies_to, &from_dem.z, &to_dem.z, &dpar);
     for d in &mut deposits {
         d.unreliable = registration.unreliable_at(d.station_m);
