@@ -1260,9 +1260,12 @@ pub fn match_bodies(from: &[Body], to: &[Body], from_grid: &Grid, to_grid: &Grid
             // touching footprints match at any distance, but not a body several
             // times the other's volume: a remnant or a sliver beside a deposit that
             // came (`paper` 3's 26 m³ of baseline noise 24 m up from a new 229 m³
-            // deposit would read as its migration)
+            // deposit would read as its migration); apart, within `match_m` with each
+            // factor e between the volumes counting VOLUME_FOLD_M more, as the pairs
+            // are ranked (gullygen `paper` 7: a new 225-m³ deposit 12 m from 32 m³ of
+            // baseline noise had read as the noise grown seven times and moved)
             let fold = (a.volume_m3.max(1e-6) / b.volume_m3.max(1e-6)).ln().abs();
-            if (touch && fold <= TOUCH_FOLD_MAX.ln()) || d <= p.match_m {
+            if (touch && fold <= TOUCH_FOLD_MAX.ln()) || d + VOLUME_FOLD_M * fold <= p.match_m {
                 cand.push((d + VOLUME_FOLD_M * fold, d, i, j));
             }
         }
@@ -1592,6 +1595,14 @@ mod tests {
         assert_eq!(d.len(), 1, "{d:?}");
         assert!((d[0].station_m - (40.0 * 12.0 + 60.0 * 30.0) / 100.0).abs() < 1e-9, "{d:?}");
         assert!((d[0].migration_m.unwrap() - 18.0).abs() < 1e-9, "{d:?}");
+        // apart, a new 225 m³ deposit 12 m from 32 m³ of baseline noise did not grow
+        // out of it (the fold of volume counts 3 m each: 12 + 3 ln 7 is beyond
+        // 15 m); eroded to a fifth 2.6 m on, a deposit is still itself
+        let (noise, new) = ([body(10.0, 32.0, 10)], [body(22.0, 225.0, 30)]);
+        let d = match_bodies(&noise, &new, &g, &g, &p);
+        assert!(d.iter().all(|d| d.migration_m.is_none()), "{d:?}");
+        let d = match_bodies(&[body(10.0, 345.0, 10)], &[body(12.6, 79.0, 30)], &g, &g, &p);
+        assert!((d[0].migration_m.unwrap() - 2.6).abs() < 1e-9, "{d:?}");
     }
 
     #[test]
