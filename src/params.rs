@@ -97,8 +97,9 @@ pub struct Params {
     /// Change: smallest deposit body reported (m³): many boulders' worth, above what a
     /// misfit of the wall baseline adds up to along a reach.
     pub deposit_min_volume_m3: f64,
-    /// Change: deposits of two epochs whose centroids lie within this (m) are one deposit
-    /// (as are those whose footprints touch).
+    /// Change: deposits of two epochs whose centroids lie within this (m), each factor e
+    /// between their volumes counting 3 m more, are one deposit (as are those whose
+    /// footprints touch).
     pub deposit_match_m: f64,
     /// Change: the DoD's volume budget counts cells up to this height above the bed (m):
     /// the channel floor and lower banks, where debris flows act; the upper walls are
