@@ -1196,11 +1196,11 @@ pub fn split_merged(bodies: Vec<Body>, others: &[Body], grid: &Grid, other_grid:
         while let Some(j) = front.pop_front() {
             let (x, y) = at[j];
             for (dx, dy) in [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)] {
-                if let Some(&q) = index.get(&(x + dx, y + dy)) {
-                    if part[q] == usize::MAX {
-                        part[q] = part[j];
-                        front.push_back(q);
-                    }
+                if let Some(&q) = index.get(&(x + dx, y + dy))
+                    && part[q] == usize::MAX
+                {
+                    part[q] = part[j];
+                    front.push_back(q);
                 }
             }
         }
