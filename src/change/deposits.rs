@@ -1042,29 +1042,8 @@ fn bodies(
             }
         }
         members.sort_unstable();
-        let (mut v, mut m) = (0.0, [0.0; 3]);
-        let mut tmax: f64 = 0.0;
-        for &k in &members {
-            let t = thick[k];
-            let (r, c) = (k / w, k % w);
-            let (x, y) = dem.centre(c, r);
-            let z = dem.data[k] as f64 - t / 2.0;
-            v += t * area;
-            m = [m[0] + x * t * area, m[1] + y * t * area, m[2] + z * t * area];
-            tmax = tmax.max(t);
-        }
-        let centroid = [m[0] / v, m[1] / v, m[2] / v];
-        out.push(Body {
-            station_m: path.locate(centroid[0], centroid[1]).0,
-            volume_m3: v,
-            centroid,
-            area_m2: members.len() as f64 * area,
-            max_thickness_m: tmax,
-            baseline_uncertainty_m3: 0.0,
-            on_rock: false,
-            placed: Vec::new(),
-            cells: members,
-        });
+        let t: Vec<f64> = members.iter().map(|&k| thick[k]).collect();
+        out.push(body_of(dem, path, members, &t));
     }
     // bodies down to half the least volume are kept for matching: a body just over
     // it in one epoch and just under in the other is the same body, not one that
@@ -1148,6 +1127,33 @@ pub fn migration_uncertainty(a: &Body, b: &Body) -> f64 {
         .fold(0.0, |u, d| if d.is_nan() { f64::INFINITY } else { u.max(d) })
 }
 
+/// The body of `cells` of `dem` (thickness `t` each, m): its volume, its centroid (each
+/// cell's thickness at half its height below the surface), its outline's area; no
+/// baseline uncertainty yet.
+fn body_of(dem: &Grid, path: &Locator, cells: Vec<usize>, t: &[f64]) -> Body {
+    let area = dem.cell_m * dem.cell_m;
+    let (mut v, mut m, mut tmax) = (0.0, [0.0; 3], 0.0f64);
+    for (&k, &t) in cells.iter().zip(t) {
+        let (x, y) = dem.centre(k % dem.width, k / dem.width);
+        let z = dem.data[k] as f64 - t / 2.0;
+        v += t * area;
+        m = [m[0] + x * t * area, m[1] + y * t * area, m[2] + z * t * area];
+        tmax = tmax.max(t);
+    }
+    let centroid = [m[0] / v, m[1] / v, m[2] / v];
+    Body {
+        station_m: path.locate(centroid[0], centroid[1]).0,
+        volume_m3: v,
+        centroid,
+        area_m2: cells.len() as f64 * area,
+        max_thickness_m: tmax,
+        baseline_uncertainty_m3: 0.0,
+        on_rock: false,
+        placed: Vec::new(),
+        cells,
+    }
+}
+
 /// A body of the other epoch is inside one of this epoch's where at least this share
 /// of its cells lies in it ([`split_merged`]).
 const MERGE_SHARE: f64 = 0.5;
@@ -1209,31 +1215,14 @@ pub fn split_merged(bodies: Vec<Body>, others: &[Body], grid: &Grid, other_grid:
             if members.is_empty() {
                 continue;
             }
-            let (mut v, mut m, mut tmax, mut unc, mut rock) = (0.0, [0.0; 3], 0.0f64, 0.0, 0.0);
-            for &j in &members {
-                let (k, c) = (b.cells[j], b.placed[j]);
-                let t = c[3];
-                let z = grid.data[k] as f64 - t / 2.0;
-                v += t * area;
-                m = [m[0] + c[0] * t * area, m[1] + c[1] * t * area, m[2] + z * t * area];
-                tmax = tmax.max(t);
-                unc += c[4] * area;
-                if steeper_than_loose(grid, k) {
-                    rock += t * area;
-                }
-            }
-            let centroid = [m[0] / v, m[1] / v, m[2] / v];
-            out.push(Body {
-                station_m: path.locate(centroid[0], centroid[1]).0,
-                volume_m3: v,
-                centroid,
-                area_m2: members.len() as f64 * area,
-                max_thickness_m: tmax,
-                baseline_uncertainty_m3: unc,
-                on_rock: rock > POOR_BASELINE_SHARE * v,
-                placed: members.iter().map(|&j| b.placed[j]).collect(),
-                cells: members.iter().map(|&j| b.cells[j]).collect(),
-            });
+            let t: Vec<f64> = members.iter().map(|&j| b.placed[j][3]).collect();
+            let mut one = body_of(grid, path, members.iter().map(|&j| b.cells[j]).collect(), &t);
+            one.placed = members.iter().map(|&j| b.placed[j]).collect();
+            one.baseline_uncertainty_m3 = one.placed.iter().map(|c| c[4] * area).sum();
+            let rock: f64 =
+                one.cells.iter().zip(&t).filter(|(k, _)| steeper_than_loose(grid, **k)).map(|(_, t)| t * area).sum();
+            one.on_rock = rock > POOR_BASELINE_SHARE * one.volume_m3;
+            out.push(one);
         }
     }
     out
