@@ -2,6 +2,16 @@
 //! and [`Gray`], the orthophoto's luminance. Reading and writing them is
 //! [`crate::io::raster`]'s.
 
+/// The cells next to cell `k` of a `w` × `h` grid (row-major), diagonals included.
+pub fn neighbours(k: usize, w: usize, h: usize) -> impl Iterator<Item = usize> {
+    const STEPS: [(i64, i64); 8] = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)];
+    let (r, c) = ((k / w) as i64, (k % w) as i64);
+    STEPS.into_iter().filter_map(move |(dr, dc)| {
+        let (rr, cc) = (r + dr, c + dc);
+        (rr >= 0 && cc >= 0 && rr < h as i64 && cc < w as i64).then(|| rr as usize * w + cc as usize)
+    })
+}
+
 /// A regular north-up grid of `f32` cells, row 0 at the north edge.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Grid {

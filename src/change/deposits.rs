@@ -37,7 +37,7 @@
 //! slid or collapsed with little change of volume reads as migration.
 
 use crate::chainage::Locator;
-use crate::raster::Grid;
+use crate::raster::{Grid, neighbours};
 use serde::Serialize;
 
 /// Wall band fitted for the baseline (m above the bed): above the talus.
@@ -949,16 +949,6 @@ fn steeper_than_loose(dem: &Grid, k: usize) -> bool {
     })
 }
 
-/// The cells next to cell `k` of a `w` × `h` grid (row-major), diagonals included.
-fn neighbours(k: usize, w: usize, h: usize) -> impl Iterator<Item = usize> {
-    const STEPS: [(i64, i64); 8] = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)];
-    let (r, c) = ((k / w) as i64, (k % w) as i64);
-    STEPS.into_iter().filter_map(move |(dr, dc)| {
-        let (rr, cc) = (r + dr, c + dc);
-        (rr >= 0 && cc >= 0 && rr < h as i64 && cc < w as i64).then(|| rr as usize * w + cc as usize)
-    })
-}
-
 /// Deposit bodies of one epoch's DEM (its `cells` placed along `path`) over `base`,
 /// and the thickness above the baseline, cell for cell (nodata where none).
 fn bodies(
@@ -1154,6 +1144,13 @@ fn body_of(dem: &Grid, path: &Locator, cells: Vec<usize>, t: &[f64]) -> Body {
     }
 }
 
+/// Cell `k` of `g` as whole cells east and north of the CRS origin: the same place on
+/// two grids of one cell size whatever their extents.
+fn world_cell(g: &Grid, k: usize) -> (i64, i64) {
+    let (r, c) = (k / g.width, k % g.width);
+    ((g.x0 / g.cell_m).round() as i64 + c as i64, (g.y0 / g.cell_m).round() as i64 - r as i64)
+}
+
 /// A body of the other epoch is inside one of this epoch's where at least this share
 /// of its cells lies in it ([`split_merged`]).
 const MERGE_SHARE: f64 = 0.5;
@@ -1167,16 +1164,12 @@ const MERGE_SHARE: f64 = 0.5;
 /// a migration towards it: gullygen `steep` 9's collapse, 2.3 m moved, read 6.8 m
 /// with an 88-m³ strip 30 m upstream taken in.
 pub fn split_merged(bodies: Vec<Body>, others: &[Body], grid: &Grid, other_grid: &Grid, path: &Locator) -> Vec<Body> {
-    let world = |g: &Grid, k: usize| {
-        let (r, c) = (k / g.width, k % g.width);
-        (((g.x0 / g.cell_m).round() as i64 + c as i64), ((g.y0 / g.cell_m).round() as i64 - r as i64))
-    };
     let other_cells: Vec<std::collections::BTreeSet<(i64, i64)>> =
-        others.iter().map(|o| o.cells.iter().map(|&k| world(other_grid, k)).collect()).collect();
+        others.iter().map(|o| o.cells.iter().map(|&k| world_cell(other_grid, k)).collect()).collect();
     let area = grid.cell_m * grid.cell_m;
     let mut out = Vec::with_capacity(bodies.len());
     for b in bodies {
-        let at: Vec<(i64, i64)> = b.cells.iter().map(|&k| world(grid, k)).collect();
+        let at: Vec<(i64, i64)> = b.cells.iter().map(|&k| world_cell(grid, k)).collect();
         let inside: Vec<usize> = (0..others.len())
             .filter(|&i| {
                 let shared = at.iter().filter(|c| other_cells[i].contains(c)).count();
@@ -1188,7 +1181,7 @@ pub fn split_merged(bodies: Vec<Body>, others: &[Body], grid: &Grid, other_grid:
             continue;
         }
         // each cell's part: the body it is nearest to through this one
-        let index: std::collections::HashMap<(i64, i64), usize> = at.iter().enumerate().map(|(j, &c)| (c, j)).collect();
+        let index: std::collections::HashMap<usize, usize> = b.cells.iter().enumerate().map(|(j, &k)| (k, j)).collect();
         let mut part = vec![usize::MAX; at.len()];
         let mut front = std::collections::VecDeque::new();
         for (n, &i) in inside.iter().enumerate() {
@@ -1200,9 +1193,8 @@ pub fn split_merged(bodies: Vec<Body>, others: &[Body], grid: &Grid, other_grid:
             }
         }
         while let Some(j) = front.pop_front() {
-            let (x, y) = at[j];
-            for (dx, dy) in [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)] {
-                if let Some(&q) = index.get(&(x + dx, y + dy))
+            for k in neighbours(b.cells[j], grid.width, grid.height) {
+                if let Some(&q) = index.get(&k)
                     && part[q] == usize::MAX
                 {
                     part[q] = part[j];
@@ -1231,12 +1223,8 @@ pub fn split_merged(bodies: Vec<Body>, others: &[Body], grid: &Grid, other_grid:
 /// Matches bodies across epochs (both found on DEMs of one aligned grid, `from_grid`
 /// and `to_grid` giving each its cells' world positions) into deposits.
 pub fn match_bodies(from: &[Body], to: &[Body], from_grid: &Grid, to_grid: &Grid, p: &DepositParams) -> Vec<Deposit> {
-    let world = |g: &Grid, k: usize| {
-        let (r, c) = (k / g.width, k % g.width);
-        (((g.x0 / g.cell_m).round() as i64 + c as i64), ((g.y0 / g.cell_m).round() as i64 - r as i64))
-    };
     let footprint = |g: &Grid, b: &Body| -> std::collections::BTreeSet<(i64, i64)> {
-        b.cells.iter().map(|&k| world(g, k)).collect()
+        b.cells.iter().map(|&k| world_cell(g, k)).collect()
     };
     let fa: Vec<_> = from.iter().map(|b| footprint(from_grid, b)).collect();
     let fb: Vec<_> = to.iter().map(|b| footprint(to_grid, b)).collect();

@@ -26,7 +26,7 @@
 use crate::chainage::Locator;
 use crate::dem::Dem;
 use crate::geom::median;
-use crate::raster::Grid;
+use crate::raster::{Grid, neighbours};
 use serde::Serialize;
 
 /// Student's t for a 95 % level of detection.
@@ -209,22 +209,16 @@ fn widen(
     for (i, c) in cells.iter().enumerate() {
         at[c.0] = i;
     }
-    let phi = |x: f64| (-0.5 * x * x).exp() / (2.0 * std::f64::consts::PI).sqrt();
     let mut false_m3 = [0.0; 2];
     let mut out = sign.to_vec();
     for (i, &(k, dz, t, _, _)) in cells.iter().enumerate() {
         if sign[i] != 0 {
             continue;
         }
-        let (r, c) = ((k / width) as i64, (k % width) as i64);
         // the signs of the strict patches beside it (bit 0 erosion, bit 1 deposition)
         let mut beside = 0u8;
-        for (dr, dc) in [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)] {
-            let (rr, cc) = (r + dr, c + dc);
-            if rr < 0 || cc < 0 || rr as usize >= height || cc as usize >= width {
-                continue;
-            }
-            match at[rr as usize * width + cc as usize] {
+        for q in neighbours(k, width, height) {
+            match at[q] {
                 usize::MAX => {}
                 j if sign[j] < 0 => beside |= 1,
                 j if sign[j] > 0 => beside |= 2,
@@ -242,6 +236,11 @@ fn widen(
         }
     }
     (out, false_m3)
+}
+
+/// The standard normal density.
+fn phi(x: f64) -> f64 {
+    (-0.5 * x * x).exp() / (2.0 * std::f64::consts::PI).sqrt()
 }
 
 /// The lower threshold the ring around a patch passes, in σ of a cell's level of
@@ -390,7 +389,6 @@ pub fn difference(
     // σe (1.4826 × MAD over the compared cells, most of which did not change), each
     // compared cell adds E[X·1(X > L)] = σe φ(L/σe) of false volume to erosion and
     // to deposition
-    let phi = |x: f64| (-0.5 * x * x).exp() / (2.0 * std::f64::consts::PI).sqrt();
     let false_volume: f64 =
         if sigma_e > 0.0 { cells.iter().map(|c| area * sigma_e * phi(c.2 / sigma_e)).sum() } else { 0.0 };
     let (ue, ud) = (
