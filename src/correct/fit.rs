@@ -273,9 +273,10 @@ fn nelder_mead(f: impl Fn(&[f64]) -> f64, x0: &[f64], step: &[f64], iters: usize
 /// Distance (m) beyond which a path sample counts as an outlier.
 const CAP_M: f64 = 15.0;
 
-/// A heading drift is kept only when it lowers the objective by more than this
-/// fraction: walker wander alone buys a fraction of a percent with a spurious drift,
-/// a real one (tenths of a degree and up over a kilometre) buys far more.
+/// Without control points, a heading drift is kept only when it lowers the
+/// objective by more than this fraction: walker wander alone buys a fraction of a
+/// percent with a spurious drift, a real one (tenths of a degree and up over a
+/// kilometre) buys far more. With them, the drift's priors govern it instead.
 const DRIFT_GAIN: f64 = 0.02;
 
 /// A world point the corrected path must pass: the referred end point or a control
@@ -514,7 +515,14 @@ pub fn fit(
         Some(b) if least(&b) < least(&on) * (1.0 - DRIFT_GAIN) => (true, b),
         _ => (false, on),
     };
-    let with_drift = drifting.1 < plain.1 * (1.0 - DRIFT_GAIN);
+    // With control points (two segments or more), the drift is always fitted: its
+    // priors (DRIFT_PRIOR and the change between segments) already hold it to what
+    // SLAM's heading drift is, and the segment past the last tie has only the drift
+    // to carry the heading on. Held to the first segment's heading instead, that
+    // segment ended 0.26-0.53 % of the walk off on gullygen `paper` 1 and `steep` 7
+    // in November (one control point halfway), where the gain rule had dropped a
+    // true drift of -0.6 and +1.2 degrees.
+    let with_drift = segs > 1 || drifting.1 < plain.1 * (1.0 - DRIFT_GAIN);
     let best = if with_drift { &drifting.0 } else { &plain.0 };
     // the parameters in play: the scales, the headings (one without drift), the start
     let mut active: Vec<usize> = (0..segs).collect();
