@@ -11,8 +11,9 @@
 //! 4. [`vertical`]: `f_e` from the barometer or the end elevation (Eq. 3), or a
 //!    continuous barometric correction.
 //! 5. Units (Eq. 9–11): each map point joins the unit of its nearest densified
-//!    trajectory point in XY and moves rigidly with it (`unit_path = "smoothed"`: of
-//!    the trajectory smoothed in XY, a keyframe's sway its own offset from its unit). **Erratum, Eq. 10**: the
+//!    trajectory point in XY and moves with the walk where it lies along it, between
+//!    that unit and the next (`unit_path = "smoothed"`: of the trajectory smoothed
+//!    in XY, a keyframe's sway its own offset from its unit). **Erratum, Eq. 10**: the
 //!    paper writes `ũ = u − A_j`, which moves points against their trajectory point;
 //!    here `ũ = u + A_j`, then the unit's rotation, so an undrifted survey comes out
 //!    unchanged and a drifted one lands on the true surface (tests against truth).
@@ -662,12 +663,35 @@ pub fn georeferenced_report(trajectory: Option<&Trajectory>, dense_points: usize
 }
 
 impl Correction {
-    /// Moves a SLAM point that belongs to dense unit `j`, rigidly with the unit.
+    /// Moves a SLAM point that belongs to dense unit `j` with the walk where the
+    /// point lies along it: between `j` and the neighbour on the point's side, at the
+    /// point's projection on the segment between them, the units' corrected places
+    /// and rotations interpolated there. A unit moved rigidly would carry the offset
+    /// along the walk from its own place at the SLAM frame's scale, a saw-tooth of
+    /// up to (f_h − 1) × half the unit spacing along the walk and, where the walk
+    /// climbs, (1/f_e − 1) × its gradient × that spacing vertically (±2–7 cm on
+    /// `synth` and gullygen at 0.5 m units), which no rigid reach of the
+    /// registration takes out.
     fn move_with(&self, j: usize, q: [f64; 3]) -> [f64; 3] {
-        let t = self.dense.xyz[j];
-        let c = self.dense_corrected[j];
-        let a = self.warp.rotation_at(self.dense.frac[j]);
-        let d = crate::geom::rotate(a, [q[0] - t[0], q[1] - t[1]]);
+        let (xyz, n) = (&self.dense.xyz, self.dense.xyz.len());
+        let along = |a: usize| -> f64 {
+            let (t0, t1) = (xyz[a], xyz[a + 1]);
+            let (dx, dy) = (t1[0] - t0[0], t1[1] - t0[1]);
+            ((q[0] - t0[0]) * dx + (q[1] - t0[1]) * dy) / (dx * dx + dy * dy).max(1e-12)
+        };
+        let (a, f) = if j + 1 < n && along(j) >= 0.0 {
+            (j, along(j).min(1.0))
+        } else if j > 0 {
+            (j - 1, along(j - 1).clamp(0.0, 1.0))
+        } else {
+            (j, 0.0)
+        };
+        let b = (a + 1).min(n - 1);
+        let lerp = |u: [f64; 3], v: [f64; 3]| -> [f64; 3] { std::array::from_fn(|k| u[k] + f * (v[k] - u[k])) };
+        let t = lerp(xyz[a], xyz[b]);
+        let c = lerp(self.dense_corrected[a], self.dense_corrected[b]);
+        let frac = self.dense.frac[a] + f * (self.dense.frac[b] - self.dense.frac[a]);
+        let d = crate::geom::rotate(self.warp.rotation_at(frac), [q[0] - t[0], q[1] - t[1]]);
         [c[0] + d[0], c[1] + d[1], c[2] + (q[2] - t[2])]
     }
 
@@ -690,7 +714,8 @@ impl Correction {
     }
 
     /// The corrected map: each point joins its nearest dense unit (XY) and moves with
-    /// it; the unit index is kept as the `unit` attribute.
+    /// the walk there ([`Self::move_with`]); the unit index is kept as the `unit`
+    /// attribute.
     pub fn correct_map(&self, map: &PointCloud) -> Result<PointCloud, CorrectError> {
         let xy: Vec<[f64; 2]> = self.dense.xyz.iter().map(|q| [q[0], q[1]]).collect();
         let tree = ImmutableKdTree::new_from_slice(&xy).expect("a dense path has points");
@@ -759,6 +784,36 @@ pub fn trajectory_errors(t: &[[f64; 3]], reference: &[[f64; 3]]) -> TrajectoryEr
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A map point moves with the walk where it lies along it, not rigidly with the
+    /// nearest unit: on a straight walk climbing 1 in 5, corrected by f_h 1.1 and a
+    /// vertical factor of 2, every point between two units (0.5 m apart) lands on
+    /// its true place. Moved rigidly with the nearest unit, a point 0.2 m past it
+    /// lands 2 cm short along the walk and 4 cm low.
+    #[test]
+    fn a_point_between_two_units_moves_with_the_walk_there() {
+        let p = Params::default();
+        let traj = Trajectory { time: None, xyz: (0..41).map(|i| [i as f64, 0.0, 0.2 * i as f64]).collect() };
+        let mut c = identity(&traj, &p).unwrap();
+        let (f_h, f_e) = (1.1, 2.0);
+        c.warp = Warp::similarity(f_h, 0.0, 0.0);
+        c.dense_corrected = c.dense.xyz.iter().map(|q| [f_h * q[0], f_h * q[1], f_e * q[2]]).collect();
+        for x in [3.0, 10.2, 10.45, 17.7, 25.05, 39.9] {
+            // a point 5 m to the left and 1 m above the walk at SLAM chainage x
+            let slam = [x, 5.0, 0.2 * x + 1.0];
+            let truth = [f_h * x, 5.0, f_e * 0.2 * x + 1.0];
+            let j = (0..c.dense.xyz.len())
+                .min_by(|&a, &b| {
+                    let d = |k: usize| (c.dense.xyz[k][0] - x).powi(2) + (c.dense.xyz[k][1] - 5.0).powi(2);
+                    d(a).total_cmp(&d(b))
+                })
+                .unwrap();
+            let got = c.move_with(j, slam);
+            for a in 0..3 {
+                assert!((got[a] - truth[a]).abs() < 1e-9, "x {x}: {got:?} against {truth:?}");
+            }
+        }
+    }
 
     #[test]
     fn keyframes_outside_the_channel_are_counted_with_their_distance() {
