@@ -279,6 +279,18 @@ const CAP_M: f64 = 15.0;
 /// kilometre) buys far more. With them, the drift's priors govern it instead.
 const DRIFT_GAIN: f64 = 0.02;
 
+/// With the walk's end point given, the walk's distance from the centreline is
+/// kept only where it lowers the objective by more than this fraction. Held at both
+/// ends, a walk fitted on a centreline that lies off the bed by a lit wall's width
+/// is bowed onto it in between: gullygen `nobaro` 1–3 came out 9.9–10.9 m off at
+/// mid-walk (7.3–8.0 m rms), seed 1's map turned by up to 3°; beside the line,
+/// 1.0–2.5 m (0.7–1.7 m rms), at distances of 5.9–9.3 m, which lowered seed 1's
+/// objective by 56–57 %. Where the
+/// centreline has no such bias (`synth`'s DOM), a distance buys 0.3–4.3 % from the
+/// walker's wander and a drift traded against it (seed 3: 0.84 m, the walk 0.4 m
+/// worse rms; seed 4 at 098d034: 1.4 m with a drift 1.3° too large).
+const HELD_DISTANCE_GAIN: f64 = 0.15;
+
 /// A world point the corrected path must pass: the referred end point or a control
 /// point, tied to a dense index of the path.
 #[derive(Debug, Clone, Copy)]
@@ -498,21 +510,20 @@ pub fn fit(
     // only where it lowers the objective by more than DRIFT_GAIN (on gullygen it
     // halves it): with both ends of the walk held (the start, a tie), a drift bows
     // the walk to one side in between and so does a distance, which would otherwise
-    // stand in for a drift that is there. With the walk's end point given, the two
-    // cannot be told apart at all (on synth's survey of seed 4, a distance of 1.4 m
-    // and a drift 1.3° too large fitted better than the truth), and the end point
-    // governs: the walk is fitted on the centreline, as the paper's Eq. 2 does.
+    // stand in for a drift that is there. With the walk's end point given, the
+    // distance must buy more (HELD_DISTANCE_GAIN).
     let at = |held: Option<f64>| (solve(false, held), solve(true, held));
     let end_given = ties.iter().any(|t| t.index + 1 == path_xy.len());
-    let (on, off_line) = if end_given || !beside {
+    let (on, off_line) = if !beside {
         (at(Some(0.0)), None)
     } else {
         let (on, off_line) = rayon::join(|| at(Some(0.0)), || at(None));
         (on, Some(off_line))
     };
     let least = |f: &(Solved, Solved)| f.0.1.min(f.1.1);
+    let gain = if end_given { HELD_DISTANCE_GAIN } else { DRIFT_GAIN };
     let (offset, (plain, drifting)) = match off_line {
-        Some(b) if least(&b) < least(&on) * (1.0 - DRIFT_GAIN) => (true, b),
+        Some(b) if least(&b) < least(&on) * (1.0 - gain) => (true, b),
         _ => (false, on),
     };
     // With control points (two segments or more), the drift is always fitted: its
@@ -670,6 +681,15 @@ mod tests {
         let miss = (end[0] - want[0]).hypot(end[1] - want[1]);
         assert!(miss < 1.0, "ends {miss:.2} m off");
         assert!(fit.residual_m < 0.3, "{}", fit.residual_m);
+        // with the end point given, too: held on the centreline, the walk would be
+        // bowed onto it between its ends (gullygen `nobaro`: 8 m rms)
+        let last = slam.len() - 1;
+        let end = [Tie { xy: walk[last], index: last, offset: [0.0; 2], sigma_m: 0.1 }];
+        let held = super::fit(&slam, &frac, |_| walk[0], &centre, &end, 0.0, 20.0, true);
+        assert!((held.offset_m + 6.0).abs() < 0.3, "offset with the end given {}", held.offset_m);
+        let placed = place(&slam, &frac, &held.warp, walk[0]);
+        let worst = placed.iter().zip(&walk).map(|(a, b)| (a[0] - b[0]).hypot(a[1] - b[1])).fold(0.0, f64::max);
+        assert!(worst < 1.0, "with the end given the walk lies {worst:.2} m off");
     }
 
     #[test]
