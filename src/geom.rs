@@ -103,6 +103,25 @@ pub fn rotate_back(angle: f64, v: [f64; 2]) -> [f64; 2] {
     [r.x, r.y]
 }
 
+/// Where (x, y) lies along a polyline, given `k`, the vertex nearest to it: the
+/// segment `(k0, k0 + 1)` it projects onto (the one after `k`, or else the one
+/// before) and the fraction along it, within [0, 1] (`(k, 0)` on a single vertex).
+pub fn along_polyline(line: &[[f64; 3]], k: usize, p: [f64; 2]) -> (usize, f64) {
+    let on = |a: usize| {
+        let (t0, t1) = (line[a], line[a + 1]);
+        let (dx, dy) = (t1[0] - t0[0], t1[1] - t0[1]);
+        ((p[0] - t0[0]) * dx + (p[1] - t0[1]) * dy) / (dx * dx + dy * dy).max(1e-12)
+    };
+    let next = if k + 1 < line.len() { on(k) } else { -1.0 };
+    if next >= 0.0 {
+        (k, next.min(1.0))
+    } else if k > 0 {
+        (k - 1, on(k - 1).clamp(0.0, 1.0))
+    } else {
+        (k, 0.0)
+    }
+}
+
 /// Reads a number that is `null` in JSON (serde_json writes NaN so) as NaN.
 pub fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
     Ok(<Option<f64> as serde::Deserialize>::deserialize(d)?.unwrap_or(f64::NAN))

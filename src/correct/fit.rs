@@ -285,10 +285,10 @@ const DRIFT_GAIN: f64 = 0.02;
 /// is bowed onto it in between: gullygen `nobaro` 1–3 came out 9.9–10.9 m off at
 /// mid-walk (7.3–8.0 m rms), seed 1's map turned by up to 3°; beside the line,
 /// 1.0–2.5 m (0.7–1.7 m rms), at distances of 5.9–9.3 m, which lowered seed 1's
-/// objective by 56–57 %. Where the
-/// centreline has no such bias (`synth`'s DOM), a distance buys 0.3–4.3 % from the
-/// walker's wander and a drift traded against it (seed 3: 0.84 m, the walk 0.4 m
-/// worse rms; seed 4 at 098d034: 1.4 m with a drift 1.3° too large).
+/// objective by 56–57 %. Where the centreline has no such bias (`synth`'s DOM), a
+/// distance buys 0.3–4.3 % from the walker's wander and a drift traded against it
+/// (seed 3: 0.84 m, the walk 0.4 m worse rms; seed 4 at 098d034: 1.4 m with a drift
+/// 1.3° too large).
 const HELD_DISTANCE_GAIN: f64 = 0.15;
 
 /// A world point the corrected path must pass: the referred end point or a control

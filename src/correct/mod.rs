@@ -673,20 +673,9 @@ impl Correction {
     /// `synth` and gullygen at 0.5 m units), which no rigid reach of the
     /// registration takes out.
     fn move_with(&self, j: usize, q: [f64; 3]) -> [f64; 3] {
-        let (xyz, n) = (&self.dense.xyz, self.dense.xyz.len());
-        let along = |a: usize| -> f64 {
-            let (t0, t1) = (xyz[a], xyz[a + 1]);
-            let (dx, dy) = (t1[0] - t0[0], t1[1] - t0[1]);
-            ((q[0] - t0[0]) * dx + (q[1] - t0[1]) * dy) / (dx * dx + dy * dy).max(1e-12)
-        };
-        let (a, f) = if j + 1 < n && along(j) >= 0.0 {
-            (j, along(j).min(1.0))
-        } else if j > 0 {
-            (j - 1, along(j - 1).clamp(0.0, 1.0))
-        } else {
-            (j, 0.0)
-        };
-        let b = (a + 1).min(n - 1);
+        let xyz = &self.dense.xyz;
+        let (a, f) = crate::geom::along_polyline(xyz, j, [q[0], q[1]]);
+        let b = (a + 1).min(xyz.len() - 1);
         let lerp = |u: [f64; 3], v: [f64; 3]| -> [f64; 3] { std::array::from_fn(|k| u[k] + f * (v[k] - u[k])) };
         let t = lerp(xyz[a], xyz[b]);
         let c = lerp(self.dense_corrected[a], self.dense_corrected[b]);

@@ -456,18 +456,7 @@ impl<'a> Anchor<'a> {
             return self.rigid(k, p, err);
         }
         // the segment (k0, k0+1) the point projects onto
-        let proj = |k0: usize| {
-            let (a, b) = (self.truth[k0], self.truth[k0 + 1]);
-            let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
-            ((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / (dx * dx + dy * dy).max(1e-12)
-        };
-        let (k0, f) = if k + 1 < n && proj(k) >= 0.0 {
-            (k, proj(k).min(1.0))
-        } else if k > 0 {
-            (k - 1, proj(k - 1).clamp(0.0, 1.0))
-        } else {
-            (0, 0.0)
-        };
+        let (k0, f) = crate::geom::along_polyline(self.truth, k, [p[0], p[1]]);
         let a = self.rigid(k0, p, err);
         let b = self.rigid(k0 + 1, p, err);
         [a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1]), a[2] + f * (b[2] - a[2])]
