@@ -986,6 +986,10 @@ fn bodies(
             foot_could_be[i] = (base.at_followed(s, n).0 - b).clamp(0.0, t);
         }
     }
+    let mut station = vec![f64::NAN; thick.len()];
+    for &(k, s, _, _) in &placed {
+        station[k] = s;
+    }
     let (w, h) = (dem.width, dem.height);
     // the cells within GROW_REACH_M of a seed, through cells thick enough to grow
     // into (steps of one cell, diagonals included)
@@ -1031,9 +1035,11 @@ fn bodies(
                 }
             }
         }
-        members.sort_unstable();
-        let t: Vec<f64> = members.iter().map(|&k| thick[k]).collect();
-        out.push(body_of(dem, path, members, &t));
+        for mut part in split_at_necks(members, &thick, &station, area, p.min_volume_m3) {
+            part.sort_unstable();
+            let t: Vec<f64> = part.iter().map(|&k| thick[k]).collect();
+            out.push(body_of(dem, path, part, &t));
+        }
     }
     // bodies down to half the least volume are kept for matching: a body just over
     // it in one epoch and just under in the other is the same body, not one that
@@ -1052,10 +1058,6 @@ fn bodies(
     for &(k, s, _, cos) in &placed {
         let reach = ((s / SIGMA_REACH_M) as usize).min(sigma.len() - 1);
         vertical[k] = sigma[reach].hypot(BASELINE_TOLERANCE_M) / cos.max(0.2);
-    }
-    let mut station = vec![f64::NAN; thick.len()];
-    for &(k, s, _, _) in &placed {
-        station[k] = s;
     }
     for b in out.iter_mut() {
         b.baseline_uncertainty_m3 = b.cells.iter().map(|&k| (vertical[k] + foot_could_be[k]) * area).sum();
@@ -1077,6 +1079,87 @@ fn bodies(
         }
     }
     (out, grid)
+}
+
+/// A body is split where its volume per metre of chainage, averaged over
+/// [`NECK_WINDOW_M`] metres, falls below this share of the largest on either side:
+/// two mounds, not one. A wall's foot read as deposit for tens of metres otherwise
+/// joins a collapse beside it into one body: on gullygen `nobaro` 19, 220 m³ at an
+/// undercut's end (182–187 m) and a foot read 0.5 m thick from there to 222 m
+/// joined the collapse from 223 m on into 946 m³ whose centroid lay 20 m off the
+/// collapse's.
+const NECK_SHARE: f64 = 0.1;
+/// The window (m) the volume per metre is averaged over to find a neck.
+const NECK_WINDOW_M: usize = 3;
+
+/// `members` (cells, with `thick` and `station` each) split at the deepest neck of
+/// its volume per metre of chainage ([`NECK_SHARE`]), where both parts hold at
+/// least `min_volume_m3`, and each part again at its own. The cut lies midway
+/// along the neck's metres (the cells of the metre it lies in go upstream). One
+/// part, `members` itself, where there is no neck.
+fn split_at_necks(
+    members: Vec<usize>,
+    thick: &[f64],
+    station: &[f64],
+    area: f64,
+    min_volume_m3: f64,
+) -> Vec<Vec<usize>> {
+    let s0 = members.iter().map(|&k| station[k]).fold(f64::INFINITY, f64::min).floor();
+    let bin = |k: usize| ((station[k] - s0).max(0.0)) as usize;
+    let bins = members.iter().map(|&k| bin(k) + 1).max().unwrap_or(0);
+    if bins < 2 * NECK_WINDOW_M + 1 || !s0.is_finite() {
+        return vec![members];
+    }
+    let mut v = vec![0.0; bins];
+    for &k in &members {
+        v[bin(k)] += thick[k] * area;
+    }
+    let h = NECK_WINDOW_M / 2;
+    let mean: Vec<f64> = (0..bins)
+        .map(|j| {
+            let (a, b) = (j.saturating_sub(h), (j + h + 1).min(bins));
+            v[a..b].iter().sum::<f64>() / (b - a) as f64
+        })
+        .collect();
+    let mut before = vec![0.0; bins];
+    let mut upto = 0.0;
+    for j in 0..bins {
+        before[j] = upto;
+        upto += v[j];
+    }
+    let total = upto;
+    let peak_before: Vec<f64> = mean
+        .iter()
+        .scan(0.0f64, |m, &x| {
+            let p = *m;
+            *m = m.max(x);
+            Some(p)
+        })
+        .collect();
+    let mut peak_after = vec![0.0f64; bins];
+    for j in (0..bins - 1).rev() {
+        peak_after[j] = peak_after[j + 1].max(mean[j + 1]);
+    }
+    let ratio = |j: usize| mean[j] / peak_before[j].min(peak_after[j]);
+    let parts_hold = |j: usize| before[j] + v[j] >= min_volume_m3 && total - before[j] - v[j] >= min_volume_m3;
+    let neck = (1..bins - 1)
+        .filter(|&j| parts_hold(j) && ratio(j) < NECK_SHARE)
+        .min_by(|&a, &b| ratio(a).total_cmp(&ratio(b)).then(a.cmp(&b)));
+    let Some(deepest) = neck else { return vec![members] };
+    // cut in the middle of the neck (its metres below the share), so that a strip's
+    // volume does not all go to one side
+    let (mut a, mut b) = (deepest, deepest);
+    while a > 1 && ratio(a - 1) < NECK_SHARE {
+        a -= 1;
+    }
+    while b + 2 < bins && ratio(b + 1) < NECK_SHARE {
+        b += 1;
+    }
+    let j = if parts_hold((a + b) / 2) { (a + b) / 2 } else { deepest };
+    let (up, down): (Vec<usize>, Vec<usize>) = members.into_iter().partition(|&k| bin(k) <= j);
+    let mut parts = split_at_necks(up, thick, station, area, min_volume_m3);
+    parts.extend(split_at_necks(down, thick, station, area, min_volume_m3));
+    parts
 }
 
 /// How far (m) a deposit's migration from `a` to `b` moves when the baseline is
@@ -1732,6 +1815,55 @@ mod tests {
         let p = DepositParams { min_thickness_m: 0.3, min_volume_m3: 20.0, match_m: 15.0 };
         let d = match_bodies(&a, &b, &ga, &gb, &p);
         assert!(d.len() == 1 && d[0].baseline_poor, "{d:?}");
+    }
+
+    #[test]
+    fn two_mounds_joined_by_a_long_strip_are_two_bodies() {
+        // mounds 1 m high at x 20–27 and 50–58 (y −4..0), and between them a strip
+        // 0.35 m thick (over min_thickness, so all of it seeds) and 0.5 m wide; with
+        // `dip`, one mound 20–58 whose middle (30–48) is 0.5 m high instead
+        let (bare, _) = gully(None, false);
+        let with = |dip: bool| {
+            let mut g = bare.clone();
+            for r in 0..g.height {
+                for c in 0..g.width {
+                    let (x, y) = g.centre(c, r);
+                    let across = (-4.0..0.0).contains(&y);
+                    let mound = across && ((20.0..27.0).contains(&x) || (50.0..58.0).contains(&x));
+                    let t = if dip {
+                        match (across && (20.0..58.0).contains(&x), (30.0..48.0).contains(&x)) {
+                            (true, true) => 0.5,
+                            (true, false) => 1.0,
+                            _ => 0.0,
+                        }
+                    } else if mound {
+                        1.0
+                    } else if (27.0..50.0).contains(&x) && (-1.0..-0.5).contains(&y) {
+                        0.35
+                    } else {
+                        0.0
+                    };
+                    g.data[r * g.width + c] += t as f32;
+                }
+            }
+            g
+        };
+        let at = |bodies: &[Body]| -> Vec<(f64, f64)> {
+            let mut xs: Vec<(f64, f64)> = bodies.iter().map(|b| (b.centroid[0], b.volume_m3)).collect();
+            xs.sort_by(|a, b| a.0.total_cmp(&b.0));
+            xs
+        };
+        let [(two, _, _), _] = found_in(&with(false), None);
+        let xs = at(&two);
+        assert_eq!(xs.len(), 2, "(centroid x, m³): {xs:?}");
+        // each centroid within a metre of its mound's (joined: x 39, between them)
+        assert!((xs[0].0 - 23.5).abs() < 1.0 && (xs[1].0 - 54.0).abs() < 1.0, "{xs:?}");
+        // 28 and 32 m³, with the strip's 4 m³ shared between them
+        assert!((xs[0].1 + xs[1].1 - 64.0).abs() < 2.0 && xs[0].1 > 26.0 && xs[1].1 > 30.0, "{xs:?}");
+        // a mound lower in its middle, by half, is one body
+        let [(one, _, _), _] = found_in(&with(true), None);
+        assert_eq!(one.len(), 1, "(centroid x, m³): {:?}", at(&one));
+        assert!((one[0].volume_m3 - 116.0).abs() < 4.0, "{:.1} m³", one[0].volume_m3);
     }
 
     #[test]
