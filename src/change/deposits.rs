@@ -1464,6 +1464,18 @@ mod tests {
         bodies_of_pair(from, to, &loc, ch.length(), &p)
     }
 
+    /// The bare `gully` with `thickness(x, y)` (m) added over it, cell by cell.
+    fn bare_plus(thickness: impl Fn(f64, f64) -> f64) -> Grid {
+        let (mut g, _) = gully(None, false);
+        for r in 0..g.height {
+            for c in 0..g.width {
+                let (x, y) = g.centre(c, r);
+                g.data[r * g.width + c] += thickness(x, y) as f32;
+            }
+        }
+        g
+    }
+
     #[test]
     fn talus_over_the_wall_band_is_measured_from_the_wall_behind_it() {
         // an 8-m shelf reaches into the band the walls are fitted in; stray low cells
@@ -1822,31 +1834,24 @@ mod tests {
         // mounds 1 m high at x 20–27 and 50–58 (y −4..0), and between them a strip
         // 0.35 m thick (over min_thickness, so all of it seeds) and 0.5 m wide; with
         // `dip`, one mound 20–58 whose middle (30–48) is 0.5 m high instead
-        let (bare, _) = gully(None, false);
         let with = |dip: bool| {
-            let mut g = bare.clone();
-            for r in 0..g.height {
-                for c in 0..g.width {
-                    let (x, y) = g.centre(c, r);
-                    let across = (-4.0..0.0).contains(&y);
-                    let mound = across && ((20.0..27.0).contains(&x) || (50.0..58.0).contains(&x));
-                    let t = if dip {
-                        match (across && (20.0..58.0).contains(&x), (30.0..48.0).contains(&x)) {
-                            (true, true) => 0.5,
-                            (true, false) => 1.0,
-                            _ => 0.0,
-                        }
-                    } else if mound {
-                        1.0
-                    } else if (27.0..50.0).contains(&x) && (-1.0..-0.5).contains(&y) {
-                        0.35
-                    } else {
-                        0.0
-                    };
-                    g.data[r * g.width + c] += t as f32;
+            bare_plus(|x, y| {
+                let across = (-4.0..0.0).contains(&y);
+                let mound = across && ((20.0..27.0).contains(&x) || (50.0..58.0).contains(&x));
+                if dip {
+                    match (across && (20.0..58.0).contains(&x), (30.0..48.0).contains(&x)) {
+                        (true, true) => 0.5,
+                        (true, false) => 1.0,
+                        _ => 0.0,
+                    }
+                } else if mound {
+                    1.0
+                } else if (27.0..50.0).contains(&x) && (-1.0..-0.5).contains(&y) {
+                    0.35
+                } else {
+                    0.0
                 }
-            }
-            g
+            })
         };
         let at = |bodies: &[Body]| -> Vec<(f64, f64)> {
             let mut xs: Vec<(f64, f64)> = bodies.iter().map(|b| (b.centroid[0], b.volume_m3)).collect();
@@ -1871,25 +1876,18 @@ mod tests {
         // a block 0.8 m high on the bed (x 40–48, y −3..0) in both epochs; in the
         // later one a strip 0.2 m thick and a metre wide runs on from it 13 m down the
         // bed to a boulder-sized lump 0.6 m high
-        let (bare, _) = gully(None, false);
         let with = |strip: bool| {
-            let mut g = bare.clone();
-            for r in 0..g.height {
-                for c in 0..g.width {
-                    let (x, y) = g.centre(c, r);
-                    let block = (40.0..48.0).contains(&x) && (-3.0..0.0).contains(&y);
-                    let lump = (61.0..63.0).contains(&x) && (-2.0..0.0).contains(&y);
-                    let run = (48.0..61.0).contains(&x) && (-1.5..-0.5).contains(&y);
-                    let t = match (block, strip && lump, strip && run) {
-                        (true, _, _) => 0.8,
-                        (_, true, _) => 0.6,
-                        (_, _, true) => 0.2,
-                        _ => 0.0,
-                    };
-                    g.data[r * g.width + c] += t as f32;
+            bare_plus(|x, y| {
+                let block = (40.0..48.0).contains(&x) && (-3.0..0.0).contains(&y);
+                let lump = (61.0..63.0).contains(&x) && (-2.0..0.0).contains(&y);
+                let run = (48.0..61.0).contains(&x) && (-1.5..-0.5).contains(&y);
+                match (block, strip && lump, strip && run) {
+                    (true, _, _) => 0.8,
+                    (_, true, _) => 0.6,
+                    (_, _, true) => 0.2,
+                    _ => 0.0,
                 }
-            }
-            g
+            })
         };
         let (a, b) = (with(false), with(true));
         let [(in_a, _, _), (in_b, _, _)] = found(&a, &b);
