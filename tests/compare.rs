@@ -399,9 +399,18 @@ fn default_pair_report_numbers_are_the_products() {
             serde_json::from_slice(&std::fs::read(p.out.join("epochs").join(id).join("correction.json")).unwrap())
                 .unwrap();
         assert!(c["weather_fit"]["drift_sigma_m"].as_f64().is_some(), "{id}: {}", c["weather_fit"]);
+        assert!(
+            c["elevation_uncertainty_m"].as_f64().is_some_and(|s| s > 0.0),
+            "{id}: {}",
+            c["elevation_uncertainty_m"]
+        );
     }
     let html = std::fs::read_to_string(p.out.join("report.html")).unwrap();
     assert!(html.contains("data-key=\"weather_fit.drift_m\""), "the report states the weather's fit");
+    assert!(
+        html.contains("data-key=\"elevation_uncertainty_m\""),
+        "the report states how well the elevations are known"
+    );
 }
 
 #[test]

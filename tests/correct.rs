@@ -52,6 +52,13 @@ fn assert_corrected(g: &Generated, out: &Path, case: &str) {
             &s.truth.xyz,
         );
         eprintln!("{case} {id}: raw {raw:?}\n{case} {id}: corrected {err:?}");
+        // the climb from the first keyframe to the last, within what is stated of
+        // it (twice its standard uncertainty, and a keyframe's own 0.1 m of noise)
+        let climb = |z: &[[f64; 3]]| z[z.len() - 1][2] - z[0][2];
+        let climb_err = climb(&corrected.xyz) - climb(&s.truth.xyz);
+        let sigma = c["elevation_uncertainty_m"].as_f64().expect("elevation_uncertainty_m");
+        eprintln!("{case} {id}: climb off by {climb_err:+.2} m, stated ±{sigma:.2} m");
+        assert!(sigma > 0.0 && climb_err.abs() <= 2.0 * sigma + 0.1, "{case} {id}: {climb_err} m against ±{sigma}");
         assert!(err.displacement_error_pct < 0.5, "{case} {id}: {err:?}");
         assert!(err.elevation_bias_m.abs() < 0.3 && err.elevation_rmse_m < 1.5, "{case} {id}: {err:?}");
         assert!(

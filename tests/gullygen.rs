@@ -291,6 +291,21 @@ fn gullygen_control_points_pin_the_correction() {
     for b in &before {
         assert!(*b < 0.5, "end-point error {b:.3} % from the orthophoto alone");
     }
+    // the climb over the walk within what `correction.json` states of it: here the
+    // barometer's weather drift (+3.4 and −2.7 m), which these walks cannot tell
+    // from SLAM's vertical scale, stays in it
+    for id in ["2023-02", "2023-11"] {
+        let c = read(&dir.path().join("plain/epochs").join(id).join("correction.json"));
+        let sigma = c["elevation_uncertainty_m"].as_f64().expect("elevation_uncertainty_m");
+        let walk = read_trajectory(&dir.path().join("plain/epochs").join(id).join("trajectory.csv")).unwrap();
+        let true_z: Vec<f64> = csv_rows(&dir.path().join(truth["epochs"][id]["trajectory_csv"].as_str().unwrap()))
+            .iter()
+            .map(|r| r[3])
+            .collect();
+        let err = (walk.xyz[walk.len() - 1][2] - walk.xyz[0][2]) - (true_z[true_z.len() - 1] - true_z[0]);
+        eprintln!("gullygen paper 3 {id}: climb off by {err:+.2} m, stated ±{sigma:.2} m");
+        assert!(err.abs() > 1.0 && err.abs() <= 2.0 * sigma, "{id}: climb off by {err:.2} m against ±{sigma:.2}");
+    }
     let off_bed = keyframes_off_the_bed(&dir.path().join("plain"), dir.path());
     eprintln!("gullygen paper 3: keyframes off the bed (count, farthest m) {off_bed:?}");
     assert!(off_bed.iter().all(|&(_, worst)| worst < 1.5), "keyframes off the bed (count, worst m): {off_bed:?}");

@@ -226,6 +226,16 @@ pub struct CorrectionReport {
     pub delta_l_e_m: f64,
     pub barometer_climb_m: Option<f64>,
     pub weather_drift_removed_m: Option<f64>,
+    /// The standard uncertainty of the corrected walk's elevation at its end,
+    /// relative to its start (m): what the vertical reference leaves unknown of the
+    /// climb (the barometer's weather drift where it was not removed, the weather
+    /// fit's uncertainty where it was, a referred end elevation's accuracy), and
+    /// past the last control point with an elevation, the share of the walk beyond
+    /// it. It grows along the walk from none at the start. The elevation RMSE in
+    /// `quality` is against the barometer itself, which shares its weather, and
+    /// does not show it. None for a georeferenced epoch.
+    #[serde(default)]
+    pub elevation_uncertainty_m: Option<f64>,
     /// The barometer's weather drift fitted jointly with the vertical scale (a
     /// barometer and no end elevation): what it found, with its uncertainty, and
     /// whether the correction uses it.
@@ -419,6 +429,15 @@ pub fn fit_correction(inp: &Inputs) -> Result<Correction, CorrectError> {
         smooth_corrected.iter_mut().zip(&smooth.frac).for_each(|(q, &u)| q[2] += dz(u));
         dense_corrected.iter_mut().zip(&dense.frac).for_each(|(q, &u)| q[2] += dz(u));
     }
+    // past the last control point with an elevation, what the reference leaves
+    // unknown over the share of the walk beyond it (the climb taken as the path's)
+    let last_z_tie =
+        control_points.iter().filter(|c| c.miss_z_before_m.is_some()).map(|c| c.path_fraction).fold(0.0, f64::max);
+    let elevation_sigma = if inp.end.and_then(|e| e.z).is_some() && v.source != vertical::VerticalSource::Barometer {
+        v.end_sigma_m
+    } else {
+        v.end_sigma_m * (1.0 - last_z_tie)
+    };
     let sigma = h.sigma_m.iter().all(|s| s.is_finite()).then_some(&h.sigma_m);
     let along = along_samples(&h.warp, &smooth.frac, &placed_smooth, sigma.map(Vec::as_slice));
     let keyframe_sigma: Option<Vec<f64>> = sigma.map(|s| smooth.keyframe_at.iter().map(|&i| s[i]).collect());
@@ -458,6 +477,7 @@ pub fn fit_correction(inp: &Inputs) -> Result<Correction, CorrectError> {
             delta_l_e_m: v.delta_l_e,
             barometer_climb_m: v.barometer_climb_m,
             weather_drift_removed_m: v.drift_removed_m,
+            elevation_uncertainty_m: Some(elevation_sigma),
             weather_fit: v.weather,
             footprint,
             outside_channel: None,
@@ -650,6 +670,7 @@ pub fn georeferenced_report(trajectory: Option<&Trajectory>, dense_points: usize
         delta_l_e_m: 0.0,
         barometer_climb_m: None,
         weather_drift_removed_m: None,
+        elevation_uncertainty_m: None,
         weather_fit: None,
         footprint: None,
         outside_channel: None,

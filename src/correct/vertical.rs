@@ -161,6 +161,12 @@ pub const WEATHER_CURVATURE_S: f64 = 3000.0;
 pub const WEATHER_WAVE_PA: f64 = 1.0;
 /// Metres of barometric altitude a pascal (at the gully's height, near enough).
 const M_PER_PA: f64 = 0.09;
+/// A pressure tendency to expect where the walk does not show the weather's own
+/// (Pa an hour, one standard deviation): 1 hPa in 3 h, where synoptic codes start
+/// to call the pressure rising or falling rather than steady.
+pub const WEATHER_TENDENCY_PA_PER_H: f64 = 100.0 / 3.0;
+/// The standard uncertainty of a referred end elevation (m).
+pub const REFERRED_END_SIGMA_M: f64 = 0.05;
 /// Keyframes with a barometric altitude the fit needs at the least.
 const WEATHER_MIN_KEYFRAMES: usize = 30;
 /// Stretches of the walk of the jackknife.
@@ -269,6 +275,30 @@ pub struct Vertical {
     /// The weather fitted with the vertical scale, where it was tried (a barometer,
     /// no end elevation).
     pub weather: Option<WeatherFit>,
+    /// The standard uncertainty of the walk's elevation at its end relative to its
+    /// start (m): what the vertical reference leaves unknown ([`end_sigma_m`]).
+    pub end_sigma_m: f64,
+}
+
+/// What the vertical reference leaves unknown of the climb from the first keyframe
+/// to the last (m, one standard uncertainty):
+/// - an end elevation referred: its own [`REFERRED_END_SIGMA_M`];
+/// - the barometer with the weather's drift fitted and removed: the fit's
+///   `drift_sigma_m`;
+/// - the barometer with none removed (Eq. 3, or continuous without an end): the
+///   whole weather drift over the walk stays in the climb; the joint fit, where it
+///   was solved, says how much that may be, its estimate and its uncertainty in
+///   quadrature (an expected squared error), else a pressure tendency of
+///   [`WEATHER_TENDENCY_PA_PER_H`] over the walk's duration.
+pub fn end_sigma_m(removed_by_end: bool, weather: Option<&WeatherFit>, duration_s: f64) -> f64 {
+    if removed_by_end {
+        return REFERRED_END_SIGMA_M;
+    }
+    match weather {
+        Some(w) if w.used => w.drift_sigma_m,
+        Some(w) if w.drift_m.is_finite() && w.drift_sigma_m.is_finite() => w.drift_m.hypot(w.drift_sigma_m),
+        _ => WEATHER_TENDENCY_PA_PER_H * M_PER_PA * duration_s / 3600.0,
+    }
 }
 
 /// The vertical reference inputs.
@@ -345,6 +375,7 @@ pub fn vertical(v: &VerticalInputs) -> Result<Vertical, VerticalError> {
         drift_removed_m: None,
         dense_z: None,
         weather: None,
+        end_sigma_m: REFERRED_END_SIGMA_M,
     };
     // without an end elevation, the barometer's climb holds the weather's drift:
     // fitted apart where the walk allows
@@ -381,6 +412,15 @@ pub fn vertical(v: &VerticalInputs) -> Result<Vertical, VerticalError> {
             out.f_e = e / delta_l_e;
         }
         out.dense_z = Some(z);
+    }
+    if let Some((_, climb)) = baro_climb {
+        let duration = v.t_first_last.map_or(0.0, |(t0, t1)| t1 - t0);
+        out.end_sigma_m = match end_climb {
+            // Eq. 3 by the barometer beside a referred end elevation: the two
+            // climbs' difference is the weather's drift left in it
+            Some(e) if !v.continuous => (climb - e).hypot(REFERRED_END_SIGMA_M),
+            _ => end_sigma_m(end_climb.is_some(), out.weather.as_ref(), duration),
+        };
     }
     Ok(out)
 }
@@ -559,6 +599,53 @@ mod tests {
         assert!(!w.used && (w.drift_sigma_m > WEATHER_MAX_SIGMA_M || w.drift_sigma_m.is_infinite()), "{w:?}");
         assert_eq!(v.source, VerticalSource::Barometer, "Eq. 3 stands");
         assert!((v.f_e - v.barometer_climb_m.unwrap() / v.delta_l_e).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_elevation_uncertainty_covers_the_weather_left_in_the_climb() {
+        // the climb's error at the end against what is stated of it: a steady climb
+        // keeps the weather's drift in it (Eq. 3), and with nothing to tell it by, the
+        // tool expects a common pressure tendency (10 Pa over the walk's 1000 s, 36 Pa
+        // an hour, about one standard deviation of it); a pause removes most of a
+        // drift four times as fast
+        let end_error = |v: &Vertical, slam: &[f64], truth: &[f64]| {
+            v.f_e * (slam[slam.len() - 1] - slam[0]) - (truth[truth.len() - 1] - truth[0])
+        };
+        for (pause, drift_pa) in [(false, 10.0), (false, -10.0), (true, 40.0), (true, -40.0), (true, 0.0)] {
+            let (b, times, slam, truth) = walk(pause, 1.9, drift_pa);
+            let v = vertical(&weather_inputs(&b, &times, &slam)).unwrap();
+            let err = end_error(&v, &slam, &truth);
+            assert!(
+                err.abs() <= 2.0 * v.end_sigma_m,
+                "pause {pause}, {drift_pa} Pa: {err} m against ±{}",
+                v.end_sigma_m
+            );
+            if pause && drift_pa != 0.0 {
+                // removed, and said to be: the fit's own uncertainty, under a metre
+                assert_eq!(v.source, VerticalSource::BarometerWeather);
+                assert!(v.end_sigma_m <= WEATHER_MAX_SIGMA_M, "{}", v.end_sigma_m);
+            } else if !pause {
+                // the whole drift is left, near a metre of it
+                assert!(err.abs() > 0.7 && v.end_sigma_m > 0.7, "{err} against ±{}", v.end_sigma_m);
+            }
+        }
+        // (40 Pa on the steady climb reads 3.9 m at the end: a tendency four times
+        // the expected one, which no fit of such a walk can show)
+        // an end elevation referred and used (continuous): its own accuracy
+        let (b, times, slam, truth) = walk(false, 1.9, 40.0);
+        let dense: Vec<f64> = times.clone();
+        let v = vertical(&VerticalInputs {
+            end_z: Some(truth[truth.len() - 1]),
+            start_z: truth[0],
+            continuous: true,
+            dense_time: Some(&dense),
+            ..weather_inputs(&b, &times, &slam)
+        })
+        .unwrap();
+        assert_eq!(v.end_sigma_m, REFERRED_END_SIGMA_M);
+        // no fit to say how much: a pressure tendency over the walk's 990 s
+        let tendency = end_sigma_m(false, None, 990.0);
+        assert!((tendency - 0.825).abs() < 0.01, "{tendency}");
     }
 
     #[test]

@@ -209,6 +209,8 @@ struct CorrectionView {
     elevation_reference: String,
     /// What the barometer's weather fit found, where it was tried.
     weather: Option<String>,
+    /// How well the elevations are known at the walk's end.
+    elevation_uncertainty: Option<String>,
     /// What the map's footprint on the orthophoto changed, where it was tried.
     footprint: Option<String>,
     /// The corrected keyframes outside the orthophoto's channel, where there are any.
@@ -392,6 +394,7 @@ fn correction_view(e: &EpochFacts) -> CorrectionView {
                 )
             }
         }),
+        elevation_uncertainty: c.elevation_uncertainty_m.map(|s| n.v("elevation_uncertainty_m", s, 1)),
         footprint: c.footprint.as_ref().map(|f| {
             if f.applied {
                 format!(
