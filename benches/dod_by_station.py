@@ -11,37 +11,21 @@ volume of all cells (m3, no threshold), of the cells beyond their level of
 detection, and of the positive cells within it. Needs gdal_translate (gdal-bin)
 and numpy, scipy.
 """
-import csv, os, subprocess, sys, tempfile
+import csv, os, sys
 
 import numpy as np
 from scipy.spatial import cKDTree
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from grids import read_grid  # noqa: E402
 
 ref, cmp_dir, s0, s1 = sys.argv[1], sys.argv[2], float(sys.argv[3]), float(sys.argv[4])
 width = float(sys.argv[5]) if len(sys.argv) > 5 else 30.0
 
 
-def grid(path):
-    """A raster as (west, north, cell, array with NaN for nodata), through an ASCII grid."""
-    with tempfile.TemporaryDirectory() as tmp:
-        asc = os.path.join(tmp, 'g.asc')
-        if path.endswith('.asc'):
-            asc = path
-        else:
-            subprocess.run(['gdal_translate', '-q', '-of', 'AAIGrid', path, asc], check=True)
-        head = {}
-        with open(asc) as f:
-            for _ in range(6):
-                k, v = f.readline().split()
-                head[k.lower()] = float(v)
-        a = np.loadtxt(asc, skiprows=6)
-    a[a == head['nodata_value']] = np.nan
-    cell = head['cellsize']
-    return head['xllcorner'], head['yllcorner'] + head['nrows'] * cell, cell, a
-
-
-x0, y0, cell, dod = grid(os.path.join(cmp_dir, 'dod.tif'))
-_, _, _, lod = grid(os.path.join(cmp_dir, 'dod_lod.tif'))
-rx0, ry0, rcell, dem = grid(os.path.join(ref, 'dem.asc'))
+dod, x0, y0, cell = read_grid(os.path.join(cmp_dir, 'dod.tif'))
+lod = read_grid(os.path.join(cmp_dir, 'dod_lod.tif'))[0]
+dem, rx0, ry0, rcell = read_grid(os.path.join(ref, 'dem.asc'))
 assert rcell == cell, 'the reference DEM and the DoD have different cells'
 c0, r0 = int(round((x0 - rx0) / cell)), int(round((ry0 - y0) / cell))
 dem = dem[r0 : r0 + dod.shape[0], c0 : c0 + dod.shape[1]]

@@ -25,31 +25,13 @@ The corrected maps lie metres off the world (the correction's own error), so
   centreline station S, the true surface, the DEM and the baseline (the DEM less
   the thickness found), in m above the true bed.
 """
-import glob, os, subprocess, sys, tempfile
+import glob, os, sys
 import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(HERE, '..', '..', 'shared', 'gullygen'))
 import gullygen as G  # noqa: E402
-
-
-def read_grid(path):
-    """(values with NaN for nodata, x of the left edge, y of the top edge, cell)."""
-    with tempfile.TemporaryDirectory() as d:
-        asc = os.path.join(d, 'g.asc')
-        if path.endswith('.asc'):
-            asc = path
-        else:
-            subprocess.run(['gdal_translate', '-q', '-of', 'AAIGrid', path, asc], check=True)
-        h = {}
-        with open(asc) as f:
-            for _ in range(6):
-                k, v = f.readline().split()
-                h[k.lower()] = float(v)
-        a = np.loadtxt(asc, skiprows=6)
-    a[a == h['nodata_value']] = np.nan
-    cell = h['cellsize']
-    return a, h['xllcorner'], h['yllcorner'] + a.shape[0] * cell, cell
+from grids import read_grid  # noqa: E402
 
 
 def sample(grid, x, y):
