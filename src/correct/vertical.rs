@@ -607,7 +607,9 @@ mod tests {
         // keeps the weather's drift in it (Eq. 3), and with nothing to tell it by, the
         // tool expects a common pressure tendency (10 Pa over the walk's 1000 s, 36 Pa
         // an hour, about one standard deviation of it); a pause removes most of a
-        // drift four times as fast
+        // drift four times as fast. (40 Pa on the steady climb would read 3.9 m at the
+        // end: a tendency four times the expected one, which no fit of such a walk can
+        // show, and is left out.)
         let end_error = |v: &Vertical, slam: &[f64], truth: &[f64]| {
             v.f_e * (slam[slam.len() - 1] - slam[0]) - (truth[truth.len() - 1] - truth[0])
         };
@@ -629,8 +631,6 @@ mod tests {
                 assert!(err.abs() > 0.7 && v.end_sigma_m > 0.7, "{err} against ±{}", v.end_sigma_m);
             }
         }
-        // (40 Pa on the steady climb reads 3.9 m at the end: a tendency four times
-        // the expected one, which no fit of such a walk can show)
         // an end elevation referred and used (continuous): its own accuracy
         let (b, times, slam, truth) = walk(false, 1.9, 40.0);
         let dense: Vec<f64> = times.clone();
