@@ -16,8 +16,7 @@ import csv, os, sys
 import numpy as np
 from scipy.spatial import cKDTree
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from grids import read_grid  # noqa: E402
+from grids import read_grid  # beside this script, on the path Python gives it
 
 ref, cmp_dir, s0, s1 = sys.argv[1], sys.argv[2], float(sys.argv[3]), float(sys.argv[4])
 width = float(sys.argv[5]) if len(sys.argv) > 5 else 30.0
