@@ -3,7 +3,8 @@ an `ascdams synth` pair or a gullygen case:
 - per epoch, the corrected end's miss of the true end against the uncertainty the
   correction states there (correction.json keyframe_horizontal_uncertainty_m, 1 sigma);
 - which reported bodies carry `baseline_poor`: the true deposits (should be none),
-  and the bodies that are no deposit (over and under 100 m3; should be all);
+  and the bodies that are no deposit (over and under 100 m3; should be all); and
+  how many bodies are set apart as no deposit found (`uncertain_bodies`);
 - each true deposit's migration (where it lies in both epochs) against the
   uncertainty stated for it (`migration_uncertainty_m`, about 1 sigma);
 - which lie where the registration check fails (`registration_unreliable`), the same
@@ -44,6 +45,11 @@ for key in ['baseline_poor', 'unreliable']:
         else:
             small_n += 1; small_flagged += flagged
     print(f"{key}: true deposits {true_flagged} of {true_n}; bodies that are no deposit, over 100 m3 {big_flagged} of {big_n}, under {small_flagged} of {small_n}")
+# the bodies set apart as no deposit found (uncertain_bodies): near a true deposit
+# (should be none, or fragments of one reported beside them), and the others
+apart = s.get('uncertain_bodies', [])
+near = sum(any(abs(f['station_m'] - d['station_m']) <= 15 for d in truth['deposits']) for f in apart)
+print(f"set apart: {len(apart)} bodies, {near} of them within 15 m of a true deposit")
 reaches = s['registration']['reaches']
 failing = [r for r in reaches if not r['ok']]
 print(f"registration check: {len(failing)} of {len(reaches)} reaches fail, {sum(bool(r.get('ambiguous')) for r in failing)} of them ambiguous")

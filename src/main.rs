@@ -503,7 +503,7 @@ fn compare(
         format!("in {:.1} s", r.seconds)
     };
     say(&format!(
-        "{from} -> {to}: stations {:.1}–{:.1} m; erosion {:.1} ± {:.1} m³, deposition {:.1} ± {:.1} m³, net {:+.1} ± {:.1} m³ (LoD {:.3} m); {} deposits; alignment residual {:.3} m; {how} -> {}",
+        "{from} -> {to}: stations {:.1}–{:.1} m; erosion {:.1} ± {:.1} m³, deposition {:.1} ± {:.1} m³, net {:+.1} ± {:.1} m³ (LoD {:.3} m); {} deposits, {} set apart as uncertain; alignment residual {:.3} m; {how} -> {}",
         s.station_range_m[0],
         s.station_range_m[1],
         s.erosion_m3,
@@ -514,6 +514,10 @@ fn compare(
         s.net_uncertainty_m3,
         s.lod_m,
         s.deposits.len(),
+        match s.uncertain_bodies.len() {
+            1 => "1 body".to_string(),
+            n => format!("{n} bodies"),
+        },
         s.alignment.median_residual_after_m,
         r.dir.display()
     ));

@@ -102,6 +102,12 @@ pub struct Summary {
     pub lod_m: f64,
     pub station_range_m: [f64; 2],
     pub deposits: Vec<change::deposits::Deposit>,
+    /// Bodies found that stand as a deposit in neither epoch: rock the walls' lines
+    /// missed, or within twice their baseline's own error of no material at all
+    /// (`change::deposits::set_apart_uncertain`). Same keys as `deposits`; in no
+    /// deposit count, loose volume or `entrainment.tif`.
+    #[serde(default)]
+    pub uncertain_bodies: Vec<change::deposits::Deposit>,
     /// How well the epochs were registered, reach by reach (contract section 3).
     pub registration: change::align::Registration,
     #[serde(deserialize_with = "nan_if_null")]
@@ -186,6 +192,7 @@ impl Summary {
             loose_deposits_to: deposits.iter().filter(|d| d.centroid_to.is_some()).count(),
             loose_volume_to_m3: v(deposits.iter().filter(|d| d.centroid_to.is_some()).map(|d| d.volume_to_m3).sum()),
             deposits,
+            uncertain_bodies: if ok { c.uncertain_bodies.clone() } else { Vec::new() },
             report_stations: report_sections(c)
                 .into_iter()
                 .map(|i| {

@@ -15,60 +15,6 @@ fn run(args: &[&std::ffi::OsStr]) {
     assert!(o.status.success(), "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
 }
 
-/// The numbers of `html` marked with their source (`data-file`, `data-key`,
-/// `data-decimals`) equal the JSON products they name, as shown; and every file it
-/// refers to is there.
-fn report_numbers_are_the_products(html: &std::path::Path) {
-    let here = html.parent().unwrap();
-    let text = std::fs::read_to_string(html).unwrap();
-    let attr = |tag: &str, name: &str| -> String {
-        let k = format!("{name}=\"");
-        let i = tag.find(&k).unwrap_or_else(|| panic!("no {name} in {tag}")) + k.len();
-        tag[i..i + tag[i..].find('"').unwrap()].to_string()
-    };
-    let mut files: std::collections::HashMap<String, Value> = Default::default();
-    let mut checked = std::collections::BTreeSet::new();
-    let mut rest = text.as_str();
-    while let Some(i) = rest.find("<span class=\"n\"") {
-        let tag_end = i + rest[i..].find('>').unwrap();
-        let tag = &rest[i..tag_end];
-        let shown = &rest[tag_end + 1..tag_end + rest[tag_end..].find("</span>").unwrap()];
-        let (file, key, decimals) = (attr(tag, "data-file"), attr(tag, "data-key"), attr(tag, "data-decimals"));
-        let json = files
-            .entry(file.clone())
-            .or_insert_with(|| serde_json::from_str(&std::fs::read_to_string(here.join(&file)).unwrap()).unwrap());
-        let mut v = &*json;
-        for part in key.split('.') {
-            v = match part.parse::<usize>() {
-                Ok(n) => &v[n],
-                Err(_) => &v[part],
-            };
-        }
-        let value = v.as_f64().unwrap_or_else(|| panic!("{file} {key}: {v}"));
-        let d: usize = decimals.parse().unwrap();
-        assert_eq!(shown, format!("{value:.d$}"), "{}: {file} {key}", html.display());
-        checked.insert(format!("{file} {key}"));
-        rest = &rest[tag_end..];
-    }
-    let summary = checked.iter().filter(|k| k.contains("summary.json")).count();
-    eprintln!(
-        "{}: {} numbers checked against the products, {summary} from summary.json",
-        html.display(),
-        checked.len()
-    );
-    for key in ["erosion_m3", "deposition_m3", "net_m3", "lod_m", "deposits.0.volume_from_m3", "deposits.1.migration_m"]
-    {
-        assert!(checked.iter().any(|k| k.ends_with(&format!("summary.json {key}"))), "{key} is not in the report");
-    }
-    for quote in ["src=\"", "href=\""] {
-        for (i, _) in text.match_indices(quote) {
-            let start = i + quote.len();
-            let f = &text[start..start + text[start..].find('"').unwrap()];
-            assert!(here.join(f).is_file(), "{}: {f} is missing", html.display());
-        }
-    }
-}
-
 /// Headless Chromium (Debian `chromium`) loads `html` with every image, as the
 /// report's own check says; a screenshot goes to the test's target folder.
 fn report_opens_in_chromium(html: &std::path::Path) {
@@ -390,7 +336,7 @@ fn default_pair_report_numbers_are_the_products() {
     let p = default_pair();
     let _read = p.lock.read().unwrap_or_else(|e| e.into_inner());
     for html in [p.out.join("report.html"), p.cmp.join("report.html")] {
-        report_numbers_are_the_products(&html);
+        common::report_numbers_are_the_products(&html);
     }
     // a barometer and no end elevation: the weather's fit is in correction.json,
     // and the report says what it found beside the elevations

@@ -64,6 +64,8 @@ fn run_case(gullygen: &Path, case: &str, seed: u64, points: usize, defaults: &st
     let cmp = std::fs::read_dir(out.join("comparisons")).unwrap().next().unwrap().unwrap().path();
     let s = read(&cmp.join("summary.json"));
     let t = read(&dir.join("truth.json"));
+    // the report's numbers are the products', the bodies set apart among them
+    common::report_numbers_are_the_products(&cmp.join("report.html"));
     std::fs::remove_dir_all(&dir).ok();
     (s, t)
 }
@@ -135,8 +137,9 @@ fn check(case: &str, seed: u64, s: &Value, t: &Value) {
             }
         }
     }
-    // no body that is no deposit over 400 m³ (the aggradation reach aside); the
-    // smaller ones the aim also rules out are reported in the notes
+    // no body that is no deposit over 100 m³ (the aggradation reach aside): those
+    // the baseline cannot tell from bare ground are set apart (`uncertain_bodies`),
+    // each within twice its baseline's error of nothing, or rock
     let agg = truth["aggradation"]["station_m"].as_array().unwrap();
     let (a0, a1) = (agg[0].as_f64().unwrap() - 10.0, agg[1].as_f64().unwrap() + 10.0);
     for f in found {
@@ -146,7 +149,14 @@ fn check(case: &str, seed: u64, s: &Value, t: &Value) {
         if !near && v > 100.0 {
             eprintln!("  no deposit: {v:.0} m³ at {st:.0} m, uncertain baseline flagged: {}", f["baseline_poor"]);
         }
-        assert!(near || (a0..=a1).contains(&st) || v <= 400.0, "{case} {seed}: a {v:.0} m³ body at {st:.0} m");
+        assert!(near || (a0..=a1).contains(&st) || v <= 100.0, "{case} {seed}: a {v:.0} m³ body at {st:.0} m");
+    }
+    for f in s["uncertain_bodies"].as_array().unwrap() {
+        let (v, u) = (
+            num(f, "volume_from_m3").max(num(f, "volume_to_m3")),
+            num(f, "baseline_uncertainty_from_m3").max(num(f, "baseline_uncertainty_to_m3")),
+        );
+        eprintln!("  set apart: {v:.0} ± {u:.0} m³ at {:.0} m", num(f, "station_m"));
     }
 }
 

@@ -33,7 +33,7 @@ fn refused(s: &Summary, case: &str) {
     assert!(!r.ok, "{case}: {r:?}");
     assert!(r.reaches.iter().filter(|x| !x.ok).count() * 2 > r.reaches.len(), "{case}: {r:?}");
     assert!(s.erosion_m3.is_nan() && s.deposition_m3.is_nan() && s.net_m3.is_nan(), "{case}: volumes reported");
-    assert!(s.deposits.is_empty() && s.dod.is_none(), "{case}: deposits reported");
+    assert!(s.deposits.is_empty() && s.uncertain_bodies.is_empty() && s.dod.is_none(), "{case}: deposits reported");
     let json = serde_json::to_value(s).unwrap();
     assert!(json["erosion_m3"].is_null() && json["net_m3"].is_null(), "{case}: {}", json["net_m3"]);
 }

@@ -1406,6 +1406,25 @@ pub fn match_bodies(from: &[Body], to: &[Body], from_grid: &Grid, to_grid: &Grid
     out
 }
 
+/// Whether a body stands as a deposit on its own evidence: not rock the walls' lines
+/// missed (`on_rock`), and its volume at least twice what the baseline's own error
+/// makes of it (1 / [`POOR_BASELINE_SHARE`]; about 2 sigma).
+fn stands(b: &Body) -> bool {
+    !b.on_rock && b.baseline_uncertainty_m3 <= POOR_BASELINE_SHARE * b.volume_m3
+}
+
+/// Sets apart, from `deposits` (of `match_bodies` on `from` and `to`), those whose
+/// bodies stand as a deposit in no epoch: each is rock, or within twice its
+/// baseline's error of no material at all, wherever it exists. They are not
+/// deposits found, but bodies the baseline cannot tell from bare ground: the
+/// report lists them apart and counts them in no deposit figure. Returns the
+/// deposits and those bodies, each in station order.
+pub fn set_apart_uncertain(deposits: Vec<Deposit>, from: &[Body], to: &[Body]) -> (Vec<Deposit>, Vec<Deposit>) {
+    let stands_at =
+        |c: Option<[f64; 3]>, bodies: &[Body]| c.is_some_and(|c| bodies.iter().any(|b| b.centroid == c && stands(b)));
+    deposits.into_iter().partition(|d| stands_at(d.centroid_from, from) || stands_at(d.centroid_to, to))
+}
+
 /// The bodies of one epoch (`from` or not) that are part of a reported deposit.
 pub fn reported(bodies: Vec<Body>, deposits: &[Deposit], from: bool) -> Vec<Body> {
     bodies
@@ -1745,6 +1764,8 @@ mod tests {
         let share = d[0].baseline_uncertainty_from_m3 / d[0].volume_from_m3;
         eprintln!("shelf {:.0} ± {:.0} m³", d[0].volume_from_m3, d[0].baseline_uncertainty_from_m3);
         assert!(share > 0.01 && share < 0.3 && !d[0].baseline_poor, "shelf: share {share:.2}");
+        let (kept, apart) = set_apart_uncertain(d, &shelf, &none);
+        assert!(kept.len() == 1 && apart.is_empty(), "the shelf is a deposit found: {apart:?}");
         // a 0.35-m sheet over 20 m of bed: as thick as the baseline's tolerance
         let mut sheet = b.clone();
         for r in 0..sheet.height {
@@ -1760,6 +1781,10 @@ mod tests {
         assert_eq!(d.len(), 1, "{d:?}");
         eprintln!("sheet {:.0} ± {:.0} m³", d[0].volume_from_m3, d[0].baseline_uncertainty_from_m3);
         assert!(d[0].baseline_poor, "a sheet as thin as the tolerance is flagged: {d:?}");
+        // and, within twice its baseline's error of nothing, it is no deposit found
+        assert!(d[0].baseline_uncertainty_from_m3 > POOR_BASELINE_SHARE * d[0].volume_from_m3, "{d:?}");
+        let (kept, apart) = set_apart_uncertain(d, &thin, &none);
+        assert!(kept.is_empty() && apart.len() == 1, "the sheet is set apart: {kept:?}");
     }
 
     /// A body 10 m long along x (the chainage), 4 m wide, of thickness `t(x)` in
@@ -1827,6 +1852,16 @@ mod tests {
         let p = DepositParams { min_thickness_m: 0.3, min_volume_m3: 20.0, match_m: 15.0 };
         let d = match_bodies(&a, &b, &ga, &gb, &p);
         assert!(d.len() == 1 && d[0].baseline_poor, "{d:?}");
+        // rock in the one epoch it is in: set apart, whatever its baseline's error
+        let (kept, apart) = set_apart_uncertain(d, &a, &b);
+        assert!(kept.is_empty() && apart.len() == 1, "the lip is set apart: {kept:?}");
+        // a deposit of two bodies stands where one of them does: the talus matched
+        // to the lip stands in the later epoch
+        let [(t, gt, _), _] = found(&talus, &bare);
+        let d = match_bodies(&a, &t, &ga, &gt, &p);
+        assert!(d.len() == 1 && d[0].baseline_poor && d[0].migration_m.is_some(), "{d:?}");
+        let (kept, apart) = set_apart_uncertain(d, &a, &t);
+        assert!(kept.len() == 1 && apart.is_empty(), "{apart:?}");
     }
 
     #[test]

@@ -126,6 +126,9 @@ pub struct Change {
     pub thickness_to: crate::raster::Grid,
     pub bodies_to: Vec<Body>,
     pub deposits: Vec<deposits::Deposit>,
+    /// Bodies that stand as a deposit in neither epoch (`deposits::set_apart_uncertain`):
+    /// rock, or within twice their baseline's error of none. Listed, counted nowhere.
+    pub uncertain_bodies: Vec<deposits::Deposit>,
     pub cores: Vec<CoreChange>,
     pub core_stations_m: Vec<f64>,
     pub core_spacing_m: f64,
@@ -324,8 +327,9 @@ pub fn compare(from: &EpochData, to: &EpochData, progress: &dyn Fn(&str)) -> Res
     let (whole_from, whole_to) = (bodies_from.clone(), bodies_to.clone());
     let bodies_to = deposits::split_merged(bodies_to, &whole_from, &to_dem.z, &from_dem.z, &loc);
     let bodies_from = deposits::split_merged(bodies_from, &whole_to, &from_dem.z, &to_dem.z, &loc);
-    let mut deposits = deposits::match_bodies(&bodies_from, &bodies_to, &from_dem.z, &to_dem.z, &dpar);
-    for d in &mut deposits {
+    let matched = deposits::match_bodies(&bodies_from, &bodies_to, &from_dem.z, &to_dem.z, &dpar);
+    let (mut deposits, mut uncertain_bodies) = deposits::set_apart_uncertain(matched, &bodies_from, &bodies_to);
+    for d in deposits.iter_mut().chain(uncertain_bodies.iter_mut()) {
         d.unreliable = registration.unreliable_at(d.station_m);
     }
     let bodies_from = deposits::reported(bodies_from, &deposits, true);
@@ -353,7 +357,7 @@ pub fn compare(from: &EpochData, to: &EpochData, progress: &dyn Fn(&str)) -> Res
     // (half a cell either way, uniformly, in each epoch), and the registration's
     // horizontal error at the deposit
     let outline_m = from_dem.z.cell_m / 6f64.sqrt();
-    for d in &mut deposits {
+    for d in deposits.iter_mut().chain(uncertain_bodies.iter_mut()) {
         if let Some(u) = d.migration_uncertainty_m.as_mut() {
             let h = reg_at(d.station_m);
             *u = u.hypot(outline_m).hypot(h.any_m.max(h.along_m));
@@ -386,6 +390,7 @@ pub fn compare(from: &EpochData, to: &EpochData, progress: &dyn Fn(&str)) -> Res
         thickness_from,
         thickness_to,
         deposits,
+        uncertain_bodies,
         cores: core_changes,
         core_stations_m,
         core_spacing_m: p.m3c2_core_spacing_m,

@@ -236,6 +236,9 @@ struct HazardView {
     median: String,
     unreliable: Option<String>,
     poor: Option<(usize, usize, String)>,
+    /// The bodies set apart as no deposit found: how many ("3 further bodies are"),
+    /// their stations, the largest one's volume.
+    uncertain: Option<(String, String, String)>,
     /// The paragraph, sentence by sentence.
     sentences: Vec<String>,
 }
@@ -253,6 +256,8 @@ struct DepositRow {
     cells: Vec<String>,
     unreliable: bool,
     baseline_poor: bool,
+    /// One of `uncertain_bodies`: not a deposit found, counted nowhere.
+    set_apart: bool,
 }
 
 /// A cross-section figure.
@@ -439,12 +444,12 @@ fn largest(
 }
 
 /// A deposit's volume in one epoch with its baseline uncertainty, or "absent".
-fn volume(n: &Num, i: usize, epoch: &str, v: Option<(f64, f64)>) -> String {
+fn volume(n: &Num, row: &str, epoch: &str, v: Option<(f64, f64)>) -> String {
     match v {
         Some((v, u)) => format!(
             "{} ± {}",
-            n.v(&format!("deposits.{i}.volume_{epoch}_m3"), v, 1),
-            n.v(&format!("deposits.{i}.baseline_uncertainty_{epoch}_m3"), u, 1)
+            n.v(&format!("{row}.volume_{epoch}_m3"), v, 1),
+            n.v(&format!("{row}.baseline_uncertainty_{epoch}_m3"), u, 1)
         ),
         None => "absent".into(),
     }
@@ -498,8 +503,28 @@ fn hazard(c: &ComparisonFacts) -> HazardView {
         median: n.v("registration.median_m", reg.median_m, 2),
         unreliable,
         poor: (!poor.is_empty()).then(|| (poor.len(), s.deposits.len(), poor.join(", "))),
+        uncertain: uncertain_bodies(s, &n),
         sentences: if reg.ok { hazard_sentences(s, &n) } else { Vec::new() },
     }
+}
+
+/// The bodies set apart from the deposits (`uncertain_bodies`): how many, their
+/// stations and the largest one's volume, as the summary gives them.
+fn uncertain_bodies(s: &Summary, n: &Num) -> Option<(String, String, String)> {
+    let u = &s.uncertain_bodies;
+    let stations: Vec<String> =
+        (0..u.len()).map(|i| n.v(&format!("uncertain_bodies.{i}.station_m"), u[i].station_m, 0)).collect();
+    let largest = (0..u.len()).max_by(|&a, &b| {
+        let v = |i: usize| u[i].volume_from_m3.max(u[i].volume_to_m3);
+        v(a).total_cmp(&v(b))
+    })?;
+    let (side, v) = if u[largest].volume_to_m3 >= u[largest].volume_from_m3 {
+        ("to", u[largest].volume_to_m3)
+    } else {
+        ("from", u[largest].volume_from_m3)
+    };
+    let count = if u.len() == 1 { "1 further body is".to_string() } else { format!("{} further bodies are", u.len()) };
+    Some((count, stations.join(", "), n.v(&format!("uncertain_bodies.{largest}.volume_{side}_m3"), v, 0)))
 }
 
 /// The hazard paragraph: what the later survey finds, the budget, where change was
@@ -705,25 +730,27 @@ fn comparison(c: &ComparisonFacts) -> ComparisonView {
             n.v("volumes_from_sections.net_m3", v.net_m3, 1),
         ]
     });
-    let deposits = s
-        .deposits
-        .iter()
-        .enumerate()
-        .map(|(i, d)| DepositRow {
+    let row = |list: &str, i: usize, d: &crate::change::deposits::Deposit| {
+        let k = format!("{list}.{i}");
+        DepositRow {
             cells: vec![
-                n.v(&format!("deposits.{i}.station_m"), d.station_m, 1),
-                volume(&n, i, "from", d.centroid_from.map(|_| (d.volume_from_m3, d.baseline_uncertainty_from_m3))),
-                volume(&n, i, "to", d.centroid_to.map(|_| (d.volume_to_m3, d.baseline_uncertainty_to_m3))),
-                n.v(&format!("deposits.{i}.volume_change_m3"), d.volume_change_m3, 1),
+                n.v(&format!("{k}.station_m"), d.station_m, 1),
+                volume(&n, &k, "from", d.centroid_from.map(|_| (d.volume_from_m3, d.baseline_uncertainty_from_m3))),
+                volume(&n, &k, "to", d.centroid_to.map(|_| (d.volume_to_m3, d.baseline_uncertainty_to_m3))),
+                n.v(&format!("{k}.volume_change_m3"), d.volume_change_m3, 1),
                 format!(
                     "{}{}",
-                    n.show(&format!("deposits.{i}.migration_m"), d.migration_m, 1, "—"),
-                    plus_minus(&n, &format!("deposits.{i}.migration_uncertainty_m"), d.migration_uncertainty_m, 1)
+                    n.show(&format!("{k}.migration_m"), d.migration_m, 1, "—"),
+                    plus_minus(&n, &format!("{k}.migration_uncertainty_m"), d.migration_uncertainty_m, 1)
                 ),
             ],
             unreliable: d.unreliable,
             baseline_poor: d.baseline_poor,
-        })
+            set_apart: list == "uncertain_bodies",
+        }
+    };
+    let deposits = (s.deposits.iter().enumerate().map(|(i, d)| row("deposits", i, d)))
+        .chain(s.uncertain_bodies.iter().enumerate().map(|(i, d)| row("uncertain_bodies", i, d)))
         .collect();
     let sections = s
         .report_stations

@@ -175,3 +175,69 @@ pub fn with_controls(catalogue: &str, controls: &[Vec<([f64; 3], f64)>], accurac
     }
     out
 }
+
+/// The numbers of `html` marked with their source (`data-file`, `data-key`,
+/// `data-decimals`) equal the JSON products they name, as shown; and every file it
+/// refers to is there.
+pub fn report_numbers_are_the_products(html: &std::path::Path) {
+    let here = html.parent().unwrap();
+    let text = std::fs::read_to_string(html).unwrap();
+    let attr = |tag: &str, name: &str| -> String {
+        let k = format!("{name}=\"");
+        let i = tag.find(&k).unwrap_or_else(|| panic!("no {name} in {tag}")) + k.len();
+        tag[i..i + tag[i..].find('"').unwrap()].to_string()
+    };
+    let mut files: std::collections::HashMap<String, serde_json::Value> = Default::default();
+    let mut checked = std::collections::BTreeSet::new();
+    let mut rest = text.as_str();
+    while let Some(i) = rest.find("<span class=\"n\"") {
+        let tag_end = i + rest[i..].find('>').unwrap();
+        let tag = &rest[i..tag_end];
+        let shown = &rest[tag_end + 1..tag_end + rest[tag_end..].find("</span>").unwrap()];
+        let (file, key, decimals) = (attr(tag, "data-file"), attr(tag, "data-key"), attr(tag, "data-decimals"));
+        let json = files
+            .entry(file.clone())
+            .or_insert_with(|| serde_json::from_str(&std::fs::read_to_string(here.join(&file)).unwrap()).unwrap());
+        let mut v = &*json;
+        for part in key.split('.') {
+            v = match part.parse::<usize>() {
+                Ok(n) => &v[n],
+                Err(_) => &v[part],
+            };
+        }
+        let value = v.as_f64().unwrap_or_else(|| panic!("{file} {key}: {v}"));
+        let d: usize = decimals.parse().unwrap();
+        assert_eq!(shown, format!("{value:.d$}"), "{}: {file} {key}", html.display());
+        checked.insert(format!("{file} {key}"));
+        rest = &rest[tag_end..];
+    }
+    let summary = checked.iter().filter(|k| k.contains("summary.json")).count();
+    eprintln!(
+        "{}: {} numbers checked against the products, {summary} from summary.json",
+        html.display(),
+        checked.len()
+    );
+    for key in ["erosion_m3", "deposition_m3", "net_m3", "lod_m", "deposits.0.volume_from_m3", "deposits.1.migration_m"]
+    {
+        assert!(checked.iter().any(|k| k.ends_with(&format!("summary.json {key}"))), "{key} is not in the report");
+    }
+    // each body set apart as no deposit found is in the deposit table, marked
+    for (file, json) in &files {
+        let apart = json["uncertain_bodies"].as_array().map_or(0, |a| a.len());
+        for i in 0..apart {
+            let key = format!("{file} uncertain_bodies.{i}.volume_change_m3");
+            assert!(checked.contains(&key), "{key} is not in the report");
+        }
+        if apart > 0 {
+            eprintln!("{file}: {apart} bodies set apart, each in the deposit table");
+            assert!(text.contains("not counted as deposits") && text.contains("not counted: may be"), "{file}");
+        }
+    }
+    for quote in ["src=\"", "href=\""] {
+        for (i, _) in text.match_indices(quote) {
+            let start = i + quote.len();
+            let f = &text[start..start + text[start..].find('"').unwrap()];
+            assert!(here.join(f).is_file(), "{}: {f} is missing", html.display());
+        }
+    }
+}
