@@ -9,12 +9,12 @@ chainage, as score.py matches them, the aggradation reach, or nothing: FALSE).
 """
 import glob, json, os, sys
 
-from score_synth import truth_comparison
+from score_synth import aggradation_range, truth_comparison
 
 case, out = sys.argv[1:3]
 truth = truth_comparison(json.load(open(os.path.join(case, 'truth.json'))))
 s = json.load(open(glob.glob(os.path.join(out, 'comparisons', '*', 'summary.json'))[0]))
-agg = (truth.get('aggradation') or {}).get('station_m') or [None, None]
+agg = aggradation_range(truth)
 
 
 def where(st):

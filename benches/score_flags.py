@@ -15,7 +15,7 @@ an `ascdams synth` pair or a gullygen case:
 """
 import glob, json, math, os, sys
 
-from score_synth import truth_comparison
+from score_synth import aggradation_range, truth_comparison
 
 case, out = sys.argv[1:3]
 t = json.load(open(os.path.join(case, 'truth.json')))
@@ -30,7 +30,7 @@ found = glob.glob(os.path.join(out, 'comparisons', '*', 'summary.json'))
 if not found:
     sys.exit(0)
 s = json.load(open(found[0]))
-agg = truth.get('aggradation_station_m') or (truth.get('aggradation') or {}).get('station_m') or [None, None]
+agg = aggradation_range(truth)
 for key in ['baseline_poor', 'unreliable']:
     true_flagged = true_n = big_flagged = big_n = small_flagged = small_n = 0
     for f in s['deposits']:

@@ -21,6 +21,13 @@ def truth_comparison(t):
     return list(c.values())[0] if isinstance(c, dict) else c[0]
 
 
+def aggradation_range(truth):
+    """The aggradation reach's [first, last] station of a comparison's truth: synth's
+    (`aggradation_station_m`) or gullygen's (`aggradation.station_m`); [None, None]
+    where there is none."""
+    return truth.get('aggradation_station_m') or (truth.get('aggradation') or {}).get('station_m') or [None, None]
+
+
 def rel(a, b):
     return 100 * abs(a - b) / abs(b) if b else float('nan')
 

@@ -514,15 +514,9 @@ fn uncertain_bodies(s: &Summary, n: &Num) -> Option<(String, String, String)> {
     let u = &s.uncertain_bodies;
     let stations: Vec<String> =
         (0..u.len()).map(|i| n.v(&format!("uncertain_bodies.{i}.station_m"), u[i].station_m, 0)).collect();
-    let largest = (0..u.len()).max_by(|&a, &b| {
-        let v = |i: usize| u[i].volume_from_m3.max(u[i].volume_to_m3);
-        v(a).total_cmp(&v(b))
-    })?;
-    let (side, v) = if u[largest].volume_to_m3 >= u[largest].volume_from_m3 {
-        ("to", u[largest].volume_to_m3)
-    } else {
-        ("from", u[largest].volume_from_m3)
-    };
+    let (largest, side, v) = (u.iter().enumerate())
+        .flat_map(|(i, d)| [(i, "from", d.volume_from_m3), (i, "to", d.volume_to_m3)])
+        .max_by(|a, b| a.2.total_cmp(&b.2))?;
     let count = if u.len() == 1 { "1 further body is".to_string() } else { format!("{} further bodies are", u.len()) };
     Some((count, stations.join(", "), n.v(&format!("uncertain_bodies.{largest}.volume_{side}_m3"), v, 0)))
 }
