@@ -34,9 +34,10 @@ fn main() {
         }
         if let Some(f) = &r.footprint {
             println!(
-                "{}: footprint scale {:.4} rotation {:.2} deg, information {:.4} -> {:.4} over {} cells{}",
+                "{}: footprint scale {:.4} ± {:.4} rotation {:.2} deg, information {:.4} -> {:.4} over {} cells{}",
                 e.id,
                 f.scale,
+                f.scale_sigma.unwrap_or(f64::NAN),
                 f.rotation_deg,
                 f.information_before,
                 f.information_after,
@@ -53,10 +54,13 @@ fn main() {
         let raw = inputs.trajectory.as_ref().expect("a trajectory");
         let t = c.correct_trajectory(raw);
         let mut f = std::io::BufWriter::new(std::fs::File::create(out.join(format!("{}.csv", e.id))).unwrap());
-        writeln!(f, "time,x,y,z").unwrap();
+        // each keyframe's stated horizontal uncertainty, where the correction has one
+        let sigma = r.keyframe_horizontal_uncertainty_m.as_ref().filter(|s| s.len() == t.xyz.len());
+        writeln!(f, "time,x,y,z,sigma").unwrap();
         for (i, q) in t.xyz.iter().enumerate() {
             let time = t.time.as_ref().map_or(i as f64, |v| v[i]);
-            writeln!(f, "{time},{},{},{}", q[0], q[1], q[2]).unwrap();
+            let s = sigma.map_or(f64::NAN, |s| s[i]);
+            writeln!(f, "{time},{},{},{},{s}", q[0], q[1], q[2]).unwrap();
         }
     }
 }

@@ -480,6 +480,9 @@ fn control_points_pin_a_drift_that_no_similarity_undoes() {
             // (issue 21's aim, 0.5 %; 0.04-0.43 % before the footprint at full size)
             let fp = &read_json(&plain.join("epochs").join(id).join("correction.json"))["footprint"];
             assert_eq!(fp["applied"], true, "seed {seed} {id}: {fp}");
+            // and it says how well it knows its scale (0.02-0.14 % at full size)
+            let ss = fp["scale_sigma"].as_f64().unwrap_or_else(|| panic!("seed {seed} {id}: no scale_sigma: {fp}"));
+            assert!(ss > 0.0 && ss < 0.005, "seed {seed} {id}: scale σ {ss}");
             assert!(before.displacement_error_pct < 0.5, "seed {seed} {id}: DOM alone {before:?}");
             // synth's DOM centreline has no bias, so the DOM alone is as good as the
             // points here (gullygen's test shows them help where it is biased): they

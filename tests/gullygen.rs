@@ -301,6 +301,14 @@ fn gullygen_control_points_pin_the_correction() {
     for b in &before {
         assert!(*b < 0.5, "end-point error {b:.3} % from the orthophoto alone");
     }
+    // the footprint says how well it knows the scale it found (0.19 % in both
+    // epochs at full size), and its share of the horizontal uncertainty is that
+    for id in ["2023-02", "2023-11"] {
+        let fp = &read(&dir.path().join("plain/epochs").join(id).join("correction.json"))["footprint"];
+        let ss = fp["scale_sigma"].as_f64().unwrap_or_else(|| panic!("{id}: no scale_sigma: {fp}"));
+        eprintln!("gullygen paper 3 {id}: footprint scale {} ± {ss:.4}", fp["scale"]);
+        assert!(ss > 0.0 && ss < 0.005, "{id}: scale σ {ss}");
+    }
     // the climb over the walk within what `correction.json` states of it: here the
     // barometer's weather drift (+3.4 and −2.7 m), which these walks cannot tell
     // from SLAM's vertical scale, stays in it

@@ -154,6 +154,11 @@ pub struct HorizontalFit {
     /// ([`SCALE_CHANGE_PRIOR`] of the path to the nearest tied place); NaN where the
     /// curvature does not pin the correction.
     pub sigma_m: Vec<f64>,
+    /// With one segment (no ties), the same with the scale held, as where the
+    /// map's footprint finds it apart from this fit ([`sigma_about_start`]): what
+    /// the rotation, the heading drift, the start and the distance from the
+    /// centreline leave, and the scale's wander.
+    pub sigma_scale_held_m: Option<Vec<f64>>,
 }
 
 /// The centreline as a search structure.
@@ -549,16 +554,20 @@ pub fn fit(
         let w = warp_of(x, with_drift);
         place(path_xy, frac, &w, base(&w))
     };
-    let mut sigma_m = uncertainty(&|x: &[f64]| objective(x, with_drift), &positions, best, &active, &h);
-    // what the warp cannot follow: SLAM's scale wanders within a segment as it does
-    // between segments (the prior's 0.5 %), so a point is also uncertain by that
-    // much of the path between it and the nearest tied place (the start, a tie)
-    let walked = super::path::arc_length(&positions(best).iter().map(|p| [p[0], p[1], 0.0]).collect::<Vec<_>>());
-    let tied: Vec<f64> = std::iter::once(0.0).chain(ties.iter().map(|t| walked[t.index])).collect();
-    for (s, w) in sigma_m.iter_mut().zip(&walked) {
-        let d = tied.iter().map(|t| (w - t).abs()).fold(f64::INFINITY, f64::min);
-        *s = s.hypot(SCALE_CHANGE_PRIOR * d);
-    }
+    let chi2 = |x: &[f64]| objective(x, with_drift);
+    let axes: Vec<Vec<(usize, f64)>> = active.iter().map(|&k| vec![(k, h[k])]).collect();
+    let tied: Vec<usize> = ties.iter().map(|t| t.index).collect();
+    let wandered = wander(&positions(best), &tied);
+    let with_wander = |mut s: Vec<f64>| {
+        s.iter_mut().zip(&wandered).for_each(|(s, w)| *s = s.hypot(*w));
+        s
+    };
+    let sigma_m = with_wander(uncertainty(&chi2, &positions, best, &axes));
+    // with one segment, the same with its scale held
+    let sigma_scale_held_m = (segs == 1).then(|| {
+        let held: Vec<Vec<(usize, f64)>> = axes.iter().filter(|a| a[0].0 >= segs).cloned().collect();
+        with_wander(uncertainty(&chi2, &positions, best, &held))
+    });
     let mut warp = warp_of(best, with_drift);
     let turn = (warp.heading[0] + PI).rem_euclid(2.0 * PI) - PI - warp.heading[0];
     warp.heading.iter_mut().for_each(|h| *h += turn);
@@ -566,7 +575,28 @@ pub fn fit(
     let offset_m = best[off];
     let (residual_m, fragment_m) = keeping_beside(centre, &placed, &idx, offset_m);
     let tie_miss_m = ties.iter().map(|t| t.miss(&placed, frac, &warp)).collect();
-    HorizontalFit { warp, coarse, residual_m, fragment_m, tie_miss_m, sigma_m, offset_m }
+    HorizontalFit { warp, coarse, residual_m, fragment_m, tie_miss_m, sigma_m, sigma_scale_held_m, offset_m }
+}
+
+/// What the warp cannot follow at each of the path's points `placed`: SLAM's scale
+/// wanders within a segment as it does between segments (the prior's 0.5 %), so a
+/// point is uncertain by that much of the path between it and the nearest tied
+/// place (the start, and the points `tied`).
+fn wander(placed: &[[f64; 2]], tied: &[usize]) -> Vec<f64> {
+    let walked = super::path::arc_length(&placed.iter().map(|p| [p[0], p[1], 0.0]).collect::<Vec<_>>());
+    let at: Vec<f64> = std::iter::once(0.0).chain(tied.iter().map(|&i| walked[i])).collect();
+    walked.iter().map(|w| SCALE_CHANGE_PRIOR * at.iter().map(|t| (w - t).abs()).fold(f64::INFINITY, f64::min)).collect()
+}
+
+/// Each of the path's points' horizontal standard uncertainty (m, radial) where
+/// the scale about its start (`placed[0]`) was found apart from the centreline
+/// fit, as the map's footprint finds it without ties: what the fit leaves with the
+/// scale held (`held_m`, [`HorizontalFit::sigma_scale_held_m`]) and the scale's own
+/// uncertainty (`scale_sigma`, a share) over the point's distance from the start,
+/// in quadrature.
+pub fn sigma_about_start(placed: &[[f64; 2]], held_m: &[f64], scale_sigma: f64) -> Vec<f64> {
+    let s0 = placed[0];
+    placed.iter().zip(held_m).map(|(p, h)| h.hypot(scale_sigma * (p[0] - s0[0]).hypot(p[1] - s0[1]))).collect()
 }
 
 /// The RMS distance of the path points `placed[idx]` from where they keep
@@ -579,46 +609,50 @@ pub fn keeping_beside(centre: &Centreline, placed: &[[f64; 2]], idx: &[usize], o
 }
 
 /// The radial standard uncertainty of each of the positions `place(x)` gives, from
-/// the Laplace approximation at the minimum `x` of the χ² `objective`: the
-/// parameters' covariance is twice the inverse of its Hessian (central differences
-/// over the `active` parameters, steps `h`), carried to each position through its
-/// Jacobian. NaN everywhere where the Hessian is not positive definite.
+/// the Laplace approximation at the minimum `x` of the χ² `objective` over the
+/// directions `dirs` from it (each a step of some parameters, `(index, step)`; the
+/// others held): the covariance in those steps is twice the inverse of the
+/// objective's Hessian along them (central differences), carried to each position
+/// through its Jacobian. NaN everywhere where the Hessian is not positive definite.
 fn uncertainty(
     objective: &dyn Fn(&[f64]) -> f64,
     place: &dyn Fn(&[f64]) -> Vec<[f64; 2]>,
     x: &[f64],
-    active: &[usize],
-    h: &[f64],
+    dirs: &[Vec<(usize, f64)>],
 ) -> Vec<f64> {
-    let n = active.len();
+    let n = dirs.len();
     let at = |moves: &[(usize, f64)]| {
         let mut y = x.to_vec();
         for &(k, d) in moves {
-            y[active[k]] += d * h[active[k]];
+            for &(i, step) in &dirs[k] {
+                y[i] += d * step;
+            }
         }
         y
     };
     let f0 = objective(x);
     let mut hess = nalgebra::DMatrix::<f64>::zeros(n, n);
     for i in 0..n {
-        let (hi, fp, fm) = (h[active[i]], objective(&at(&[(i, 1.0)])), objective(&at(&[(i, -1.0)])));
-        hess[(i, i)] = (fp - 2.0 * f0 + fm) / (hi * hi);
+        let (fp, fm) = (objective(&at(&[(i, 1.0)])), objective(&at(&[(i, -1.0)])));
+        hess[(i, i)] = fp - 2.0 * f0 + fm;
         for j in 0..i {
             let f = |a: f64, b: f64| objective(&at(&[(i, a), (j, b)]));
-            let v = (f(1.0, 1.0) - f(1.0, -1.0) - f(-1.0, 1.0) + f(-1.0, -1.0)) / (4.0 * hi * h[active[j]]);
+            let v = (f(1.0, 1.0) - f(1.0, -1.0) - f(-1.0, 1.0) + f(-1.0, -1.0)) / 4.0;
             hess[(i, j)] = v;
             hess[(j, i)] = v;
         }
     }
     let placed0 = place(x);
+    if n == 0 {
+        return vec![0.0; placed0.len()];
+    }
     let Some(chol) = hess.cholesky() else { return vec![f64::NAN; placed0.len()] };
     let cov = chol.inverse() * 2.0;
-    // each position's derivative by each parameter
+    // each position's derivative along each direction
     let jac: Vec<Vec<[f64; 2]>> = (0..n)
         .map(|k| {
             let (p, m) = (place(&at(&[(k, 1.0)])), place(&at(&[(k, -1.0)])));
-            let d = 2.0 * h[active[k]];
-            p.iter().zip(&m).map(|(a, b)| [(a[0] - b[0]) / d, (a[1] - b[1]) / d]).collect()
+            p.iter().zip(&m).map(|(a, b)| [(a[0] - b[0]) / 2.0, (a[1] - b[1]) / 2.0]).collect()
         })
         .collect();
     (0..placed0.len())
@@ -637,6 +671,18 @@ fn uncertainty(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_scale_found_apart_adds_its_share_of_the_distance_from_the_start() {
+        // a walk bending back towards its start: the distance, not the path, counts
+        let placed: Vec<[f64; 2]> =
+            (0..=200).map(|i| if i <= 100 { [i as f64, 0.0] } else { [100.0, (i - 100) as f64] }).collect();
+        let held = vec![0.3; placed.len()];
+        let s = sigma_about_start(&placed, &held, 0.002);
+        assert!((s[0] - 0.3).abs() < 1e-12);
+        assert!((s[100] - 0.3f64.hypot(0.2)).abs() < 1e-12);
+        assert!((s[200] - 0.3f64.hypot(0.002 * 100.0 * 2f64.sqrt())).abs() < 1e-12);
+    }
 
     /// A winding line, and the same line seen through an unknown similarity.
     fn line() -> Vec<[f64; 2]> {

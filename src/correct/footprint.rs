@@ -55,6 +55,11 @@ const ROTATION_REACH_DEG: f64 = 0.6;
 const ROTATION_STEP_DEG: f64 = 0.1;
 const ACROSS_REACH_M: f64 = 6.0;
 const ACROSS_STEP_M: f64 = 0.5;
+/// The walk's stretches (equal shares of its path) the footprint's cells are told
+/// apart by for the jackknife of the scale and rotation found.
+const BLOCKS: usize = 10;
+/// The jackknife's grid: the scale and rotation within this many steps of the best.
+const JACK_REACH: i64 = 2;
 
 /// Two numbers in (0, 1) from `k` (splitmix64), the same on every run.
 fn jitter(k: u64) -> (f64, f64) {
@@ -72,6 +77,8 @@ pub struct Footprint {
     offset: Vec<[f64; 2]>,
     unit: Vec<u32>,
     class: Vec<u8>,
+    /// Each cell's stretch of the walk (of [`BLOCKS`], by its unit's path share).
+    block: Vec<u8>,
     /// Each unit's left normal (SLAM frame, unit length).
     left: Vec<[f64; 2]>,
 }
@@ -153,6 +160,10 @@ impl Footprint {
                 .collect(),
             unit: cells.iter().map(|c| c.1).collect(),
             class: cells.iter().map(|c| c.2).collect(),
+            block: cells
+                .iter()
+                .map(|c| ((units.frac[c.1 as usize] * BLOCKS as f64) as usize).min(BLOCKS - 1) as u8)
+                .collect(),
             left,
         }
     }
@@ -175,12 +186,13 @@ impl Footprint {
         [placed[j][0] + cos * v[0] - sin * v[1], placed[j][1] + sin * v[0] + cos * v[1]]
     }
 
-    /// The joint histogram of the cells' classes and the DOM's grey-level bins
-    /// (`bins`, one per pixel) where the cells lie when the units are placed at
-    /// `placed` by `warp`, each cell moved `across_m` to the walk's left. Each cell
-    /// adds its four nearest pixels' bins by their bilinear weights (partial-volume
-    /// interpolation), so the histogram varies smoothly with the placing.
-    fn histogram(
+    /// The joint histograms, one for each stretch of the walk ([`BLOCKS`]), of the
+    /// cells' classes and the DOM's grey-level bins (`bins`, one per pixel) where
+    /// the cells lie when the units are placed at `placed` by `warp`, each cell
+    /// moved `across_m` to the walk's left. Each cell adds its four nearest pixels'
+    /// bins by their bilinear weights (partial-volume interpolation), so the
+    /// histogram varies smoothly with the placing.
+    fn histograms(
         &self,
         units: &DensePath,
         placed: &[[f64; 2]],
@@ -188,11 +200,11 @@ impl Footprint {
         across_m: f64,
         dom: &Gray,
         bins: &[u8],
-    ) -> [[f64; GREY_BINS]; CLASSES] {
+    ) -> [Joint; BLOCKS] {
         let turn = turns(units, warp);
         let g = dom.geotransform;
         let (w, h) = (dom.width, dom.height);
-        let mut joint = [[0.0f64; GREY_BINS]; CLASSES];
+        let mut joint = [[[0.0f64; GREY_BINS]; CLASSES]; BLOCKS];
         for (k, &class) in self.class.iter().enumerate() {
             let p = self.at(k, placed, &turn, across_m);
             let fc = (p[0] - g[0]) / g[1] - 0.5;
@@ -202,7 +214,7 @@ impl Footprint {
             }
             let (c, r) = (fc as usize, fr as usize);
             let (tc, tr) = (fc - c as f64, fr - r as f64);
-            let row = &mut joint[class as usize];
+            let row = &mut joint[self.block[k] as usize][class as usize];
             let k = r * w + c;
             row[bins[k] as usize] += (1.0 - tc) * (1.0 - tr);
             row[bins[k + 1] as usize] += tc * (1.0 - tr);
@@ -218,8 +230,22 @@ fn turns(units: &DensePath, warp: &Warp) -> Vec<(f64, f64)> {
     units.frac.iter().map(|&u| warp.rotation_at(u).sin_cos()).collect()
 }
 
+/// A joint histogram: a row of grey-level bins for each class.
+type Joint = [[f64; GREY_BINS]; CLASSES];
+
+/// The sum of the stretches' histograms, less the one `left_out` where given.
+fn sum_of(joints: &[Joint], left_out: Option<usize>) -> Joint {
+    let mut sum = [[0.0; GREY_BINS]; CLASSES];
+    for (_, j) in joints.iter().enumerate().filter(|(b, _)| Some(*b) != left_out) {
+        for (s, r) in sum.iter_mut().zip(j) {
+            s.iter_mut().zip(r).for_each(|(a, v)| *a += v);
+        }
+    }
+    sum
+}
+
 /// Mutual information (nats) of a joint histogram's rows and columns.
-fn mutual_information(joint: &[[f64; GREY_BINS]; CLASSES]) -> f64 {
+fn mutual_information(joint: &Joint) -> f64 {
     let n: f64 = joint.iter().flatten().sum();
     if n == 0.0 {
         return 0.0;
@@ -258,6 +284,13 @@ pub struct FootprintFit {
     pub information_after: f64,
     /// Whether the correction uses it: not where the best lies on the search's edge.
     pub applied: bool,
+    /// The standard uncertainty of `scale` (a share, 0.001 = 0.1 %), by the
+    /// jackknife over ten stretches of the walk; none where a stretch left out
+    /// moves the best beyond the search's reach of it. (The jackknife's spread of
+    /// the rotation is not given: a bias the whole walk shares, such as a lit
+    /// wall's, moves the rotation found, and no stretch left out shows it.)
+    #[serde(default)]
+    pub scale_sigma: Option<f64>,
 }
 
 /// `warp` with every segment's scale multiplied by `scale` and `rotation` (rad)
@@ -274,6 +307,59 @@ pub fn perturbed(warp: &Warp, scale: f64, rotation: f64) -> Warp {
 fn parabola_peak(a: f64, b: f64, c: f64) -> f64 {
     let d = a - 2.0 * b + c;
     if d < 0.0 { (0.5 * (a - c) / d).clamp(-0.5, 0.5) } else { 0.0 }
+}
+
+/// The peak of the quadratic surface fitted by least squares to `values` at the
+/// grid's steps `(a, b)`; none where the surface has no maximum.
+fn quadratic_peak(grid: &[(i64, i64)], values: &[f64]) -> Option<[f64; 2]> {
+    let rows: Vec<[f64; 6]> = grid
+        .iter()
+        .map(|&(a, b)| {
+            let (a, b) = (a as f64, b as f64);
+            [1.0, a, b, a * a, a * b, b * b]
+        })
+        .collect();
+    let x = nalgebra::DMatrix::from_fn(rows.len(), 6, |r, c| rows[r][c]);
+    let y = nalgebra::DVector::from_column_slice(values);
+    let c = (x.transpose() * &x).cholesky()?.solve(&(x.transpose() * y));
+    let hess = nalgebra::Matrix2::new(2.0 * c[3], c[4], c[4], 2.0 * c[5]);
+    // a maximum: the curvature negative both ways
+    if hess[(0, 0)] >= 0.0 || hess.determinant() <= 0.0 {
+        return None;
+    }
+    let peak = -hess.try_inverse()? * nalgebra::Vector2::new(c[1], c[2]);
+    Some([peak[0], peak[1]])
+}
+
+/// The standard uncertainties (in the search's steps) of the scale and rotation
+/// found, by the delete-one jackknife over the walk's stretches: the best placing
+/// found again with each stretch's cells left out in turn, from the quadratic
+/// surface through the information on `grid` (steps about the best; `joints` each
+/// point's histograms), and the spread of those placings, `(g − 1) / g` times
+/// their sum of squares for `g` stretches with cells. Stretches lie side by side
+/// along the walk, so what their cells share (a lit wall over a reach, the DOM's
+/// shading there) stays within one. None where a placing has no peak or finds one
+/// beyond the grid's reach: there the footprint does not pin the correction.
+fn jackknife(grid: &[(i64, i64)], joints: &[[Joint; BLOCKS]]) -> Option<[f64; 2]> {
+    let with_cells: Vec<usize> =
+        (0..BLOCKS).filter(|&b| joints.iter().any(|j| j[b].iter().flatten().sum::<f64>() > 0.0)).collect();
+    let g = with_cells.len();
+    if g < 3 {
+        return None;
+    }
+    let mut peaks = Vec::with_capacity(g);
+    for &b in &with_cells {
+        let values: Vec<f64> = joints.iter().map(|j| mutual_information(&sum_of(j, Some(b)))).collect();
+        let p = quadratic_peak(grid, &values)?;
+        if p.iter().any(|v| v.abs() > (JACK_REACH + 1) as f64) {
+            return None;
+        }
+        peaks.push(p);
+    }
+    let mean = [0, 1].map(|k| peaks.iter().map(|p| p[k]).sum::<f64>() / g as f64);
+    let spread = [0, 1]
+        .map(|k| ((g - 1) as f64 / g as f64 * peaks.iter().map(|p| (p[k] - mean[k]).powi(2)).sum::<f64>()).sqrt());
+    Some(spread)
 }
 
 /// Searches the scale and rotation about the start at which the footprint, placed
@@ -308,11 +394,12 @@ pub fn refine(
     let ns = (SCALE_REACH / SCALE_STEP).round() as i64;
     let nr = (ROTATION_REACH_DEG / ROTATION_STEP_DEG).round() as i64;
     let na = (ACROSS_REACH_M / ACROSS_STEP_M).round() as i64;
-    let value = |i: f64, j: f64, across: f64| {
+    let joints = |i: f64, j: f64, across: f64| {
         let w = perturbed(warp, 1.0 + i * SCALE_STEP, (j * ROTATION_STEP_DEG).to_radians());
         let placed = place(&xy, &units.frac, &w, start_of(&w));
-        mutual_information(&fp.histogram(units, &placed, &w, across, dom, &bins))
+        fp.histograms(units, &placed, &w, across, dom, &bins)
     };
+    let value = |i: f64, j: f64, across: f64| mutual_information(&sum_of(&joints(i, j, across), None));
     let argmax = |v: &[f64]| (0..v.len()).fold(0, |b, k| if v[k] > v[b] { k } else { b });
     let best_of = |pts: &[(i64, i64)], across: f64| {
         let v: Vec<f64> = pts.par_iter().map(|&(i, j)| value(i as f64, j as f64, across)).collect();
@@ -346,10 +433,20 @@ pub fn refine(
     let di = if i.abs() < ns { parabola_peak(at(i - 1, j), mid, at(i + 1, j)) } else { 0.0 };
     let dj = if j.abs() < nr { parabola_peak(at(i, j - 1), mid, at(i, j + 1)) } else { 0.0 };
     let (si, sj) = (i as f64 + di, j as f64 + dj);
+    let spread = if on_edge || j.abs() + JACK_REACH > nr || i.abs() + JACK_REACH > ns {
+        None
+    } else {
+        let grid: Vec<(i64, i64)> =
+            (-JACK_REACH..=JACK_REACH).flat_map(|a| (-JACK_REACH..=JACK_REACH).map(move |b| (a, b))).collect();
+        let at_grid: Vec<[Joint; BLOCKS]> =
+            grid.par_iter().map(|&(a, b)| joints((i + a) as f64, (j + b) as f64, across)).collect();
+        jackknife(&grid, &at_grid)
+    };
     FootprintFit {
         cells: fp.len(),
         scale: 1.0 + si * SCALE_STEP,
         rotation_deg: sj * ROTATION_STEP_DEG,
+        scale_sigma: spread.map(|s| s[0] * SCALE_STEP),
         information_before: before,
         across_m: across,
         information_after: value(si, sj, across),
@@ -423,7 +520,27 @@ mod tests {
             assert!((found.scale - scale).abs() < 0.002, "scale {scale}: {found:?}");
             assert!(found.rotation_deg.abs() < 0.1 && found.across_m.abs() <= 0.5, "scale {scale}: {found:?}");
             assert!(found.information_after > found.information_before, "{found:?}");
+            // the jackknife's uncertainty covers the scale's error (0.02-0.10 % here,
+            // σ 0.12-0.22 %), and is not as wide as the search's reach
+            let sigma = found.scale_sigma.expect("a jackknife over the walk's stretches");
+            assert!(sigma > 0.0 && sigma < 0.004, "scale {scale}: σ {sigma}");
+            assert!((found.scale - scale).abs() <= 3.0 * sigma + 1e-4, "scale {scale}: {found:?}");
         }
+    }
+
+    #[test]
+    fn a_quadratic_surface_has_its_peak_found_and_a_bowl_none() {
+        // a paraboloid with its peak at (0.3, −0.2) steps
+        let grid: Vec<(i64, i64)> = (-2..=2).flat_map(|a| (-2..=2).map(move |b| (a, b))).collect();
+        let surface = |a: f64, b: f64| 1.0 - (a - 0.3).powi(2) - 0.5 * (b + 0.2).powi(2);
+        let peak = quadratic_peak(&grid, &grid.iter().map(|&(a, b)| surface(a as f64, b as f64)).collect::<Vec<_>>());
+        let peak = peak.expect("a maximum");
+        assert!((peak[0] - 0.3).abs() < 1e-9 && (peak[1] + 0.2).abs() < 1e-9, "{peak:?}");
+        // a bowl has no maximum
+        assert!(
+            quadratic_peak(&grid, &grid.iter().map(|&(a, b)| -surface(a as f64, b as f64)).collect::<Vec<_>>())
+                .is_none()
+        );
     }
 
     #[test]

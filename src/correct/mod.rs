@@ -438,6 +438,14 @@ pub fn fit_correction(inp: &Inputs) -> Result<Correction, CorrectError> {
     } else {
         v.end_sigma_m * (1.0 - last_z_tie)
     };
+    // where the footprint found the scale, its uncertainty is the footprint's
+    // (the rotation's stays the centreline fit's: docs/accuracy.md, "How well the
+    // footprint knows its scale")
+    if let Some(f) = footprint.as_ref().filter(|f| f.applied)
+        && let (Some(ss), Some(held)) = (f.scale_sigma, &h.sigma_scale_held_m)
+    {
+        h.sigma_m = fit::sigma_about_start(&placed_smooth, held, ss);
+    }
     let sigma = h.sigma_m.iter().all(|s| s.is_finite()).then_some(&h.sigma_m);
     let along = along_samples(&h.warp, &smooth.frac, &placed_smooth, sigma.map(Vec::as_slice));
     let keyframe_sigma: Option<Vec<f64>> = sigma.map(|s| smooth.keyframe_at.iter().map(|&i| s[i]).collect());
