@@ -212,7 +212,9 @@ pub struct CorrectionReport {
     /// correction, in keyframe order: what the ties (start, end, control points,
     /// each with its accuracy), the drift priors and the orthophoto's channel leave
     /// of the fit's freedom (the fit's covariance, from the curvature of its
-    /// objective at the minimum, carried to each keyframe). It does not know of a
+    /// objective at the minimum, carried to each keyframe); where the map's
+    /// footprint set the scale, the scale's share is the footprint's
+    /// (`footprint.scale_sigma`) and the rest the fit's with its scale held. It does not know of a
     /// bias the channel's centreline may have (one wall lit, the other in shade),
     /// so where the channel alone constrains the walk it is a floor, not a bound.
     /// None where the fit's curvature does not pin it (and for a georeferenced epoch).

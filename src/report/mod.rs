@@ -403,13 +403,20 @@ fn correction_view(e: &EpochFacts) -> CorrectionView {
         footprint: c.footprint.as_ref().map(|f| {
             if f.applied {
                 format!(
-                    "With no end point or control point, the map's footprint on the orthophoto (the map's heights against the DOM's grey levels, where they share the most information) refined the orthophoto centreline fit's scale by a factor of {} and its rotation by {}°: information {} → {} nats over {} cells of a metre. The orthophoto's channel lies {} m to the walk's left of where the map's heights place it (a lit wall as bright as the bed, a shadow). The uncertainty below is the centreline fit's.",
+                    "With no end point or control point, the map's footprint on the orthophoto (the map's heights against the DOM's grey levels, where they share the most information) refined the orthophoto centreline fit's scale by a factor of {} and its rotation by {}°: information {} → {} nats over {} cells of a metre. The orthophoto's channel lies {} m to the walk's left of where the map's heights place it (a lit wall as bright as the bed, a shadow). {}",
                     n.v("footprint.scale", f.scale, 4),
                     n.v("footprint.rotation_deg", f.rotation_deg, 2),
                     n.v("footprint.information_before", f.information_before, 3),
                     n.v("footprint.information_after", f.information_after, 3),
                     f.cells,
                     n.v("footprint.across_m", f.across_m, 1),
+                    match f.scale_sigma {
+                        Some(s) => format!(
+                            "The scale it found is known to ±{} (1σ, from how far it moves with each tenth of the walk left out in turn), and that is the scale's share of the uncertainty below; the rest of it, the rotation's included, is the centreline fit's (a bias of the orthophoto's along the whole walk moves the rotation, and no tenth left out shows it).",
+                            n.v("footprint.scale_sigma", s, 4)
+                        ),
+                        None => "With one tenth of the walk left out, the scale it finds moves beyond its search: it rests on that stretch, and the uncertainty below is the centreline fit's.".to_string(),
+                    }
                 )
             } else {
                 format!(
