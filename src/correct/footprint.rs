@@ -521,9 +521,10 @@ mod tests {
             assert!(found.rotation_deg.abs() < 0.1 && found.across_m.abs() <= 0.5, "scale {scale}: {found:?}");
             assert!(found.information_after > found.information_before, "{found:?}");
             // the jackknife's uncertainty covers the scale's error (0.02-0.10 % here,
-            // σ 0.12-0.22 %), and is not as wide as the search's reach
+            // σ 0.12-0.22 %), is not as wide as the search's reach, and not a third
+            // of itself (the spread without the jackknife's factor g − 1)
             let sigma = found.scale_sigma.expect("a jackknife over the walk's stretches");
-            assert!(sigma > 0.0 && sigma < 0.004, "scale {scale}: σ {sigma}");
+            assert!(sigma > 0.0008 && sigma < 0.004, "scale {scale}: σ {sigma}");
             assert!((found.scale - scale).abs() <= 3.0 * sigma + 1e-4, "scale {scale}: {found:?}");
         }
     }
