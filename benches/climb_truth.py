@@ -8,6 +8,8 @@ OUT/epochs/<epoch>/trajectory.csv less the true walk's, and its rms along the wa
 """
 import csv, json, math, os, sys
 
+from score_synth import true_trajectory_csv
+
 case, out = sys.argv[1], sys.argv[2]
 truth = json.load(open(os.path.join(case, 'truth.json')))
 
@@ -18,10 +20,7 @@ def heights(path):
 
 
 for e in sorted(truth['epochs']):
-    t = truth['epochs'][e]
-    true_csv = os.path.join(case, t['true_trajectory']) if 'true_trajectory' in t else os.path.join(
-        case, 'truth', f'{e}_trajectory_true.csv'
-    )
+    true_csv = true_trajectory_csv(case, truth, e)
     if not os.path.exists(os.path.join(out, 'epochs', e, 'trajectory.csv')):
         continue
     got, true = heights(os.path.join(out, 'epochs', e, 'trajectory.csv')), heights(true_csv)

@@ -11,6 +11,8 @@ the walk, and the share of keyframes within 1 and 2 sigma.
 """
 import csv, json, math, os, sys
 
+from score_synth import true_trajectory_csv
+
 case, out = sys.argv[1], sys.argv[2]
 truth = json.load(open(os.path.join(case, 'truth.json')))
 
@@ -21,10 +23,7 @@ def rows(path):
 
 
 for e in sorted(truth['epochs']):
-    t = truth['epochs'][e]
-    true_csv = os.path.join(case, t['true_trajectory']) if 'true_trajectory' in t else os.path.join(
-        case, 'truth', f'{e}_trajectory_true.csv'
-    )
+    true_csv = true_trajectory_csv(case, truth, e)
     processed = os.path.join(out, 'epochs', e, 'trajectory.csv')
     if os.path.exists(processed):
         got = rows(processed)

@@ -21,6 +21,14 @@ def truth_comparison(t):
     return list(c.values())[0] if isinstance(c, dict) else c[0]
 
 
+def true_trajectory_csv(case, truth, epoch):
+    """The true walk's CSV of an epoch of a truth.json: synth's (its epoch's
+    `true_trajectory`) or gullygen's (truth/<epoch>_trajectory_true.csv)."""
+    t = truth['epochs'][epoch]
+    name = t['true_trajectory'] if 'true_trajectory' in t else os.path.join('truth', f'{epoch}_trajectory_true.csv')
+    return os.path.join(case, name)
+
+
 def aggradation_range(truth):
     """The aggradation reach's [first, last] station of a comparison's truth: synth's
     (`aggradation_station_m`) or gullygen's (`aggradation.station_m`); [None, None]

@@ -154,7 +154,7 @@ pub struct HorizontalFit {
     /// ([`SCALE_CHANGE_PRIOR`] of the path to the nearest tied place); NaN where the
     /// curvature does not pin the correction.
     pub sigma_m: Vec<f64>,
-    /// With one segment (no ties), the same with the scale held, as where the
+    /// Without ties (one segment), the same with the scale held, as where the
     /// map's footprint finds it apart from this fit ([`sigma_about_start`]): what
     /// the rotation, the heading drift, the start and the distance from the
     /// centreline leave, and the scale's wander.
@@ -563,8 +563,8 @@ pub fn fit(
         s
     };
     let sigma_m = with_wander(uncertainty(&chi2, &positions, best, &axes));
-    // with one segment, the same with its scale held
-    let sigma_scale_held_m = (segs == 1).then(|| {
+    // without ties, where the footprint may set the scale: the same with it held
+    let sigma_scale_held_m = ties.is_empty().then(|| {
         let held: Vec<Vec<(usize, f64)>> = axes.iter().filter(|a| a[0].0 >= segs).cloned().collect();
         with_wander(uncertainty(&chi2, &positions, best, &held))
     });

@@ -56,7 +56,7 @@ const ROTATION_STEP_DEG: f64 = 0.1;
 const ACROSS_REACH_M: f64 = 6.0;
 const ACROSS_STEP_M: f64 = 0.5;
 /// The walk's stretches (equal shares of its path) the footprint's cells are told
-/// apart by for the jackknife of the scale and rotation found.
+/// apart by for the jackknife of the scale found.
 const BLOCKS: usize = 10;
 /// The jackknife's grid: the scale and rotation within this many steps of the best.
 const JACK_REACH: i64 = 2;
@@ -236,7 +236,7 @@ type Joint = [[f64; GREY_BINS]; CLASSES];
 /// The sum of the stretches' histograms, less the one `left_out` where given.
 fn sum_of(joints: &[Joint], left_out: Option<usize>) -> Joint {
     let mut sum = [[0.0; GREY_BINS]; CLASSES];
-    for (_, j) in joints.iter().enumerate().filter(|(b, _)| Some(*b) != left_out) {
+    for (_, j) in joints.iter().enumerate().filter(|&(b, _)| Some(b) != left_out) {
         for (s, r) in sum.iter_mut().zip(j) {
             s.iter_mut().zip(r).for_each(|(a, v)| *a += v);
         }
@@ -331,16 +331,16 @@ fn quadratic_peak(grid: &[(i64, i64)], values: &[f64]) -> Option<[f64; 2]> {
     Some([peak[0], peak[1]])
 }
 
-/// The standard uncertainties (in the search's steps) of the scale and rotation
-/// found, by the delete-one jackknife over the walk's stretches: the best placing
+/// The standard uncertainty (in the search's steps) of the scale found, by the
+/// delete-one jackknife over the walk's stretches: the best placing
 /// found again with each stretch's cells left out in turn, from the quadratic
 /// surface through the information on `grid` (steps about the best; `joints` each
-/// point's histograms), and the spread of those placings, `(g − 1) / g` times
-/// their sum of squares for `g` stretches with cells. Stretches lie side by side
+/// point's histograms), and the spread of those placings' scales, `(g − 1) / g`
+/// times their sum of squares for `g` stretches with cells. Stretches lie side by side
 /// along the walk, so what their cells share (a lit wall over a reach, the DOM's
 /// shading there) stays within one. None where a placing has no peak or finds one
 /// beyond the grid's reach: there the footprint does not pin the correction.
-fn jackknife(grid: &[(i64, i64)], joints: &[[Joint; BLOCKS]]) -> Option<[f64; 2]> {
+fn jackknife(grid: &[(i64, i64)], joints: &[[Joint; BLOCKS]]) -> Option<f64> {
     let with_cells: Vec<usize> =
         (0..BLOCKS).filter(|&b| joints.iter().any(|j| j[b].iter().flatten().sum::<f64>() > 0.0)).collect();
     let g = with_cells.len();
@@ -356,10 +356,9 @@ fn jackknife(grid: &[(i64, i64)], joints: &[[Joint; BLOCKS]]) -> Option<[f64; 2]
         }
         peaks.push(p);
     }
-    let mean = [0, 1].map(|k| peaks.iter().map(|p| p[k]).sum::<f64>() / g as f64);
-    let spread = [0, 1]
-        .map(|k| ((g - 1) as f64 / g as f64 * peaks.iter().map(|p| (p[k] - mean[k]).powi(2)).sum::<f64>()).sqrt());
-    Some(spread)
+    let mean = peaks.iter().map(|p| p[0]).sum::<f64>() / g as f64;
+    let squares: f64 = peaks.iter().map(|p| (p[0] - mean).powi(2)).sum();
+    Some(((g - 1) as f64 / g as f64 * squares).sqrt())
 }
 
 /// Searches the scale and rotation about the start at which the footprint, placed
@@ -446,7 +445,7 @@ pub fn refine(
         cells: fp.len(),
         scale: 1.0 + si * SCALE_STEP,
         rotation_deg: sj * ROTATION_STEP_DEG,
-        scale_sigma: spread.map(|s| s[0] * SCALE_STEP),
+        scale_sigma: spread.map(|s| s * SCALE_STEP),
         information_before: before,
         across_m: across,
         information_after: value(si, sj, across),
